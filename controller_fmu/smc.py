@@ -1,0 +1,320 @@
+"""The sliding-mode neuro-controller: a (M)ADALINE whose weights learn online.
+
+Plain Python, no FMI: the FMU classes in this package are thin shells over
+:class:`SlidingModeNeuroController` and :class:`VelocityEstimator`.
+
+The law (Yildiz, Šabanović, Abidi, IEEE Trans. Ind. Electron. 54(3), 2007):
+
+- sliding function ``sigma = G @ e_t`` (eq. 2), ``e = y_ref - y``;
+- network output ``u_i = g_i(n_i)``, ``n_i = sum_j w_ij e_tj + w_i0`` (eq. 8);
+- cost ``E = 1/2 s^T s`` with ``s = sigma_dot + D sigma`` (eq. 9);
+- weight update ``w_ij += eta_i g_i' (s^T GB_i) e_tj`` and
+  ``w_i0 += eta_i g_i' (s^T GB_i)`` (eqs. 15-16 in the discrete form of
+  eqs. 29-31), ``GB_i`` the i-th column of the nominal ``G B``, ``sigma_dot``
+  by backward difference over the sampling time ``Ts``.
+
+Timing convention, per sample k:
+
+1. ``sigma(k) = G e_t(k)``; ``sigma_dot(k) = (sigma(k) - sigma(k-1)) / Ts``,
+   and ``sigma_dot(0) = 0`` (there is no sigma(-1));
+2. ``s(k) = sigma_dot(k) + D sigma(k) [+ mu sigma(k)/||sigma(k)||]``;
+3. ``g'`` is evaluated at the net input of the weights before the update;
+4. the weights are updated, ``W(k+1) = W(k) + ...``;
+5. ``u(k) = g(W(k+1) e_t(k) + w_0(k+1))``, limited to ``[u_min, u_max]``:
+   **u(k) uses the weights after the update at sample k**.
+
+With this convention the bias path telescopes exactly: with the e-weights
+frozen at zero, ``w_i0(k+1) = K (sigma(k) - sigma(0)) + K D Ts sum_{j=0..k}
+sigma(j)`` with ``K = eta GB / Ts`` (SISO), a fixed PI on sigma, i.e. a PID on e.
+"""
+
+from __future__ import annotations
+
+import math
+from math import comb, isfinite, sqrt, tanh
+from typing import Sequence
+
+__all__ = [
+    "SlidingModeNeuroController",
+    "VelocityEstimator",
+    "siso_sliding_row",
+    "sliding_matrix",
+]
+
+ACTIVATIONS = ("linear", "tanh")
+
+
+def siso_sliding_row(order: int, C: float) -> list[float]:
+    """Row of G for ``sigma = (d/dt + C)^(order-1) e`` over ``[e, e', ..., e^(order-1)]``.
+
+    Parameters
+    ----------
+    order : int
+        Order n of the SISO subsystem (n >= 1); 2 for a position loop.
+    C : float
+        Root of the sliding line [1/s], C > 0.
+
+    Returns
+    -------
+    list of float
+        ``[binom(n-1, 0) C^(n-1), binom(n-1, 1) C^(n-2), ..., 1]``.
+    """
+    if int(order) != order or order < 1:
+        raise ValueError(f"order = {order!r} is out of range: must be an integer >= 1")
+    if not (isfinite(C) and C > 0):
+        raise ValueError(f"C = {C!r} 1/s is out of range: must be finite and > 0")
+    n = int(order)
+    return [float(comb(n - 1, j) * C ** (n - 1 - j)) for j in range(n)]
+
+
+def sliding_matrix(orders: Sequence[int], C: float | Sequence[float]) -> list[list[float]]:
+    """Block-diagonal G (m x n) for m channels of the given orders.
+
+    Channel i has ``sigma_i = (d/dt + C_i)^(n_i - 1) e_i``; the error vector is
+    ``e_t = [e_1, ..., e_1^(n_1-1), ..., e_m, ..., e_m^(n_m-1)]``.
+    For a first-order channel, ``sigma_i = e_i`` and C_i is not used.
+    """
+    m = len(orders)
+    Cs = list(C) if isinstance(C, (list, tuple)) else [C] * m
+    if len(Cs) != m:
+        raise ValueError(f"C has {len(Cs)} entries: must be a scalar or one per channel ({m})")
+    n = sum(orders)
+    G = [[0.0] * n for _ in range(m)]
+    col = 0
+    for i, (order, Ci) in enumerate(zip(orders, Cs)):
+        row = siso_sliding_row(order, Ci) if order > 1 else [1.0]
+        G[i][col:col + order] = row
+        col += order
+    return G
+
+
+def _matrix(value, m: int, name: str, unit: str) -> list[list[float]]:
+    """An m x m matrix from a scalar (times identity), a diagonal, or a matrix."""
+    if isinstance(value, (int, float)):
+        return [[float(value) if i == j else 0.0 for j in range(m)] for i in range(m)]
+    rows = list(value)
+    if len(rows) == m and all(isinstance(r, (int, float)) for r in rows):
+        return [[float(rows[i]) if i == j else 0.0 for j in range(m)] for i in range(m)]
+    if len(rows) == m and all(len(r) == m for r in rows):
+        return [[float(x) for x in r] for r in rows]
+    raise ValueError(f"{name} must be a scalar, {m} diagonal entries or an {m}x{m} matrix [{unit}]")
+
+
+def _vector(value, m: int, name: str) -> list[float]:
+    if isinstance(value, (int, float)):
+        return [float(value)] * m
+    v = [float(x) for x in value]
+    if len(v) != m:
+        raise ValueError(f"{name} has {len(v)} entries: must be a scalar or one per output ({m})")
+    return v
+
+
+class SlidingModeNeuroController:
+    """Discrete MADALINE sliding-mode neuro-controller (m outputs, n error inputs).
+
+    Parameters
+    ----------
+    G : sequence of sequences, m x n
+        Sliding matrix, ``sigma = G e_t`` (see :func:`sliding_matrix`).
+    GB : scalar, m diagonal entries, or m x m
+        Nominal ``G B`` (the only plant knowledge). SISO position loop:
+        ``Kt r / J`` [m/(A s^2)].
+    D : scalar, m diagonal entries, or m x m
+        Reaching-law matrix [1/s], positive definite.
+    eta : scalar or m entries
+        Learning rate per output. Scaling eta_i is the same as scaling column i of GB.
+    Ts : float
+        Sampling time [s].
+    mu : float
+        Gain of the discontinuous term ``mu sigma/||sigma||`` of eq. 6 (default 0,
+        as in the paper's experiments).
+    activation : {"linear", "tanh"}
+        ``u = n`` (paper) or ``u = u_max tanh(n / u_max)`` (symmetric limits only),
+        with the factor ``g'`` in the update.
+    u_min, u_max : scalar or m entries
+        Output limits (default unlimited).
+    w_init : m x n, optional
+        Initial e-weights (default zeros, as in the paper).
+    w0_init : m entries, optional
+        Initial bias weights (default zeros).
+    adapt_e_weights : bool
+        False freezes the e-weights at their initial values: only the bias learns
+        (the "frozen" fixed PI on sigma).
+    """
+
+    def __init__(self, G, GB, D, eta, Ts, *, mu=0.0, activation="linear",
+                 u_min=-math.inf, u_max=math.inf, w_init=None, w0_init=None,
+                 adapt_e_weights=True):
+        self.G = [[float(x) for x in row] for row in G]
+        m = len(self.G)
+        if m < 1 or any(len(r) != len(self.G[0]) for r in self.G) or not self.G[0]:
+            raise ValueError("G must be a non-empty m x n matrix (a list of equal-length rows)")
+        n = len(self.G[0])
+        self.m, self.n = m, n
+        self.GB = _matrix(GB, m, "GB", "units of sigma_dot per unit of u")
+        self.D = _matrix(D, m, "D", "1/s")
+        self.eta = _vector(eta, m, "eta")
+        self.u_min = _vector(u_min, m, "u_min")
+        self.u_max = _vector(u_max, m, "u_max")
+        self.Ts = float(Ts)
+        self.mu = float(mu)
+        self.activation = activation
+        self.adapt_e_weights = bool(adapt_e_weights)
+        self._w_init = [[0.0] * n for _ in range(m)] if w_init is None else \
+            [[float(x) for x in row] for row in w_init]
+        self._w0_init = [0.0] * m if w0_init is None else _vector(w0_init, m, "w0_init")
+        self.validate()
+        self.reset()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first parameter out of its accepted range."""
+        if not (isfinite(self.Ts) and self.Ts > 0):
+            raise ValueError(f"Ts = {self.Ts!r} s is out of range: must be finite and > 0")
+        for i, e in enumerate(self.eta):
+            if not (isfinite(e) and e > 0):
+                raise ValueError(f"eta[{i}] = {e!r} is out of range: must be finite and > 0")
+        for i in range(self.m):
+            if not all(isfinite(x) for x in self.D[i]) or self.D[i][i] <= 0:
+                raise ValueError(f"D[{i}][{i}] = {self.D[i][i]!r} 1/s is out of range: "
+                                 "D must be positive definite (diagonal > 0)")
+            if not all(isfinite(x) for x in self.GB[i]):
+                raise ValueError(f"GB row {i} = {self.GB[i]!r} must be finite")
+            if all(self.GB[j][i] == 0.0 for j in range(self.m)):
+                raise ValueError(f"GB column {i} is zero: output {i} would never learn; "
+                                 "GB must have full rank")
+            if not self.u_min[i] < self.u_max[i]:
+                raise ValueError(f"u_min[{i}] = {self.u_min[i]!r} must be < u_max[{i}] = {self.u_max[i]!r}")
+        if not all(isfinite(x) for row in self.G for x in row):
+            raise ValueError("G must be finite")
+        if not (isfinite(self.mu) and self.mu >= 0):
+            raise ValueError(f"mu = {self.mu!r} is out of range: must be finite and >= 0")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation = {self.activation!r}: must be one of {ACTIVATIONS}")
+        if self.activation == "tanh":
+            for i in range(self.m):
+                if not (isfinite(self.u_max[i]) and self.u_min[i] == -self.u_max[i]):
+                    raise ValueError("activation 'tanh' needs finite, symmetric limits u_min = -u_max")
+        if len(self._w_init) != self.m or any(len(r) != self.n for r in self._w_init):
+            raise ValueError(f"w_init must be {self.m} x {self.n}")
+
+    def reset(self) -> None:
+        """Weights to their initial values; forget the previous sigma."""
+        self.W = [list(row) for row in self._w_init]
+        self.w0 = list(self._w0_init)
+        self.sigma = [0.0] * self.m
+        self.sigma_dot = [0.0] * self.m
+        self.s = [0.0] * self.m
+        self.u = [0.0] * self.m
+        self.E = 0.0
+        self.k = 0
+
+    def step(self, e_t: Sequence[float]) -> list[float]:
+        """One sample: update the weights from ``e_t(k)`` and return ``u(k)``.
+
+        Parameters
+        ----------
+        e_t : sequence of n floats
+            Tracking error vector ``[e_1, e_1', ..., e_m, ...]`` at sample k.
+
+        Returns
+        -------
+        list of m floats
+            The control ``u(k)``, computed with the weights after the update.
+        """
+        m, n, G, W, w0 = self.m, self.n, self.G, self.W, self.w0
+        sigma = [sum(G[i][j] * e_t[j] for j in range(n)) for i in range(m)]
+        if self.k == 0:
+            sigma_dot = [0.0] * m
+        else:
+            inv_Ts = 1.0 / self.Ts
+            sigma_dot = [(sigma[i] - self.sigma[i]) * inv_Ts for i in range(m)]
+        D = self.D
+        s = [sigma_dot[i] + sum(D[i][j] * sigma[j] for j in range(m)) for i in range(m)]
+        if self.mu:
+            norm = sqrt(sum(x * x for x in sigma))
+            if norm > 0.0:
+                s = [s[i] + self.mu * sigma[i] / norm for i in range(m)]
+        GB, eta, adapt = self.GB, self.eta, self.adapt_e_weights
+        tanh_act = self.activation == "tanh"
+        u = [0.0] * m
+        for i in range(m):
+            grad = eta[i] * sum(s[j] * GB[j][i] for j in range(m))   # eta_i s^T GB_i
+            if tanh_act:
+                net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
+                t = tanh(net / self.u_max[i])
+                grad *= 1.0 - t * t
+            if adapt:
+                Wi = W[i]
+                for j in range(n):
+                    Wi[j] += grad * e_t[j]
+            w0[i] += grad
+            net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
+            ui = self.u_max[i] * tanh(net / self.u_max[i]) if tanh_act else net
+            u[i] = min(max(ui, self.u_min[i]), self.u_max[i])
+        self.sigma, self.sigma_dot, self.s, self.u = sigma, sigma_dot, s, u
+        self.E = 0.5 * sum(x * x for x in s)
+        self.k += 1
+        return u
+
+    def get_state(self) -> list[float]:
+        """Everything the next samples depend on, as a flat list of floats."""
+        flat = [float(self.k)]
+        for row in self.W:
+            flat.extend(row)
+        flat.extend(self.w0)
+        flat.extend(self.sigma)
+        flat.extend(self.sigma_dot)
+        flat.extend(self.s)
+        flat.extend(self.u)
+        flat.append(self.E)
+        return flat
+
+    def set_state(self, state: Sequence[float]) -> None:
+        """Restore a state from :meth:`get_state`."""
+        m, n = self.m, self.n
+        expected = 1 + m * n + 5 * m + 1
+        if len(state) != expected:
+            raise ValueError(f"state has {len(state)} values: expected {expected}")
+        it = iter(state)
+        self.k = int(next(it))
+        self.W = [[float(next(it)) for _ in range(n)] for _ in range(m)]
+        take = lambda: [float(next(it)) for _ in range(m)]  # noqa: E731
+        self.w0, self.sigma, self.sigma_dot, self.s, self.u = take(), take(), take(), take(), take()
+        self.E = float(next(it))
+
+
+class VelocityEstimator:
+    """Speed from a sampled position: backward difference, optional first-order low-pass.
+
+    ``v_raw(k) = (y(k) - y(k-1)) / Ts`` (0 at the first sample); with a cut-off
+    ``f_c > 0`` [Hz], ``v(k) = a v(k-1) + (1 - a) v_raw(k)``, ``a = exp(-2 pi f_c Ts)``.
+    """
+
+    def __init__(self, Ts: float, f_c: float = 0.0):
+        if not (isfinite(Ts) and Ts > 0):
+            raise ValueError(f"Ts = {Ts!r} s is out of range: must be finite and > 0")
+        if not (isfinite(f_c) and f_c >= 0):
+            raise ValueError(f"f_velocity = {f_c!r} Hz is out of range: must be >= 0 (0 = no filter)")
+        self.Ts = float(Ts)
+        self.a = math.exp(-2.0 * math.pi * f_c * Ts) if f_c > 0 else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.y_prev = 0.0
+        self.v = 0.0
+        self.started = False
+
+    def step(self, y: float) -> float:
+        """Speed estimate at this sample [units of y per second]."""
+        v_raw = (y - self.y_prev) / self.Ts if self.started else 0.0
+        self.v = self.a * self.v + (1.0 - self.a) * v_raw
+        self.y_prev = y
+        self.started = True
+        return self.v
+
+    def get_state(self) -> list[float]:
+        return [self.y_prev, self.v, 1.0 if self.started else 0.0]
+
+    def set_state(self, state: Sequence[float]) -> None:
+        self.y_prev, self.v, started = (float(x) for x in state)
+        self.started = started != 0.0

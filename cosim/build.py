@@ -1,0 +1,202 @@
+"""Build the project's FMUs with pythonfmu and finish their model descriptions.
+
+Each FMU is one script (the FMU class) plus the plain-Python modules it imports,
+bundled under their package names in ``resources/``. pythonfmu writes no units,
+ranges or output dependencies; :func:`finish_model_description` adds them from
+the class's :class:`cosim.fmu_base.Variable` table, so other FMI tools see units,
+descriptions, accepted ranges and no direct feed-through (no algebraic loop).
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import shutil
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+ROOT = Path(__file__).resolve().parent.parent
+#: fmus/ of the source checkout (an installed copy builds into ./fmus)
+DEFAULT_OUT = ROOT / "fmus" if (ROOT / "pyproject.toml").is_file() else Path.cwd() / "fmus"
+
+__all__ = ["FmuSource", "FMU_SOURCES", "build_fmu", "build_all", "ensure_built", "fmu_path"]
+
+
+@dataclass(frozen=True)
+class FmuSource:
+    """An FMU's script (``package/module.py`` holding the class) and the modules it bundles."""
+
+    name: str
+    script: str
+    modules: tuple[str, ...]
+
+    def files(self) -> list[Path]:
+        return [ROOT / self.script] + [ROOT / m for m in self.modules]
+
+
+FMU_SOURCES = {
+    s.name: s for s in (
+        FmuSource("AdalineSmc", "controller_fmu/adaline_smc_fmu.py",
+                  ("controller_fmu/smc.py", "controller_fmu/sampled_shell.py", "cosim/fmu_base.py")),
+        FmuSource("MadalineSmc", "controller_fmu/madaline_smc_fmu.py",
+                  ("controller_fmu/smc.py", "controller_fmu/sampled_shell.py", "cosim/fmu_base.py")),
+        FmuSource("BeltDrive", "plant_models/belt_drive_fmu.py",
+                  ("plant_models/belt_drive.py", "cosim/fmu_base.py")),
+        FmuSource("PiezoPair", "plant_models/piezo_pair_fmu.py",
+                  ("plant_models/piezo_pair.py", "cosim/fmu_base.py")),
+        FmuSource("Trajectory", "plant_models/trajectory_fmu.py",
+                  ("plant_models/trajectory.py", "cosim/fmu_base.py")),
+    )
+}
+
+# --- units -------------------------------------------------------------------------------
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_DERIVED = {
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "Hz": {"s": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "F": {"kg": -1, "m": -2, "s": 4, "A": 2},
+    "1": {},
+}
+
+
+def _unit_exponents(unit: str) -> dict[str, int]:
+    """SI base-unit exponents of a unit string such as ``m/(A.s2)`` or ``N.m.s/rad``."""
+    num, _, den = unit.partition("/")
+    out: dict[str, int] = {}
+    for part, sign in ((num, 1), (den, -1)):
+        for token in part.strip("()").split("."):
+            if not token:
+                continue
+            match = re.fullmatch(r"([A-Za-z]+|1)(-?\d*)", token)
+            if not match:
+                raise ValueError(f"unit {unit!r}: cannot read {token!r}")
+            sym, exp = match.group(1), int(match.group(2) or 1)
+            if sym in _BASE:
+                parts = {sym: 1}
+            elif sym in _DERIVED:
+                parts = _DERIVED[sym]
+            else:
+                raise ValueError(f"unit {unit!r}: unknown symbol {sym!r}")
+            for base, e in parts.items():
+                out[base] = out.get(base, 0) + sign * exp * e
+    return {k: v for k, v in out.items() if v}
+
+
+def finish_model_description(xml: bytes, cls) -> bytes:
+    """Add units, descriptions, ranges, output dependencies and a default experiment."""
+    root = ET.fromstring(xml)
+    rows = {v.name: v for v in cls.variables}
+    units: set[str] = set()
+    for sv in root.iter("ScalarVariable"):
+        row = rows.get(sv.get("name"))
+        if row is None:
+            continue
+        if row.description:
+            sv.set("description", row.description)
+        real = sv.find("Real")
+        if real is not None:
+            if row.unit:
+                real.set("unit", row.unit)
+                units.add(row.unit)
+            if row.min is not None:
+                real.set("min", repr(float(row.min)))
+            if row.max is not None:
+                real.set("max", repr(float(row.max)))
+        integer = sv.find("Integer")
+        if integer is not None:
+            if row.min is not None:
+                integer.set("min", str(int(row.min)))
+            if row.max is not None:
+                integer.set("max", str(int(row.max)))
+    if units:
+        unit_defs = ET.Element("UnitDefinitions")
+        for unit in sorted(units):
+            u = ET.SubElement(unit_defs, "Unit", name=unit)
+            ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in _unit_exponents(unit).items()})
+        cs_index = list(root).index(root.find("CoSimulation"))
+        root.insert(cs_index + 1, unit_defs)
+    outputs = root.find("ModelStructure/Outputs")
+    if outputs is not None:
+        for unknown in outputs:
+            unknown.set("dependencies", cls.output_dependencies)
+    if root.find("DefaultExperiment") is None:
+        de = ET.Element("DefaultExperiment", startTime="0.0", stepSize="0.0001")
+        root.insert(list(root).index(root.find("ModelVariables")), de)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+# --- building ----------------------------------------------------------------------------
+def fmu_path(name: str, out: Path | str = DEFAULT_OUT) -> Path:
+    return Path(out) / f"{name}.fmu"
+
+
+def _fmu_class(source: FmuSource):
+    module = source.script[:-3].replace("/", ".")
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    return getattr(importlib.import_module(module), source.name)
+
+
+def build_fmu(name: str, out: Path | str = DEFAULT_OUT) -> Path:
+    """Build one FMU into ``out``; returns its path."""
+    from pythonfmu.builder import FmuBuilder
+
+    if name not in FMU_SOURCES:
+        raise KeyError(f"unknown FMU {name!r}: known are {', '.join(FMU_SOURCES)}")
+    source = FMU_SOURCES[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cls = _fmu_class(source)
+    with tempfile.TemporaryDirectory(prefix="cosim_build_") as tmp:
+        stage = Path(tmp)
+        script = stage / Path(source.script).name
+        shutil.copy2(ROOT / source.script, script)
+        packages = stage / "packages"
+        for module in source.modules:
+            dest = packages / module
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            (dest.parent / "__init__.py").touch()
+            shutil.copy2(ROOT / module, dest)
+        # the script imports its package modules at build time too: the project is on sys.path
+        built = FmuBuilder.build_FMU(
+            script, dest=stage / "fmu", project_files=[p for p in packages.iterdir()],
+            canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+        )
+        target = fmu_path(name, out)
+        with zipfile.ZipFile(built) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = finish_model_description(data, cls)
+                zout.writestr(item, data)
+    return target
+
+
+def is_stale(name: str, out: Path | str = DEFAULT_OUT) -> bool:
+    """True if the FMU is missing or older than one of its source files."""
+    target = fmu_path(name, out)
+    if not target.exists():
+        return True
+    built = target.stat().st_mtime
+    return any(f.stat().st_mtime > built for f in FMU_SOURCES[name].files())
+
+
+def build_all(out: Path | str = DEFAULT_OUT, names=None) -> list[Path]:
+    """Build every FMU (or the named ones)."""
+    return [build_fmu(n, out) for n in (names or FMU_SOURCES)]
+
+
+def ensure_built(names, out: Path | str = DEFAULT_OUT) -> dict[str, Path]:
+    """Build the named FMUs that are missing or stale; return their paths."""
+    paths = {}
+    for n in names:
+        if is_stale(n, out):
+            build_fmu(n, out)
+        paths[n] = fmu_path(n, out)
+    return paths

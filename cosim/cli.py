@@ -1,0 +1,124 @@
+"""``cosim``: build the FMUs, list and run the experiments.
+
+    cosim build [--out DIR]
+    cosim list
+    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--stop-time T] [--out DIR] [--plot]
+
+Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import traceback
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """Bad command-line input."""
+
+
+def _parse_sets(items) -> dict[str, str]:
+    overrides = {}
+    for item in items or ():
+        name, eq, value = item.partition("=")
+        if not eq or "." not in name or not value:
+            raise UsageError(f"--set {item!r}: expected COMPONENT.NAME=VALUE, e.g. BeltDrive.m_load=10")
+        overrides[name.strip()] = value.strip()
+    return overrides
+
+
+def _cmd_build(args) -> int:
+    from cosim.build import build_all
+    for path in build_all(args.out):
+        print(path)
+    return 0
+
+
+def _cmd_list(args) -> int:
+    from cosim.experiments import EXPERIMENTS
+    width = max(len(n) for n in EXPERIMENTS)
+    for name, exp in EXPERIMENTS.items():
+        print(f"{name:<{width}}  {exp.stop_time:g} s  {exp.description}")
+    return 0
+
+
+def _format(value: float) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def _cmd_run(args) -> int:
+    from cosim.experiments import get_experiment
+    from cosim.runner import ProgressBar, run_experiment, write_outputs
+
+    try:
+        exp = get_experiment(args.experiment)
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+    if args.stop_time is not None and not args.stop_time > 0:
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    out = Path(args.out or Path("results") / exp.name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"--out {str(out)!r}: cannot write there ({exc.strerror or exc})") from None
+    run = run_experiment(exp, _parse_sets(args.set), stop_time=args.stop_time, fmu_dir=args.fmus,
+                         progress=ProgressBar())
+    files = write_outputs(run, out, plot=args.plot)
+    width = max((len(k) for k in run.metrics), default=10)
+    print(f"{run.experiment.name}: {run.experiment.description}")
+    for key, value in run.metrics.items():
+        print(f"  {key:<{width}}  {_format(value)}")
+    r = run.result
+    print(f"wall time {r.wall_time:.2f} s for {r.simulated_time:.3f} s simulated: "
+          f"real-time factor {r.real_time_factor:.2f}")
+    print(f"results in {out}/ ({', '.join(sorted(p.name for p in files.values()))})")
+    if run.error:
+        print(f"error: run failed part way: {run.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cosim", description="Sliding-mode neuro-controller co-simulation")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("build", help="build all FMUs")
+    p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
+    sub.add_parser("list", help="list the experiments")
+    p = sub.add_parser("run", help="run an experiment")
+    p.add_argument("experiment")
+    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
+    p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
+    p.add_argument("--plot", action="store_true", help="write the figures as PNG")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    args = parser.parse_args(argv)
+    from cosim.build import DEFAULT_OUT
+    if getattr(args, "out", None) is None and args.command == "build":
+        args.out = DEFAULT_OUT
+    if args.command == "run" and args.fmus is None:
+        args.fmus = DEFAULT_OUT
+    try:
+        return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run}[args.command](args)
+    except Exception as exc:
+        from cosim.master import ConfigurationError
+        if args.debug:
+            traceback.print_exc()
+        if isinstance(exc, (UsageError, ConfigurationError, KeyError, OSError)):
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            print(f"cosim: error: {msg}", file=sys.stderr)
+            return 2
+        print(f"cosim: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,232 @@
+"""The thin FMI shell that every FMU class of this project builds on (pythonfmu).
+
+An FMU class lists its variables once, as :class:`Variable` rows with unit,
+description and range; :class:`FmuShell` registers them with pythonfmu, checks
+calls and inputs, turns exceptions into an FMI status with a log message, and
+puts the model's internal state into the FMU state. ``cosim build`` writes the
+same rows into modelDescription.xml (units, min/max, dependencies).
+
+Status mapping (what pythonfmu 0.7's export library does with Python results):
+a ``do_step`` that returns False gives fmi2Discard; an exception raised in
+initialisation gives fmi2Fatal. Both come with the message in the FMU log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar, Sequence
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+__all__ = ["Variable", "FmuShell", "SampleClock", "parameter", "input_", "output"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable: name, causality, start value, unit, description, range.
+
+    ``causality`` is "parameter", "input" or "output"; the Python type of
+    ``start`` (float, int, bool, str) gives the FMI type. ``min``/``max`` are the
+    accepted range of a parameter (checked at initialisation) or the physical
+    range of an input or output (written to the model description).
+    ``min_open`` makes the lower bound exclusive (value must be > min).
+    """
+
+    name: str
+    causality: str
+    start: Any
+    unit: str = ""
+    description: str = ""
+    min: float | None = None
+    max: float | None = None
+    min_open: bool = False
+
+    def check(self, value) -> str | None:
+        """A message if ``value`` is outside the accepted range, else None."""
+        if isinstance(self.start, bool) or isinstance(self.start, str):
+            return None
+        unit = f" {self.unit}" if self.unit else ""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} = {value!r}{unit} is not finite"
+        lo, hi = self.min, self.max
+        if lo is not None and (value <= lo if self.min_open else value < lo):
+            rel = ">" if self.min_open else ">="
+            rng = f"{rel} {lo:g}" + (f" and <= {hi:g}" if hi is not None else "")
+            return f"{self.name} = {value!r}{unit} is out of range: must be {rng}"
+        if hi is not None and value > hi:
+            rng = (f">= {lo:g} and " if lo is not None else "") + f"<= {hi:g}"
+            return f"{self.name} = {value!r}{unit} is out of range: must be {rng}"
+        return None
+
+
+def parameter(name, start, unit="", description="", min=None, max=None, min_open=False) -> Variable:
+    """A parameter row (fixed during the run)."""
+    return Variable(name, "parameter", start, unit, description, min, max, min_open)
+
+
+def input_(name, start, unit="", description="", min=None, max=None) -> Variable:
+    """An input row."""
+    return Variable(name, "input", start, unit, description, min, max)
+
+
+def output(name, start, unit="", description="", min=None, max=None) -> Variable:
+    """An output row."""
+    return Variable(name, "output", start, unit, description, min, max)
+
+
+_TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
+
+
+class SampleClock:
+    """Which samples of period Ts fall into a communication step [t, t + h).
+
+    A step h that is a whole multiple of Ts computes h/Ts samples; a step that
+    divides Ts computes one sample every Ts/h steps. Anything else is refused.
+    """
+
+    def __init__(self, Ts: float, t0: float = 0.0):
+        self.Ts = float(Ts)
+        self.t0 = float(t0)
+        self.next_k = 0
+
+    def samples(self, t: float, h: float) -> int:
+        """Number of sample instants t0 + k Ts in [t, t + h); raises ValueError if h fits not."""
+        Ts = self.Ts
+        ratio = h / Ts
+        if ratio >= 1.0:
+            if abs(ratio - round(ratio)) > 1e-6 * ratio:
+                raise ValueError(f"communication step {h!r} s is neither a multiple nor a divisor "
+                                 f"of the sampling time Ts = {Ts!r} s")
+        else:
+            inv = Ts / h
+            if abs(inv - round(inv)) > 1e-6 * inv:
+                raise ValueError(f"communication step {h!r} s is neither a multiple nor a divisor "
+                                 f"of the sampling time Ts = {Ts!r} s")
+        eps = 1e-6 * min(h, Ts)
+        end = t + h - eps
+        n = 0
+        while self.t0 + self.next_k * Ts < end:
+            self.next_k += 1
+            n += 1
+        return n
+
+
+class FmuShell(Fmi2Slave):
+    """pythonfmu slave with a variable table, checked calls and full FMU state.
+
+    Subclasses set ``variables`` and implement :meth:`initialize` (build the
+    model from the parameters; raise ValueError for bad ones), :meth:`step`
+    (advance from t by h, read inputs, write outputs) and, for FMU state,
+    :meth:`get_internal_state` / :meth:`set_internal_state`.
+    """
+
+    variables: ClassVar[Sequence[Variable]] = ()
+    #: outputs are set from the state only (no direct feed-through from inputs)
+    output_dependencies: ClassVar[str] = ""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._initialized = False
+        self._failed = False
+        self._t0 = 0.0
+        for v in self.variables:
+            setattr(self, v.name, v.start)
+            cls = _TYPES[type(v.start)]
+            discrete = not isinstance(v.start, float)
+            if v.causality == "parameter":
+                var = cls(v.name, causality=Fmi2Causality.parameter,
+                          variability=Fmi2Variability.fixed, description=v.description or None)
+            elif v.causality == "input":
+                var = cls(v.name, causality=Fmi2Causality.input,
+                          variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
+                          description=v.description or None)
+            elif v.causality == "output":
+                var = cls(v.name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
+                          variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
+                          description=v.description or None)
+            else:
+                raise ValueError(f"{v.name}: causality {v.causality!r} is not parameter, input or output")
+            self.register_variable(var)
+        self._inputs = tuple(v.name for v in self.variables
+                             if v.causality == "input" and isinstance(v.start, float))
+
+    # --- to implement -----------------------------------------------------------------
+    def initialize(self) -> None:
+        """Build the model from the parameters; raise ValueError for a bad one."""
+
+    def step(self, t: float, h: float) -> None:
+        """Advance from t to t + h."""
+        raise NotImplementedError
+
+    def get_internal_state(self) -> list:
+        """Model state that is not a registered variable (JSON-serialisable)."""
+        return []
+
+    def set_internal_state(self, state: list) -> None:
+        """Restore what :meth:`get_internal_state` returned."""
+
+    # --- FMI plumbing ------------------------------------------------------------------
+    def _error(self, msg: str) -> None:
+        self.log(msg, Fmi2Status.error)
+
+    def check_parameters(self) -> None:
+        """Raise ValueError for the first parameter outside its accepted range."""
+        for v in self.variables:
+            if v.causality == "parameter":
+                msg = v.check(getattr(self, v.name))
+                if msg:
+                    raise ValueError(msg)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self.check_parameters()
+            self.initialize()
+        except Exception as exc:
+            self._failed = True
+            self._error(f"{self.instance_name}: initialisation failed: {exc}")
+            raise
+        self._initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self._initialized:
+            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s before "
+                        "initialisation (call enterInitializationMode and exitInitializationMode first)"
+                        if not self._failed else f"{self.instance_name}: doStep after a failed initialisation")
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
+            return False
+        for name in self._inputs:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                self._error(f"{self.instance_name}: input {name} = {value!r} at t = {current_time!r} s "
+                            "is not finite")
+                return False
+        try:
+            self.step(current_time, step_size)
+        except Exception as exc:
+            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
+            return False
+        return True
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_internal"] = self.get_internal_state()
+        state["_initialized"] = self._initialized
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        internal = state.pop("_internal", None)
+        initialized = state.pop("_initialized", self._initialized)
+        super()._set_fmu_state(state)
+        if initialized:
+            self.initialize()          # the model as the restored parameters define it
+            if internal is not None:
+                self.set_internal_state(internal)
+        self._initialized = initialized

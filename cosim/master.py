@@ -1,0 +1,424 @@
+"""A fixed-step co-simulation master on fmpy: FMUs, connections and time, no physics.
+
+:class:`Master` loads each FMU once, instantiates one slave per component,
+sets parameters by name, connects outputs to inputs by name and steps all
+components at a fixed communication step h with time from an integer tick,
+``t = t0 + k h``, in Gauss-Seidel order (each component sees the outputs its
+predecessors in ``order`` have just produced) or as Jacobi (every component sees
+the outputs of the previous step).
+
+Per step and component it makes at most one batched fmi2SetReal (inputs), one
+fmi2DoStep and one fmi2GetReal (connected and recorded outputs), on preallocated
+ctypes arrays through fmpy's raw function pointers; every status is checked.
+On an error or discard the run stops with :class:`CoSimulationError`, which
+names the component, the call, the time and the FMU's own log messages, and
+carries the result recorded up to that point.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+    fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi1 import FMICallException
+
+from cosim.result import Result
+
+__all__ = ["Master", "CoSimulationError", "ConfigurationError", "ALGORITHMS"]
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class ConfigurationError(ValueError):
+    """A system that cannot run: unknown names, bad values, bad time grid. Raised before the run."""
+
+
+class CoSimulationError(RuntimeError):
+    """An FMU call failed during the run; ``result`` holds what was computed before."""
+
+    def __init__(self, component: str, call: str, time: float, status: str, messages: Sequence[str],
+                 result: Result | None = None):
+        self.component, self.call, self.time, self.status = component, call, time, status
+        self.messages = list(messages)
+        self.result = result
+        log = "; ".join(self.messages) if self.messages else "(the FMU logged no message)"
+        super().__init__(f"{component}: {call} at t = {time:.6g} s returned {status}: {log}")
+
+
+def _qualified(name: str) -> tuple[str, str]:
+    comp, dot, var = name.partition(".")
+    if not dot or not comp or not var:
+        raise ConfigurationError(f"{name!r} is not a variable name of the form COMPONENT.VARIABLE")
+    return comp, var
+
+
+@dataclass
+class _Component:
+    name: str
+    path: Path
+    md: Any
+    vars: dict
+    slave: FMU2Slave | None = None
+    in_vr: Any = None
+    in_val: Any = None
+    n_in: int = 0
+    out_vr: Any = None
+    out_val: Any = None
+    n_out: int = 0
+    out_names: list = field(default_factory=list)
+    copies: list = field(default_factory=list)
+
+
+class _Logger:
+    """FMU log messages, per component, kept for error reports."""
+
+    def __init__(self, echo: bool):
+        self.messages: dict[str, list[str]] = {}
+        self.echo = echo
+
+    def __call__(self, env, instance, status, category, message):
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        text = message.decode("utf-8", "replace") if message else ""
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.setdefault(name, []).append(f"[{label}] {text}")
+        if self.echo and status >= 1:
+            print(f"[{label}] {name}: {text}", file=sys.stderr)
+
+    def last(self, name: str, n: int = 5) -> list[str]:
+        return self.messages.get(name, [])[-n:]
+
+
+class Master:
+    """Fixed-step co-simulation of connected FMUs.
+
+    Parameters
+    ----------
+    fmus : mapping of component name to FMU file
+        One component per entry; two components may share an FMU file.
+    connections : sequence of (source, destination)
+        ``("Trajectory.y", "AdalineSmc.y_ref")``: an output to an input.
+    parameters : mapping, optional
+        ``{"BeltDrive.m_load": 10.0}``: start values of parameters (or inputs).
+    step : float
+        Communication step h [s].
+    algorithm : {"gauss-seidel", "jacobi"}
+    order : sequence of component names, optional
+        Stepping order for Gauss-Seidel (default: the order of ``fmus``).
+    record : sequence of names, optional
+        Variables to record (default: every output of every component).
+    record_every : int
+        Record every k-th step (and the start).
+    """
+
+    def __init__(self, fmus: Mapping[str, str | os.PathLike], connections: Sequence[tuple[str, str]] = (),
+                 *, parameters: Mapping[str, Any] | None = None, step: float = 1e-4,
+                 algorithm: str = "gauss-seidel", order: Sequence[str] | None = None,
+                 record: Sequence[str] | None = None, record_every: int = 1, echo_log: bool = False):
+        if not fmus:
+            raise ConfigurationError("no FMUs given")
+        if algorithm not in ALGORITHMS:
+            raise ConfigurationError(f"algorithm {algorithm!r} is unknown: use one of {', '.join(ALGORITHMS)}")
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise ConfigurationError(f"step = {step!r} s: must be a finite number > 0")
+        if int(record_every) != record_every or record_every < 1:
+            raise ConfigurationError(f"record_every = {record_every!r}: must be an integer >= 1")
+        self.step, self.algorithm, self.record_every = float(step), algorithm, int(record_every)
+        self._tmp = tempfile.mkdtemp(prefix="cosim_")
+        self._logger = _Logger(echo_log)
+        self.components: dict[str, _Component] = {}
+        unzipped: dict[Path, tuple[str, Any]] = {}
+        for name, path in fmus.items():
+            path = Path(path)
+            if not path.is_file():
+                raise ConfigurationError(f"{name}: FMU file {str(path)!r} does not exist")
+            if path not in unzipped:
+                try:
+                    md = read_model_description(str(path))
+                    unzip = extract(str(path), unzipdir=os.path.join(self._tmp, f"{len(unzipped)}_{path.stem}"))
+                except Exception as exc:
+                    raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
+                if md.coSimulation is None:
+                    raise ConfigurationError(f"{name}: {str(path)!r} has no co-simulation interface")
+                unzipped[path] = (unzip, md)
+            md = unzipped[path][1]
+            self.components[name] = _Component(name, path, md, {v.name: v for v in md.modelVariables})
+        self._unzip = {p: u for p, (u, _) in unzipped.items()}
+        self.order = list(order) if order is not None else list(self.components)
+        if sorted(self.order) != sorted(self.components):
+            raise ConfigurationError(f"order {self.order} must name every component exactly once: "
+                                     f"{', '.join(self.components)}")
+        self.connections = [(self._variable(s, "output"), self._variable(d, "input")) for s, d in connections]
+        seen = {}
+        for (sc, sv), (dc, dv) in self.connections:
+            if (dc, dv.name) in seen:
+                raise ConfigurationError(f"input {dc}.{dv.name} is connected twice")
+            seen[(dc, dv.name)] = sc
+            if sv.type != "Real" or dv.type != "Real":
+                raise ConfigurationError(f"{sc}.{sv.name} -> {dc}.{dv.name}: only Real connections are supported")
+        self.parameters = []
+        for qname, value in (parameters or {}).items():
+            comp, var = self._variable(qname, ("parameter", "input"))
+            self.parameters.append((comp, var, _convert(qname, var, value)))
+        if record is None:
+            record = [f"{c.name}.{v.name}" for c in self.components.values()
+                      for v in c.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        self.record = []
+        for qname in record:
+            comp, var = self._variable(qname, None)
+            if var.type != "Real":
+                raise ConfigurationError(f"{qname} is a {var.type}: only Real variables are recorded")
+            self.record.append((comp, var))
+
+    def _variable(self, qname: str, causality):
+        comp, var = _qualified(qname)
+        if comp not in self.components:
+            raise ConfigurationError(f"unknown component {comp!r} in {qname!r}: components are "
+                                     f"{', '.join(self.components)}")
+        variables = self.components[comp].vars
+        wanted = (causality,) if isinstance(causality, str) else causality
+        if var not in variables or (wanted and variables[var].causality not in wanted):
+            valid = sorted(v for v, sv in variables.items() if not wanted or sv.causality in wanted)
+            kind = " or ".join(wanted) if wanted else "variable"
+            raise ConfigurationError(f"{comp} has no {kind} {var!r}: valid names are {', '.join(valid)}")
+        return comp, variables[var]
+
+    # --- running -------------------------------------------------------------------
+    def run(self, stop_time: float, start_time: float = 0.0,
+            progress: Callable[[float, float], None] | None = None) -> Result:
+        """Run from ``start_time`` to ``stop_time`` [s]; returns the recorded :class:`Result`."""
+        h = self.step
+        if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > start_time):
+            raise ConfigurationError(f"stop time {stop_time!r} s must be a finite number > start time "
+                                     f"{start_time!r} s")
+        n_steps = round((stop_time - start_time) / h)
+        if n_steps < 1 or abs(n_steps * h - (stop_time - start_time)) > 1e-9 * max(1.0, abs(stop_time)):
+            raise ConfigurationError(f"step {h!r} s does not divide the run from {start_time!r} s to "
+                                     f"{stop_time!r} s into whole steps")
+        every = self.record_every
+        n_rows = n_steps // every + 1
+        wall0 = _time.perf_counter()
+        try:
+            self._instantiate(start_time)
+            buffer, names = self._wire()
+            view = np.frombuffer(buffer, dtype=np.float64) if len(buffer) else np.zeros(0)
+            data = np.empty((n_rows, len(names)))
+            times = start_time + np.arange(n_rows) * (every * h)
+            data[0] = view
+            result = Result(times[:1], names, data[:1], status="running")
+            row, k = 1, 0
+            plan = [self.components[c] for c in self.order]
+            chunk = max(1, 2000 // every)
+            t_now = start_time
+            try:
+                while row < n_rows:
+                    stop_row = min(n_rows, row + chunk)
+                    for row in range(row, stop_row):
+                        for _ in range(every):
+                            t_now = start_time + k * h
+                            self._step(plan, t_now, h)
+                            k += 1
+                        data[row] = view
+                    row = stop_row
+                    if progress is not None:
+                        progress(start_time + k * h, stop_time)
+            except CoSimulationError as exc:
+                done = row
+                exc.result = Result(times[:done], names, data[:done],
+                                    status=f"failed at t = {exc.time:.6g} s: {exc}",
+                                    wall_time=_time.perf_counter() - wall0)
+                raise
+            return Result(times, names, data, status="ok", wall_time=_time.perf_counter() - wall0)
+        finally:
+            self._free()
+
+    def _instantiate(self, start_time):
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:                                   # pragma: no cover - fmpy without the proxy
+            pass
+        self._callbacks = cb
+        for comp in self.components.values():
+            md = comp.md
+            comp.slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+            self._call(comp, "fmi2Instantiate", start_time,
+                       lambda s=comp.slave: s.instantiate(callbacks=cb, loggingOn=True))
+            self._call(comp, "fmi2SetupExperiment", start_time,
+                       lambda s=comp.slave: s.setupExperiment(startTime=start_time))
+            self._call(comp, "fmi2EnterInitializationMode", start_time, comp.slave.enterInitializationMode)
+        for comp_name, var, value in self.parameters:
+            comp = self.components[comp_name]
+            setter = {"Real": comp.slave.setReal, "Integer": comp.slave.setInteger,
+                      "Boolean": comp.slave.setBoolean, "String": comp.slave.setString}[var.type]
+            self._call(comp, f"set {var.name} = {value!r}", start_time,
+                       lambda: setter([var.valueReference], [value]))
+        for comp in self.components.values():
+            self._call(comp, "fmi2ExitInitializationMode", start_time, comp.slave.exitInitializationMode)
+
+    def _call(self, comp, call, t, fn):
+        try:
+            return fn()
+        except FMICallException as exc:
+            raise CoSimulationError(comp.name, call, t, _STATUS[exc.status] if 0 <= exc.status < 6 else
+                                    str(exc.status), self._logger.last(comp.name)) from None
+        except Exception as exc:
+            raise CoSimulationError(comp.name, call, t, "failure", self._logger.last(comp.name) + [str(exc)]) \
+                from None
+
+    def _wire(self):
+        """Preallocated value-reference and value arrays, one output buffer for all components."""
+        reads: dict[str, list] = {c: [] for c in self.components}
+        for comp, var in self.record:
+            if var not in reads[comp]:
+                reads[comp].append(var)
+        for (sc, sv), _ in self.connections:
+            if sv not in reads[sc]:
+                reads[sc].append(sv)
+        total = sum(len(v) for v in reads.values())
+        buffer = (ctypes.c_double * total)()
+        names, offset, position = [], 0, {}
+        for name, comp in self.components.items():
+            variables = reads[name]
+            comp.n_out = len(variables)
+            comp.out_vr = (ctypes.c_uint * comp.n_out)(*[v.valueReference for v in variables])
+            comp.out_val = (ctypes.c_double * comp.n_out).from_buffer(buffer, offset * 8)
+            for i, v in enumerate(variables):
+                position[(name, v.name)] = offset + i
+                names.append(f"{name}.{v.name}")
+            offset += comp.n_out
+            inputs = [(dv, sc, sv) for (sc, sv), (dc, dv) in self.connections if dc == name]
+            comp.n_in = len(inputs)
+            comp.in_vr = (ctypes.c_uint * comp.n_in)(*[dv.valueReference for dv, _, _ in inputs])
+            comp.in_val = (ctypes.c_double * comp.n_in)()
+            comp.copies = [(j, position_key) for j, (_, sc, sv) in enumerate(inputs)
+                           for position_key in [(sc, sv.name)]]
+        for comp in self.components.values():
+            comp.copies = [(j, position[key]) for j, key in comp.copies]
+            f = comp.slave._functions
+            comp.set_real, comp.do_step, comp.get_real = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"]
+            comp.handle = comp.slave.component
+        self._buffer = buffer
+        for comp in self.components.values():            # initial outputs
+            if comp.n_out:
+                self._check(comp, "fmi2GetReal", 0.0, comp.get_real(comp.handle, comp.out_vr, comp.n_out,
+                                                                   comp.out_val))
+        return buffer, names
+
+    def _check(self, comp, call, t, status):
+        if status > 1:
+            raise CoSimulationError(comp.name, call, t, _STATUS[status] if status < 6 else str(status),
+                                    self._logger.last(comp.name))
+
+    def _step(self, plan, t, h):
+        buf = self._buffer
+        if self.algorithm == "gauss-seidel":
+            for c in plan:
+                if c.n_in:
+                    vals = c.in_val
+                    for j, src in c.copies:
+                        vals[j] = buf[src]
+                    status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
+                    if status > 1:
+                        self._check(c, "fmi2SetReal", t, status)
+                status = c.do_step(c.handle, t, h, 1)
+                if status > 1:
+                    self._check(c, "fmi2DoStep", t, status)
+                if c.n_out:
+                    status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
+                    if status > 1:
+                        self._check(c, "fmi2GetReal", t + h, status)
+        else:
+            for c in plan:
+                if c.n_in:
+                    vals = c.in_val
+                    for j, src in c.copies:
+                        vals[j] = buf[src]
+                    status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
+                    if status > 1:
+                        self._check(c, "fmi2SetReal", t, status)
+            for c in plan:
+                status = c.do_step(c.handle, t, h, 1)
+                if status > 1:
+                    self._check(c, "fmi2DoStep", t, status)
+            for c in plan:
+                if c.n_out:
+                    status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
+                    if status > 1:
+                        self._check(c, "fmi2GetReal", t + h, status)
+
+    def _free(self):
+        for comp in self.components.values():
+            if comp.slave is not None and getattr(comp.slave, "component", None):
+                try:
+                    comp.slave.terminate()
+                except Exception:
+                    pass
+                try:
+                    comp.slave.freeInstance()
+                except Exception:
+                    pass
+            comp.slave = None
+
+    def close(self) -> None:
+        """Remove the unzipped FMUs."""
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __del__(self):
+        self.close()
+
+    def messages(self, component: str) -> list[str]:
+        """The log messages a component has sent so far."""
+        return list(self._logger.messages.get(component, []))
+
+
+def _convert(qname: str, var, value):
+    """A parameter value of the variable's FMI type, or ConfigurationError."""
+    t = var.type
+    try:
+        if t == "Real":
+            if isinstance(value, bool):
+                raise ValueError
+            v = float(value)
+            if not math.isfinite(v):
+                raise ValueError
+            return v
+        if t == "Integer":
+            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
+                raise ValueError
+            return int(value) if not isinstance(value, str) else int(value, 10)
+        if t == "Boolean":
+            if isinstance(value, str):
+                lowered = value.strip().lower()
+                if lowered in ("true", "1", "yes", "on"):
+                    return True
+                if lowered in ("false", "0", "no", "off"):
+                    return False
+                raise ValueError
+            if value in (0, 1, True, False):
+                return bool(value)
+            raise ValueError
+        if t == "String":
+            return str(value)
+    except (TypeError, ValueError):
+        pass
+    accepted = {"Real": "a finite number", "Integer": "a whole number", "Boolean": "true or false",
+                "String": "a string"}.get(t, t)
+    raise ConfigurationError(f"{qname} = {value!r}: {qname} is {t}, give {accepted}")

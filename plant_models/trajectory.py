@@ -1,0 +1,97 @@
+"""Reference trajectories with analytic first and second derivatives.
+
+Plain Python, no FMI; :mod:`plant_models.trajectory_fmu` is the FMU shell.
+Every shape holds ``offset`` until ``t_hold`` [s] and starts there (local time
+``tau = t - t_hold``):
+
+- ``sigmoid``: ``offset + A (S(tau) - S(0)) / (1 - S(0))``,
+  ``S = 1/(1 + exp(-a (tau - t0)))``: starts at offset, ends near offset + A;
+- ``pulse``: ``offset + A`` for ``t_on <= tau < t_off``, else offset; its derivatives
+  are 0 (the step is not differentiated);
+- ``sine``: ``offset + A rho(tau) sin(2 pi f tau)``, ``rho`` a C1 ramp
+  ``(1 - cos(pi tau / t_ramp)) / 2`` over ``t_ramp`` (1 after it; t_ramp = 0 is no ramp).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from math import cos, exp, pi, sin
+
+__all__ = ["SHAPES", "TrajectoryParameters", "Trajectory"]
+
+SHAPES = ("sigmoid", "pulse", "sine")
+
+
+@dataclass
+class TrajectoryParameters:
+    """Reference parameters; units of the signal (m, N, ...) and seconds."""
+
+    shape: str = "sigmoid"   #: "sigmoid", "pulse" or "sine"
+    offset: float = 0.0      #: value before and at the start
+    A: float = 0.2           #: amplitude (sigmoid: total travel)
+    a: float = 8.0           #: 1/s, sigmoid steepness
+    t0: float = 1.25         #: s, sigmoid mid-point (local time)
+    t_on: float = 0.1        #: s, pulse start (local time)
+    t_off: float = 1.1       #: s, pulse end (local time)
+    f: float = 1.0           #: Hz, sine frequency
+    t_ramp: float = 0.25     #: s, sine amplitude ramp-in time
+    t_hold: float = 0.0      #: s, hold at offset before the shape starts
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first parameter out of its accepted range."""
+        if self.shape not in SHAPES:
+            raise ValueError(f"shape = {self.shape!r} is not a known shape: must be one of {', '.join(SHAPES)}")
+        for name in ("offset", "A", "a", "t0", "t_on", "t_off", "f", "t_ramp", "t_hold"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} = {value!r} is not finite")
+        for name in ("a", "t_ramp", "t_hold", "f"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} = {getattr(self, name)!r} is out of range: must be >= 0")
+        if self.shape == "sigmoid" and self.a <= 0:
+            raise ValueError(f"a = {self.a!r} 1/s is out of range: must be > 0 for a sigmoid")
+        if self.shape == "pulse" and not self.t_off > self.t_on:
+            raise ValueError(f"t_off = {self.t_off!r} s must be > t_on = {self.t_on!r} s")
+
+
+class Trajectory:
+    """Evaluate a reference and its derivatives at time t."""
+
+    def __init__(self, params: TrajectoryParameters | None = None):
+        self.params = p = params or TrajectoryParameters()
+        p.validate()
+        self._S0 = 1.0 / (1.0 + exp(p.a * p.t0)) if p.shape == "sigmoid" else 0.0
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        """``(y, dy/dt, d2y/dt2)`` at time t [s]."""
+        p = self.params
+        tau = t - p.t_hold
+        if tau < 0.0:
+            return p.offset, 0.0, 0.0
+        if p.shape == "sigmoid":
+            z = -p.a * (tau - p.t0)
+            if z > 700.0:                       # S underflows to 0 long before the mid-point
+                S = 0.0
+            else:
+                S = 1.0 / (1.0 + exp(z))
+            scale = p.A / (1.0 - self._S0)
+            dS = p.a * S * (1.0 - S)
+            ddS = p.a * dS * (1.0 - 2.0 * S)
+            return p.offset + scale * (S - self._S0), scale * dS, scale * ddS
+        if p.shape == "pulse":
+            return (p.offset + p.A if p.t_on <= tau < p.t_off else p.offset), 0.0, 0.0
+        w = 2.0 * pi * p.f
+        sn, cs = sin(w * tau), cos(w * tau)
+        if p.t_ramp > 0.0 and tau < p.t_ramp:
+            k = pi / p.t_ramp
+            rho = 0.5 * (1.0 - cos(k * tau))
+            drho = 0.5 * k * sin(k * tau)
+            ddrho = 0.5 * k * k * cos(k * tau)
+        else:
+            rho, drho, ddrho = 1.0, 0.0, 0.0
+        A = p.A
+        y = p.offset + A * rho * sn
+        dy = A * (drho * sn + rho * w * cs)
+        ddy = A * (ddrho * sn + 2.0 * drho * w * cs - rho * w * w * sn)
+        return y, dy, ddy

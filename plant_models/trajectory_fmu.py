@@ -1,0 +1,53 @@
+"""FMU ``Trajectory``: a reference signal and its analytic derivatives (:mod:`plant_models.trajectory`).
+
+After doStep(t, h) the outputs are the values at t + h; after initialisation, at
+the start time. The signal's unit is the user's (m for a position, N for a force).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from cosim.fmu_base import FmuShell, output, parameter
+from plant_models.trajectory import SHAPES, TrajectoryParameters
+from plant_models.trajectory import Trajectory as TrajectoryModel
+
+_P = TrajectoryParameters()
+
+_PARAMETERS = {
+    "shape": ("", "one of: " + ", ".join(SHAPES), None),
+    "offset": ("", "value before and at the start (signal units)", None),
+    "A": ("", "amplitude; the sigmoid's total travel (signal units)", None),
+    "a": ("1/s", "sigmoid steepness", 0.0),
+    "t0": ("s", "sigmoid mid-point after t_hold", None),
+    "t_on": ("s", "pulse start after t_hold", None),
+    "t_off": ("s", "pulse end after t_hold", None),
+    "f": ("Hz", "sine frequency", 0.0),
+    "t_ramp": ("s", "sine amplitude ramp-in time", 0.0),
+    "t_hold": ("s", "hold at offset before the shape starts", 0.0),
+}
+
+
+class Trajectory(FmuShell):
+    """Sigmoid, pulse or ramped sine reference with its first two derivatives."""
+
+    description = "Reference trajectory: sigmoid, pulse or ramped sine, with analytic derivatives"
+    variables = tuple(
+        parameter(f.name, getattr(_P, f.name), *_PARAMETERS[f.name][:2], min=_PARAMETERS[f.name][2])
+        for f in fields(TrajectoryParameters)
+    ) + (
+        output("y", 0.0, "", "reference value"),
+        output("dy", 0.0, "", "first time derivative (signal units per s)"),
+        output("ddy", 0.0, "", "second time derivative (signal units per s2)"),
+    )
+
+    def initialize(self):
+        params = TrajectoryParameters(**{f.name: getattr(self, f.name) for f in fields(TrajectoryParameters)})
+        self.model = TrajectoryModel(params)
+        self.publish(self._t0)
+
+    def step(self, t, h):
+        self.publish(t + h)
+
+    def publish(self, t):
+        self.y, self.dy, self.ddy = self.model(t)
