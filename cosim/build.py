@@ -143,13 +143,17 @@ def _fmu_class(source: FmuSource):
     return getattr(importlib.import_module(module), source.name)
 
 
-def build_fmu(name: str, out: Path | str = DEFAULT_OUT) -> Path:
-    """Build one FMU into ``out``; returns its path."""
+def build_fmu(name: str | FmuSource, out: Path | str = DEFAULT_OUT) -> Path:
+    """Build one FMU (a name of :data:`FMU_SOURCES`, or any :class:`FmuSource`) into ``out``."""
     from pythonfmu.builder import FmuBuilder
 
-    if name not in FMU_SOURCES:
+    if isinstance(name, FmuSource):
+        source = name
+    elif name in FMU_SOURCES:
+        source = FMU_SOURCES[name]
+    else:
         raise KeyError(f"unknown FMU {name!r}: known are {', '.join(FMU_SOURCES)}")
-    source = FMU_SOURCES[name]
+    name = source.name
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cls = _fmu_class(source)

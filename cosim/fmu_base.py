@@ -215,18 +215,43 @@ class FmuShell(Fmi2Slave):
         return True
 
     def _get_fmu_state(self):
+        # The export library keeps this dict itself as the fmi2FMUstate (and JSON-encodes it
+        # to serialise): it must hold plain copies, never lists the model goes on mutating.
         state = super()._get_fmu_state()
-        state["_internal"] = self.get_internal_state()
+        state["_internal"] = _plain(self.get_internal_state())
         state["_initialized"] = self._initialized
+        state["_t0"] = self._t0
         return state
 
     def _set_fmu_state(self, state):
         state = dict(state)
         internal = state.pop("_internal", None)
         initialized = state.pop("_initialized", self._initialized)
+        self._t0 = float(state.pop("_t0", self._t0))
         super()._set_fmu_state(state)
         if initialized:
             self.initialize()          # the model as the restored parameters define it
             if internal is not None:
-                self.set_internal_state(internal)
+                self.set_internal_state(_plain(internal))
+            # initialize() may have written outputs (start values, published initial state):
+            # the registered variables are put back exactly as they were saved
+            super()._set_fmu_state(state)
         self._initialized = initialized
+
+
+def _plain(value):
+    """A deep copy of ``value`` made of lists, dicts, float, int, bool, str and None.
+
+    Tuples and numpy arrays become lists and numpy scalars Python numbers, so the
+    FMU state is independent of the live model and JSON-serialisable.
+    """
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if hasattr(value, "tolist"):                      # numpy array or scalar
+        return _plain(value.tolist())
+    raise TypeError(f"FMU state holds a {type(value).__name__}: get_internal_state must return "
+                    "numbers, strings, lists and dicts")

@@ -17,6 +17,7 @@ carries the result recorded up to that point.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import math
 import os
@@ -136,26 +137,14 @@ class Master:
         if int(record_every) != record_every or record_every < 1:
             raise ConfigurationError(f"record_every = {record_every!r}: must be an integer >= 1")
         self.step, self.algorithm, self.record_every = float(step), algorithm, int(record_every)
-        self._tmp = tempfile.mkdtemp(prefix="cosim_")
         self._logger = _Logger(echo_log)
         self.components: dict[str, _Component] = {}
-        unzipped: dict[Path, tuple[str, Any]] = {}
+        self._unzip = {}
         for name, path in fmus.items():
             path = Path(path)
-            if not path.is_file():
-                raise ConfigurationError(f"{name}: FMU file {str(path)!r} does not exist")
-            if path not in unzipped:
-                try:
-                    md = read_model_description(str(path))
-                    unzip = extract(str(path), unzipdir=os.path.join(self._tmp, f"{len(unzipped)}_{path.stem}"))
-                except Exception as exc:
-                    raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
-                if md.coSimulation is None:
-                    raise ConfigurationError(f"{name}: {str(path)!r} has no co-simulation interface")
-                unzipped[path] = (unzip, md)
-            md = unzipped[path][1]
+            unzip, md = _open_fmu(name, path)
+            self._unzip[path] = unzip
             self.components[name] = _Component(name, path, md, {v.name: v for v in md.modelVariables})
-        self._unzip = {p: u for p, (u, _) in unzipped.items()}
         self.order = list(order) if order is not None else list(self.components)
         if sorted(self.order) != sorted(self.components):
             raise ConfigurationError(f"order {self.order} must name every component exactly once: "
@@ -217,7 +206,9 @@ class Master:
             data = np.empty((n_rows, len(names)))
             times = start_time + np.arange(n_rows) * (every * h)
             data[0] = view
-            result = Result(times[:1], names, data[:1], status="running")
+            wanted = [f"{c}.{v.name}" for c, v in self.record]
+            keep = [names.index(n) for n in wanted]        # recorded columns; the rest feed connections
+            keep_names = wanted
             row, k = 1, 0
             plan = [self.components[c] for c in self.order]
             chunk = max(1, 2000 // every)
@@ -236,11 +227,11 @@ class Master:
                         progress(start_time + k * h, stop_time)
             except CoSimulationError as exc:
                 done = row
-                exc.result = Result(times[:done], names, data[:done],
+                exc.result = Result(times[:done], keep_names, data[:done][:, keep],
                                     status=f"failed at t = {exc.time:.6g} s: {exc}",
                                     wall_time=_time.perf_counter() - wall0)
                 raise
-            return Result(times, names, data, status="ok", wall_time=_time.perf_counter() - wall0)
+            return Result(times, keep_names, data[:, keep], status="ok", wall_time=_time.perf_counter() - wall0)
         finally:
             self._free()
 
@@ -372,21 +363,50 @@ class Master:
                 except Exception:
                     pass
                 try:
-                    comp.slave.freeInstance()
+                    # fmi2FreeInstance only: the shared library stays loaded (see _open_fmu)
+                    comp.slave.fmi2FreeInstance(comp.slave.component)
                 except Exception:
                     pass
             comp.slave = None
 
     def close(self) -> None:
-        """Remove the unzipped FMUs."""
-        shutil.rmtree(self._tmp, ignore_errors=True)
-
-    def __del__(self):
-        self.close()
+        """Free the instances (a run frees them itself; kept for symmetry)."""
+        self._free()
 
     def messages(self, component: str) -> list[str]:
         """The log messages a component has sent so far."""
         return list(self._logger.messages.get(component, []))
+
+
+_EXTRACTED: dict[tuple, tuple[str, Any]] = {}
+_EXTRACT_ROOT: list[str] = []
+
+
+def _open_fmu(name: str, path: Path):
+    """Model description and unzip folder of an FMU file, extracted once per process.
+
+    A pythonfmu FMU's library must stay loaded while Python objects it made are
+    alive (unloading it crashes the garbage collector later), so every instance of
+    the same file shares one unzip folder and one loaded library; a rebuilt file
+    (new size or time) is extracted anew. The folders are removed at exit.
+    """
+    if not path.is_file():
+        raise ConfigurationError(f"{name}: FMU file {str(path)!r} does not exist")
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _EXTRACTED:
+        if not _EXTRACT_ROOT:
+            _EXTRACT_ROOT.append(tempfile.mkdtemp(prefix="cosim_fmus_"))
+            atexit.register(shutil.rmtree, _EXTRACT_ROOT[0], True)
+        try:
+            md = read_model_description(str(path))
+            unzip = extract(str(path), unzipdir=os.path.join(_EXTRACT_ROOT[0], f"{len(_EXTRACTED)}_{path.stem}"))
+        except Exception as exc:
+            raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
+        if md.coSimulation is None:
+            raise ConfigurationError(f"{name}: {str(path)!r} has no co-simulation interface")
+        _EXTRACTED[key] = (unzip, md)
+    return _EXTRACTED[key]
 
 
 def _convert(qname: str, var, value):

@@ -32,11 +32,23 @@ substeps of length ``dt = h/substeps``):
   modal coordinates ``q = x1 - x2`` and ``s = x1 + x2`` the pair decouples into two
   second-order systems; the load cell acts on ``s`` only, as a second linear mode
   (stiffness ``k_p + 2*k_L``, damping ``b_p + 2*c_L``). The ``s`` propagator of each contact
-  mode is precomputed; contact onset and release (sign changes of
+  mode is precomputed. Contact onset and release (sign changes of
   ``min(k_L*Delta, k_L*Delta + c_L*dDelta/dt)``) are located inside the substep by an
   Illinois root search on the closed-form solution, and the substep is continued in the
-  other mode from there. There is no chattering: the mode is a function of the state and
-  each switch happens once, at its located instant.
+  other mode from there; a brief contact or separation that begins and ends inside one
+  substep is caught from the extremum of ``Delta`` (gap open) or of the force (in contact).
+  There is no chattering: the mode is a function of the state and each switch happens
+  once, at its located instant.
+
+The only approximation is the first-order hold of the forcing (error O(dt^2)). With the
+default 4 substeps at h = 1e-4 s the error is below the sensor noise (about 2 nm in x1 and
+0.03 N in F, worst case, against a 10 times finer integration); a step costs about 6 us in
+CPython. Keep ``dt`` below about a third of the in-contact period
+``2*pi/sqrt((k_p + 2*k_L)/m_e)`` (80 us with the defaults) if you raise ``k_L``.
+
+State round trip: :meth:`PiezoPair.get_state` returns a flat tuple of floats and ints
+(physical state, current readings, the ``random.Random`` state); :meth:`PiezoPair.set_state`
+restores it, after which the outputs repeat bit for bit.
 """
 
 from __future__ import annotations
@@ -105,7 +117,8 @@ class PiezoPairParameters:
     sensor_noise : bool
         If False, no noise and no drift: measured outputs equal the true values exactly.
     substeps : int
-        Integration substeps per communication step [-].
+        Integration substeps per communication step [-] (default 4: integration error
+        below the sensor noise at h = 1e-4 s).
     """
 
     k_p: float = 13.3e6  # stack stiffness [N/m]
@@ -293,8 +306,6 @@ class PiezoPair:
         self._slew_tau = self._slew * p.tau_a  # error beyond which the slew limit acts [V]
         lp = p.beta + p.gamma
         lm = p.beta - p.gamma
-        self._lp = lp
-        self._lm = lm
         ad1 = p.alpha * p.d1
         ad2 = p.alpha * p.d2
         self._bw1 = (ad1, lp, ad1 / lp if lp > 0.0 else 0.0, lm, ad1 / lm if lm > 0.0 else 0.0)
@@ -370,6 +381,8 @@ class PiezoPair:
         mt[0], ..., mt[624], has_gauss_next, gauss_next)`` -- floats, then the
         ``random.Random`` state as ints (``gauss_next`` as a float, 0.0 if absent). The
         contact mode and ``F`` are functions of the mechanical state and are recomputed.
+        Every entry is exactly representable as a float64, so the tuple may be stored as an
+        array of reals.
         """
         version, mt, gnext = self._rng.getstate()
         return (
@@ -393,7 +406,10 @@ class PiezoPair:
 
     # ------------------------------------------------------------------ contact events
     def _seg(self, s: float, sd: float, a: float, c: float, contact: bool, T: float):
-        """Propagate the s-mode over ``T`` [s] with forcing ``a + c*tau`` [N] (closed form)."""
+        """s-mode after ``T`` [s] with forcing ``a + c*tau`` [N] (closed form).
+
+        Returns ``(s, ds/dt, d2s/dt2)``.
+        """
         if contact:
             k, b = self._kc, self._bc
             a += self._f2kg0
@@ -403,55 +419,114 @@ class PiezoPair:
         p0 = (a - b * p1) / k
         z, w = s - p0, sd - p1
         f11, f12, f21, f22 = _phi(k, b, self._me, T)
-        return p0 + p1 * T + f11 * z + f12 * w, p1 + f21 * z + f22 * w
+        s1 = p0 + p1 * T + f11 * z + f12 * w
+        sd1 = p1 + f21 * z + f22 * w
+        return s1, sd1, (a + c * T - k * s1 - b * sd1) / self._me
 
     def _event(self, s: float, sd: float) -> float:
+        """Contact indicator ``min(k_L*Delta, k_L*Delta + c_L*dDelta/dt)`` [N]; > 0 in contact."""
         d = self._kL * (s - self._g0)
         phi = d + self._cL * sd
         return d if d < phi else phi
 
-    def _substep_with_events(self, s0, sd0, Ua, c, contact, dt):
-        """s-mode over one substep when its end is in the other contact mode.
+    def _root(self, fun, lo: float, flo: float, hi: float, fhi: float, tol: float):
+        """Illinois search for the sign change of ``fun`` in ``[lo, hi]``.
 
-        Locates each switch (Illinois method on the closed-form solution), continues in the
-        other mode, and returns ``(s, sd, contact)`` at the end of the substep.
+        ``flo > 0 >= fhi`` or ``flo <= 0 < fhi``; returns ``(hi, fun-extra)`` at the final
+        upper end, which keeps the sign of ``fhi``.
+        """
+        pos_lo = flo > 0.0
+        side = 0
+        extra = None
+        for _ in range(_ROOT_MAX_ITER):
+            if hi - lo <= tol:
+                break
+            m = (lo * fhi - hi * flo) / (fhi - flo)
+            if not lo < m < hi:
+                m = 0.5 * (lo + hi)
+            fm, ex = fun(m)
+            if (fm > 0.0) == pos_lo:
+                lo, flo = m, fm
+                if side == -1:
+                    fhi *= 0.5
+                side = -1
+            else:
+                hi, fhi, extra = m, fm, ex
+                if side == 1:
+                    flo *= 0.5
+                side = 1
+        return hi, extra
+
+    def _interior_switch(self, s0, sd0, a, c, contact, T, s1, sd1):
+        """Time of a switch hidden inside a segment whose two ends are in the same mode.
+
+        A brief contact (or separation) starts and ends inside the segment when the guard
+        function ``G`` has an extremum there that crosses zero: ``G = phi`` in contact,
+        ``G = k_L*Delta`` while the gap is open (``phi`` if the stacks overlap without
+        force). The extremum is found from the zero of ``dG/dt``; returns the time of the
+        extremum if the contact indicator there is on the other side, else None.
+        """
+        kL, cL, g0 = self._kL, self._cL, self._g0
+        seg = self._seg
+        use_phi = contact or s0 > g0 or s1 > g0
+        sdd0 = seg(s0, sd0, a, c, contact, 0.0)[2]
+        sdd1 = seg(s0, sd0, a, c, contact, T)[2]
+        if use_phi:
+            gd0, gd1 = kL * sd0 + cL * sdd0, kL * sd1 + cL * sdd1
+        else:
+            gd0, gd1 = sd0, sd1
+        if contact:
+            if not (gd0 < 0.0 < gd1):
+                return None
+        elif not (gd0 > 0.0 > gd1):
+            return None
+
+        def gdot(tau):
+            s, sd, sdd = seg(s0, sd0, a, c, contact, tau)
+            return (kL * sd + cL * sdd if use_phi else sd), (s, sd)
+
+        t_ext, st = self._root(gdot, 0.0, gd0, T, gd1, _ROOT_REL_TOL * T)
+        if st is None:
+            st = seg(s0, sd0, a, c, contact, t_ext)[:2]
+        if (self._event(*st) > 0.0) != contact:
+            return t_ext
+        return None
+
+    def _substep_with_events(self, s0, sd0, Ua, c, contact, dt):
+        """s-mode over one substep in which the contact mode may change.
+
+        Each switch -- at the end of the substep, or a brief contact or separation inside
+        it -- is located by an Illinois search on the closed-form solution, and the substep
+        is continued in the other mode from there. Returns ``(s, sd, contact)`` at its end.
         """
         seg, event = self._seg, self._event
-        tau = 0.0
         tol = _ROOT_REL_TOL * dt
+        tau = 0.0
         s1 = sd1 = 0.0
         for _ in range(_MAX_EVENTS_PER_SUBSTEP):
             T = dt - tau
             a = Ua + c * tau
-            s1, sd1 = seg(s0, sd0, a, c, contact, T)
+            s1, sd1, _ = seg(s0, sd0, a, c, contact, T)
             e1 = event(s1, sd1)
-            if (e1 > 0.0) == contact:
-                return s1, sd1, contact
-            lo, elo, hi, ehi = 0.0, event(s0, sd0), T, e1
-            shi, sdhi = s1, sd1
-            side = 0
-            for _ in range(_ROOT_MAX_ITER):
-                if hi - lo <= tol:
-                    break
-                m = (lo * ehi - hi * elo) / (ehi - elo)
-                if not lo < m < hi:
-                    m = 0.5 * (lo + hi)
-                sm, sdm = seg(s0, sd0, a, c, contact, m)
-                em = event(sm, sdm)
-                if (em > 0.0) == contact:  # still before the switch
-                    lo, elo = m, em
-                    if side == -1:
-                        ehi *= 0.5
-                    side = -1
-                else:
-                    hi, ehi, shi, sdhi = m, em, sm, sdm
-                    if side == 1:
-                        elo *= 0.5
-                    side = 1
-            s0, sd0 = shi, sdhi
+            if (e1 > 0.0) != contact:
+                t_hi = T
+            else:
+                t_hi = self._interior_switch(s0, sd0, a, c, contact, T, s1, sd1)
+                if t_hi is None:
+                    return s1, sd1, contact
+                e1 = event(*seg(s0, sd0, a, c, contact, t_hi)[:2])
+
+            def fun(tau_, s0=s0, sd0=sd0, a=a, contact=contact):
+                s_, sd_, _ = seg(s0, sd0, a, c, contact, tau_)
+                return event(s_, sd_), (s_, sd_)
+
+            hi, st = self._root(fun, 0.0, event(s0, sd0), t_hi, e1, tol)
+            if st is None:
+                st = seg(s0, sd0, a, c, contact, hi)[:2]
+            s0, sd0 = st
             tau += hi
             contact = not contact
-        return s1, sd1, (self._event(s1, sd1) > 0.0)
+        return s1, sd1, (event(s1, sd1) > 0.0)
 
     # ------------------------------------------------------------------ integration
     def step(self, V1_cmd: float, V2_cmd: float, h: float) -> None:
@@ -464,10 +539,10 @@ class PiezoPair:
         h : float
             Communication step [s], >= 0; ``h == 0`` does nothing.
         """
-        if not h > 0.0:
+        if not 0.0 < h < math.inf:
             if h == 0.0:
                 return
-            raise ValueError(f"h = {h!r} s is out of range: must be >= 0")
+            raise ValueError(f"h = {h!r} s is out of range: must be finite and >= 0")
         if h != self._h_cached:
             self._prepare(h)
         n = self._n
@@ -475,6 +550,7 @@ class PiezoPair:
         f11, f12, f21, f22 = self._Ff
         c11, c12, c21, c22 = self._Fc
         kp, bp, kc, bc = self._kp, self._bp, self._kc, self._bc
+        ime = 1.0 / self._me
         ikp, bkp = 1.0 / kp, bp / kp
         ikc, bkc = 1.0 / kc, bc / kc
         idtkp, idtkc = 1.0 / (dt * kp), 1.0 / (dt * kc)
@@ -565,6 +641,27 @@ class PiezoPair:
             d = kL * (s - g0)
             phi = d + cL * sd
             if (d > 0.0 and phi > 0.0) != contact:
+                slow = True
+            elif contact:
+                # phi may dip through 0 inside the substep: its slope turns from - to +
+                # and the tangents at the ends intersect below 0.5*min(phi0, phi1)
+                gd0 = kL * sd0 + cL * ((Ua + f2kg0 - kc * s0 - bc * sd0) * ime)
+                gd1 = kL * sd + cL * ((Ub + f2kg0 - kc * s - bc * sd) * ime)
+                slow = False
+                if gd0 < 0.0 < gd1:
+                    phi0 = kL * (s0 - g0) + cL * sd0
+                    tx = (phi - phi0 - gd1 * dt) / (gd0 - gd1)
+                    slow = phi0 + gd0 * tx < 0.5 * (phi0 if phi0 < phi else phi)
+            elif s0 > g0 or s > g0:
+                slow = True  # overlapping without force (just released): rare, careful path
+            else:
+                # the gap may close briefly inside the substep: s peaks there and the
+                # tangents at the ends intersect beyond g0 - 0.5*min(gap0, gap1)
+                slow = False
+                if sd0 > 0.0 > sd:
+                    tx = (s - s0 - sd * dt) / (sd0 - sd)
+                    slow = s0 + sd0 * tx > g0 - 0.5 * (g0 - (s0 if s0 > s else s))
+            if slow:
                 s, sd, contact = self._substep_with_events(
                     s0, sd0, Ua, (Ub - Ua) / dt, contact, dt)
 

@@ -196,16 +196,20 @@ def _rk4_reference(params, commands, h, n):
 def test_matches_direct_rk4_of_the_model_equations():
     """The closed-form amplifier/hysteresis and the exact mechanics solve the plants.md ODEs.
 
-    Short run with a small gap (onset at 1.1 ms, loaded, release at 5.5 ms) against a direct
-    RK4 of the equations with 2e-7 s steps (its own error: 2e-8 V, far below 1 pm in x1).
-    Bounds as in the 10x test: 3 nm in x1 and 0.04 N in F, below the sensor noise.
-    Measured: 1.3 nm (the first-order-hold error of 4 substeps) and 6e-4 N.
+    Small gap: onset at 1.3 ms, loaded, release at 5.8 ms; then, while the stacks ring near
+    the cell, a 90 V command reversal drives them in again at 6.08 ms with a bounce whose
+    separation lasts only 14 us, inside one 25 us substep. Reference: direct RK4 of the equations with
+    2e-7 s steps (its own error: 2e-8 V, under 1 pm in x1, 1e-3 N in F). Bounds as in the
+    10x test: 3 nm in x1 and 0.04 N in F, below the sensor noise. Measured: 0.5 nm and
+    6e-3 N; without the search for switches inside a substep the bounce is missed (0.23 N).
     """
     params = PiezoPairParameters(g0=10e-6, sensor_noise=False)
-    commands = [(40.0, 36.0)] * 30 + [(0.0, 0.0)] * 35
+    commands = ([(40.0, 36.0)] * 30 + [(0.0, 0.0)] * 20 + [(-30.0, 20.0)] * 10
+                + [(60.0, 60.0)] * 30)
     ref = _rk4_reference(params, commands, H, 500)
     out = run(params, commands)
-    assert np.count_nonzero(ref[:, 1] > 0) > 30 and ref[0, 1] == 0.0 and ref[-1, 1] == 0.0
+    assert ref[0, 1] == 0.0 and np.all(ref[58:60, 1] == 0.0) and ref[-1, 1] > 50.0
+    assert np.count_nonzero(ref[:, 1] > 0) > 60
     assert np.max(np.abs(out[:, U1] - ref[:, 2])) < 1e-6
     assert np.max(np.abs(out[:, HY1] - ref[:, 3])) < 1e-13
     assert np.max(np.abs(out[:, X1] - ref[:, 0])) < 3e-9

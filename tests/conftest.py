@@ -1,0 +1,17 @@
+"""Shared fixtures: the FMUs, built once per session from the current sources."""
+
+from __future__ import annotations
+
+import pytest
+
+from cosim.build import FMU_SOURCES, ROOT, ensure_built
+
+
+def _available():
+    return [n for n, s in FMU_SOURCES.items() if (ROOT / s.script).is_file()]
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    """Paths of every FMU whose source exists, rebuilt when stale."""
+    return ensure_built(_available())

@@ -1,0 +1,68 @@
+"""Drive one FMU through fmpy in a test: parameters, an input table, recorded outputs."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+class Slave:
+    """One instantiated and initialised FMU (context manager)."""
+
+    def __init__(self, path, parameters=None, name="instance", start_time=0.0, initialize=True):
+        self.md = read_model_description(str(path))
+        self.dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu_test_"))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        for key, value in (parameters or {}).items():
+            self.set(key, value)
+        if initialize:
+            self.fmu.exitInitializationMode()
+
+    def set(self, name, value):
+        setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                  "String": self.fmu.setString}[self.types[name]]
+        setter([self.vr[name]], [value])
+
+    def get(self, *names):
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+            # free the instance, keep the library loaded: unloading a pythonfmu library
+            # while Python objects it made are alive crashes the garbage collector
+            self.fmu.fmi2FreeInstance(self.fmu.component)
+        finally:
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def drive(path, inputs: dict, outputs, parameters=None, step=1e-4):
+    """Set ``inputs[name][k]`` before step k, record ``outputs`` after it; returns {name: array}."""
+    n = len(next(iter(inputs.values()))) if inputs else 0
+    rec = np.empty((n, len(outputs)))
+    with Slave(path, parameters) as s:
+        in_vr = [s.vr[k] for k in inputs]
+        out_vr = [s.vr[k] for k in outputs]
+        columns = list(inputs.values())
+        for k in range(n):
+            if in_vr:
+                s.fmu.setReal(in_vr, [float(c[k]) for c in columns])
+            s.fmu.doStep(k * step, step)
+            rec[k] = s.fmu.getReal(out_vr)
+    return {name: rec[:, i] for i, name in enumerate(outputs)}

@@ -1,0 +1,116 @@
+"""The belt-drive physics: resonance, friction, integration accuracy, encoder."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from plant_models.belt_drive import BeltDrive, BeltDriveParameters
+
+H = 1e-4
+
+
+def _free_oscillation_frequency(params: BeltDriveParameters, stretch: float, T: float = 0.2) -> float:
+    plant = BeltDrive(params)
+    plant.theta = stretch / params.r          # belt stretched by `stretch`, everything at rest
+    delta = []
+    for _ in range(int(T / H)):
+        plant.step(0.0, H)
+        delta.append(params.r * plant.theta - plant.x)
+    delta = np.array(delta)
+    signs = np.signbit(delta)
+    crossings = np.nonzero(signs[1:] != signs[:-1])[0]
+    # linear interpolation of the zero crossings; half a period between neighbours
+    tc = [(k + delta[k] / (delta[k] - delta[k + 1])) * H for k in crossings]
+    return 1.0 / (2 * np.mean(np.diff(tc)))
+
+
+@pytest.mark.parametrize("xa0", [0.20, 1.0])
+def test_free_belt_oscillation_matches_the_analytic_resonance(xa0):
+    """Friction and damping off: the free oscillation is sqrt(k_b (1/M_L + r^2/J_M)) / 2 pi within 2 %."""
+    p = BeltDriveParameters(T_c=0, b_m=0, F_c=0, F_s=0, b_v=0, zeta_b=0, xa0=xa0)
+    f = _free_oscillation_frequency(p, stretch=1e-5)
+    assert f == pytest.approx(p.resonance_hz(0.0), rel=0.02)
+
+
+def test_resonance_values_of_plants_md():
+    p = BeltDriveParameters()
+    assert p.resonance_hz(0.0) == pytest.approx(171, abs=1)
+    assert p.resonance_hz(0.2) == pytest.approx(125, abs=1)
+    assert p.resonance_hz(1.0) == pytest.approx(84, abs=1)
+
+
+def _travel(current: float, T: float = 0.5):
+    plant = BeltDrive(BeltDriveParameters())
+    v_max = 0.0
+    for _ in range(int(T / H)):
+        plant.step(current, H)
+        v_max = max(v_max, abs(plant.v))
+    return plant.x, v_max
+
+
+def test_current_below_breakaway_does_not_break_the_carriage_loose():
+    """0.1 A pushes 5.7 N, below the 12 N breakaway: the carriage stays in the tanh band.
+
+    The regularised friction lets it creep at about v_eps atanh(F/F_s) (< 1 mm/s here),
+    never sliding; 0.3 A (17 N) breaks it loose and it travels a hundred times further.
+    """
+    p = BeltDriveParameters()
+    x_below, v_below = _travel(0.1)
+    x_above, v_above = _travel(0.3)
+    assert v_below < p.v_eps
+    assert 0 <= x_below < 0.5e-3
+    assert v_above > 100 * p.v_eps
+    assert x_above > 100 * x_below
+
+
+def test_zero_current_keeps_the_drive_at_rest():
+    plant = BeltDrive()
+    for _ in range(1000):
+        plant.step(0.0, H)
+    assert plant.get_state() == [0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def _run(substeps: int, T: float = 0.4):
+    plant = BeltDrive(BeltDriveParameters(substeps=substeps))
+    out = []
+    for k in range(int(T / H)):
+        t = k * H
+        u = 2.5 * math.sin(2 * math.pi * 4 * t) + (3.0 if 0.1 < t < 0.25 else 0.0)   # slides, stops, reverses
+        plant.step(u, H)
+        out.append((plant.y_true, plant.x, plant.omega, plant.v, plant.i, plant.belt_force()))
+    return np.array(out)
+
+
+def test_rk4_at_the_default_substeps_matches_a_ten_times_finer_step():
+    """Max difference relative to each signal's range < 1e-5.
+
+    Measured: positions 1e-10, speeds 1e-8 to 1e-9, belt force 7e-8, current 3e-6 (the
+    current loop's RK4 error per step, (h/tau_i)^5/120 with h = 50 us, tau_i = 0.25 ms).
+    """
+    default = BeltDriveParameters().substeps
+    coarse, fine = _run(default), _run(10 * default)
+    span = np.ptp(fine, axis=0)
+    rel = np.abs(coarse - fine).max(axis=0) / span
+    assert np.all(rel < 1e-5), rel
+
+
+def test_encoder_quantises_to_whole_counts():
+    p = BeltDriveParameters()
+    plant = BeltDrive(p)
+    count = 2 * math.pi * p.r / p.encoder_cpr
+    assert count == pytest.approx(4.03e-6, rel=1e-3)
+    plant.theta = 2.5 * count / p.r
+    assert plant.y == pytest.approx(2 * count)
+    assert plant.y_true == pytest.approx(2.5 * count)
+    plant.theta = -0.5 * count / p.r
+    assert plant.y == pytest.approx(-count)
+
+
+@pytest.mark.parametrize("name, value", [("m_load", -1.0), ("Kt", 0.0), ("c_spec", -5.0),
+                                         ("substeps", 0), ("encoder_cpr", 0), ("tau_i", 0.0)])
+def test_bad_parameters_are_refused_by_name(name, value):
+    with pytest.raises(ValueError, match=name):
+        BeltDrive(BeltDriveParameters(**{name: value}))
