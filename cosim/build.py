@@ -154,6 +154,10 @@ def build_fmu(name: str | FmuSource, out: Path | str = DEFAULT_OUT) -> Path:
     else:
         raise KeyError(f"unknown FMU {name!r}: known are {', '.join(FMU_SOURCES)}")
     name = source.name
+    binaries = Path(FmuBuilder.build_FMU.__code__.co_filename).parent / "resources" / "binaries"
+    if not binaries.is_dir():
+        raise RuntimeError(f"pythonfmu was imported from {binaries.parent.parent} (an FMU's bundled copy, "
+                           "without the export libraries): build the FMUs in a fresh Python process")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cls = _fmu_class(source)

@@ -7,8 +7,11 @@ puts the model's internal state into the FMU state. ``cosim build`` writes the
 same rows into modelDescription.xml (units, min/max, dependencies).
 
 Status mapping (what pythonfmu 0.7's export library does with Python results):
-a ``do_step`` that returns False gives fmi2Discard; an exception raised in
-initialisation gives fmi2Fatal. Both come with the message in the FMU log.
+a ``do_step`` that returns False gives fmi2Discard, with the message in the FMU
+log; the return value of the initialisation calls is ignored, and an exception
+escaping into the export library gives fmi2Fatal and corrupts the host's memory.
+So nothing here raises into pythonfmu: a bad parameter is logged with status
+error at fmi2ExitInitializationMode, and every later doStep is refused with it.
 """
 
 from __future__ import annotations
@@ -129,7 +132,7 @@ class FmuShell(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._initialized = False
-        self._failed = False
+        self._failed = ""
         self._t0 = 0.0
         for v in self.variables:
             setattr(self, v.name, v.start)
@@ -183,20 +186,23 @@ class FmuShell(Fmi2Slave):
         self._t0 = float(start_time)
 
     def exit_initialization_mode(self):
+        # Never raise into pythonfmu: its export library turns an exception into fmi2Fatal
+        # and corrupts the interpreter's memory on that path. The error is logged (status
+        # error) and every later doStep returns fmi2Discard with the same message.
         try:
             self.check_parameters()
             self.initialize()
         except Exception as exc:
-            self._failed = True
-            self._error(f"{self.instance_name}: initialisation failed: {exc}")
-            raise
+            self._failed = f"initialisation failed: {exc}"
+            self._error(f"{self.instance_name}: {self._failed}")
+            return
         self._initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._initialized:
             self._error(f"{self.instance_name}: doStep at t = {current_time!r} s before "
                         "initialisation (call enterInitializationMode and exitInitializationMode first)"
-                        if not self._failed else f"{self.instance_name}: doStep after a failed initialisation")
+                        if not self._failed else f"{self.instance_name}: doStep refused: {self._failed}")
             return False
         if not (math.isfinite(step_size) and step_size > 0.0):
             self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")

@@ -262,7 +262,13 @@ class Master:
             self._call(comp, f"set {var.name} = {value!r}", start_time,
                        lambda: setter([var.valueReference], [value]))
         for comp in self.components.values():
+            before = len(self._logger.messages.get(comp.name, []))
             self._call(comp, "fmi2ExitInitializationMode", start_time, comp.slave.exitInitializationMode)
+            # an FMU that logs an error here has refused its parameters even if the call says OK
+            logged = self._logger.messages.get(comp.name, [])[before:]
+            errors = [m for m in logged if m.startswith(("[error]", "[fatal]"))]
+            if errors:
+                raise CoSimulationError(comp.name, "fmi2ExitInitializationMode", start_time, "error", errors)
 
     def _call(self, comp, call, t, fn):
         try:
