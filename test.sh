@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The tests: set up (first time), build every FMU from the current sources, run pytest.
+set -euo pipefail
+cd "$(dirname "$0")"
+py=$(scripts/setup.sh | tail -n 1)
+"$py" -m cosim.cli build
+exec "$py" -m pytest -q -p no:cacheprovider "$@"
