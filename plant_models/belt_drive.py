@@ -53,6 +53,7 @@ class BeltDriveParameters:
     zeta_b: float = 0.05        #: 1, belt damping ratio
     L_ax: float = 1.70          #: m, pulley centre distance
     xa0: float = 0.20           #: m, initial length of span A
+    stroke: float = 1.5         #: m, usable carriage travel, centred between the pulleys
     F_c: float = 8.0            #: N, carriage Coulomb friction
     F_s: float = 12.0           #: N, carriage breakaway (static) friction
     v_st: float = 0.01          #: m/s, Stribeck speed
@@ -77,12 +78,20 @@ class BeltDriveParameters:
         for name in non_negative:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} = {getattr(self, name)!r} is out of range: must be >= 0")
-        if not 0 <= self.xa0 <= 2 * self.L_ax:
-            raise ValueError(f"xa0 = {self.xa0!r} m is out of range: must be in [0, 2 L_ax]")
+        if not 0 < self.stroke <= self.L_ax:
+            raise ValueError(f"stroke = {self.stroke!r} m is out of range: must be > 0 and <= L_ax = {self.L_ax!r} m")
+        lo, hi = self.span_range()
+        if not lo <= self.xa0 <= hi:
+            raise ValueError(f"xa0 = {self.xa0!r} m is out of range: the carriage must start within its "
+                             f"stroke, xa0 in [{lo:g}, {hi:g}] m")
         if int(self.encoder_cpr) != self.encoder_cpr or self.encoder_cpr < 1:
             raise ValueError(f"encoder_cpr = {self.encoder_cpr!r} is out of range: must be an integer >= 1")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"substeps = {self.substeps!r} is out of range: must be an integer >= 1")
+
+    def span_range(self) -> tuple[float, float]:
+        """Allowed length of span A, (L_ax - stroke)/2 to (L_ax + stroke)/2 [m]."""
+        return 0.5 * (self.L_ax - self.stroke), 0.5 * (self.L_ax + self.stroke)
 
     @property
     def J_M(self) -> float:
@@ -135,6 +144,16 @@ class BeltDrive:
         if self.params.quantize:
             return math.floor(y / self.count) * self.count
         return y
+
+    def stroke_violation(self) -> str | None:
+        """A message if the carriage has left its stroke, else None."""
+        p = self.params
+        lo, hi = p.span_range()
+        span = p.xa0 + self.x
+        if lo <= span <= hi:
+            return None
+        return (f"carriage at x = {self.x:.4g} m has left its stroke: x must stay in "
+                f"[{lo - p.xa0:.4g}, {hi - p.xa0:.4g}] m (stroke {p.stroke:g} m)")
 
     def belt_force(self) -> float:
         """Belt force F_b on the carriage [N]."""

@@ -33,6 +33,7 @@ _PARAMETERS = {
     "zeta_b": ("1", "belt damping ratio", 0.0, False),
     "L_ax": ("m", "pulley centre distance", 0.0, True),
     "xa0": ("m", "initial length of span A", 0.0, False),
+    "stroke": ("m", "usable carriage travel, centred between the pulleys", 0.0, True),
     "F_c": ("N", "carriage Coulomb friction", 0.0, False),
     "F_s": ("N", "carriage breakaway friction", 0.0, False),
     "v_st": ("m/s", "Stribeck speed", 0.0, True),
@@ -72,6 +73,9 @@ class BeltDrive(FmuShell):
     def step(self, t, h):
         self.model.step(self.i_ref, h)
         self.publish()
+        problem = self.model.stroke_violation()
+        if problem:
+            raise ValueError(problem)
 
     def publish(self):
         """Outputs from the model state."""

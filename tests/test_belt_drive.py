@@ -114,3 +114,17 @@ def test_encoder_quantises_to_whole_counts():
 def test_bad_parameters_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=name):
         BeltDrive(BeltDriveParameters(**{name: value}))
+
+
+def test_leaving_the_stroke_is_reported():
+    plant = BeltDrive()
+    assert plant.stroke_violation() is None
+    plant.x = 1.45                                  # span A = 1.65 m > (1.7 + 1.5)/2
+    assert "has left its stroke" in plant.stroke_violation()
+    plant.x = -0.15
+    assert "[-0.1, 1.4] m" in plant.stroke_violation()
+
+
+def test_start_outside_the_stroke_is_refused():
+    with pytest.raises(ValueError, match="xa0"):
+        BeltDrive(BeltDriveParameters(xa0=0.05))

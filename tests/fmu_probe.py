@@ -1,0 +1,83 @@
+"""Drive one FMU through a scenario in a fresh process and print what happened, as JSON.
+
+    echo '{"parameters": {...}, "init": true,
+           "steps": [{"h": 1e-4, "inputs": {...}, "repeat": 1}]}' | python -m tests.fmu_probe FMU.fmu
+
+Steps run back to back from t = 0 (t advances by h); ``repeat`` repeats a step.
+
+Prints ``{"init": STATUS, "steps": [STATUS, ...], "log": [[STATUS, MESSAGE], ...]}`` with
+STATUS one of ok, warning, discard, error, fatal or "exception: ...". Run in a
+subprocess, a crash of the FMU fails the calling test instead of the test suite.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import sys
+import tempfile
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+def main(path: str, scenario: dict) -> dict:
+    log = []
+
+    def logger(env, instance, status, category, message):
+        log.append([NAMES[status], message.decode("utf-8", "replace")])
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    from fmpy.logging import addLoggerProxy
+    addLoggerProxy(ctypes.byref(cb))
+
+    md = read_model_description(path)
+    types = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, tempfile.mkdtemp()),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+
+    def attempt(fn):
+        try:
+            status = fn()
+            return NAMES[status] if isinstance(status, int) else "ok"
+        except FMICallException as exc:
+            return NAMES[exc.status]
+        except Exception as exc:                       # a host-side error, not the FMU's
+            return f"exception: {exc}"
+
+    def set_values(values):
+        for name, value in values.items():
+            vr, t = types[name]
+            {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean,
+             "String": fmu.setString}[t]([vr], [value])
+
+    out = {"init": "skipped", "steps": [], "log": log}
+    if scenario.get("init", True):
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        set_values(scenario.get("parameters", {}))
+        out["init"] = attempt(fmu.exitInitializationMode)
+    t = 0.0
+    for step in scenario.get("steps", []):
+        for _ in range(step.get("repeat", 1)):
+            set_values(step.get("inputs", {}))
+            out["steps"].append(attempt(lambda: fmu.doStep(t, step["h"])))
+            if out["steps"][-1] != "ok":
+                break
+            t += step["h"]
+    out["outputs"] = {v.name: fmu.getReal([v.valueReference])[0] for v in md.modelVariables
+                      if v.causality == "output" and v.type == "Real"} if out["init"] == "ok" else {}
+    fmu.fmi2FreeInstance(fmu.component)
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(sys.argv[1], json.loads(sys.stdin.read()))))

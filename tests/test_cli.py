@@ -1,0 +1,72 @@
+"""The `cosim` command: bad input gives one line on stderr and exit code 2, no traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from cosim.build import ROOT
+
+
+def cosim(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "belt-sigmoidd"], "unknown experiment 'belt-sigmoidd': known are belt-sigmoid"),
+    (["run", "belt-sigmoid", "--set", "BeltDrive.m_lod=3"], "BeltDrive has no parameter or input 'm_lod'"),
+    (["run", "belt-sigmoid", "--set", "BeltDrive.m_load=heavy"], "BeltDrive.m_load is Real, give a finite number"),
+    (["run", "belt-sigmoid", "--set", "m_load"], "expected COMPONENT.NAME=VALUE"),
+    (["run", "belt-sigmoid", "--set", "Motor.m_load=3"], "unknown component 'Motor'"),
+    (["run", "belt-sigmoid", "--stop-time", "0"], "--stop-time 0.0: must be > 0"),
+    (["run", "belt-sigmoid", "--stop-time", "0.00015"], "does not divide the run"),
+    (["run", "belt-sigmoid", "--out", "/proc/no-such-folder"], "cannot write there"),
+])
+def test_bad_input_gives_one_line_and_exit_code_2(fmus, args, message):
+    proc = cosim(*args)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cosim: error: "), proc.stderr
+    assert message in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_debug_shows_the_traceback(fmus):
+    proc = cosim("--debug", "run", "belt-sigmoid", "--stop-time", "-1")
+    assert proc.returncode == 2 and "Traceback" in proc.stderr
+
+
+def test_corrupt_fmu_file_is_named(fmus, tmp_path):
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    for name in ("AdalineSmc", "BeltDrive", "Trajectory"):
+        (folder / f"{name}.fmu").write_bytes(fmus[name].read_bytes())
+    (folder / "BeltDrive.fmu").write_bytes(b"garbage")
+    proc = cosim("run", "belt-sigmoid", "--fmus", str(folder), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert "BeltDrive:" in proc.stderr and "is not a readable FMU" in proc.stderr
+
+
+def test_run_writes_results_metrics_and_figures(fmus, tmp_path):
+    proc = cosim("run", "belt-pulse", "--stop-time", "0.3", "--out", str(tmp_path), "--plot")
+    assert proc.returncode == 0, proc.stderr
+    assert "real-time factor" in proc.stdout and str(tmp_path) in proc.stdout
+    summary = json.loads((tmp_path / "metrics.json").read_text())
+    assert summary["status"] == "ok" and summary["metrics"]["e_max"] > 0
+    assert (tmp_path / "result.csv").read_text().startswith("time,")
+    assert (tmp_path / "belt-pulse-step.png").stat().st_size > 10_000
+
+
+def test_a_run_that_fails_part_way_writes_what_it_computed(fmus, tmp_path):
+    """A 2 m sigmoid drives the carriage past its 1.5 m stroke: the plant stops the run."""
+    proc = cosim("run", "belt-sigmoid", "--set", "Trajectory.A=2.0", "--out", str(tmp_path))
+    assert proc.returncode == 1
+    assert "run failed part way" in proc.stderr and "has left its stroke" in proc.stderr
+    summary = json.loads((tmp_path / "metrics.json").read_text())
+    assert summary["status"].startswith("failed at t = ") and "BeltDrive" in summary["status"]
+    rows = (tmp_path / "result.csv").read_text().strip().splitlines()
+    assert 1000 < len(rows) < 30001

@@ -1,0 +1,95 @@
+"""Bad parameters, bad inputs, bad steps and calls out of order: a status and a message, never a crash.
+
+Each scenario runs in a fresh process (tests/fmu_probe.py): a crash fails its test, not the suite.
+pythonfmu 0.7 ignores the status Python returns from initialisation, so a refused parameter is
+logged with status error at fmi2ExitInitializationMode and every doStep after it returns fmi2Discard
+with the same message (see cosim/fmu_base.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from cosim.build import ROOT
+
+
+def probe(path, scenario):
+    proc = subprocess.run([sys.executable, "-m", "tests.fmu_probe", str(path)], input=json.dumps(scenario),
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, f"the FMU crashed its host (exit {proc.returncode}): {proc.stderr[-2000:]}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+STEP = [{"h": 1e-4}]
+
+BAD_PARAMETERS = [
+    ("AdalineSmc", "eta", 0.0, "eta = 0.0 A2.s4/m2 is out of range: must be > 0"),
+    ("AdalineSmc", "D", -1.0, "D = -1.0 1/s is out of range: must be > 0"),
+    ("AdalineSmc", "C", 0.0, "C = 0.0 1/s is out of range: must be > 0"),
+    ("AdalineSmc", "GB", 0.0, "GB = 0.0 m/(A.s2) is out of range: must be > 0"),
+    ("AdalineSmc", "Ts", -1e-4, "Ts = -0.0001 s is out of range: must be > 0"),
+    ("MadalineSmc", "eta_F", 0.0, "eta_F = 0.0"),
+    ("MadalineSmc", "V_max", -40.0, "V_min = -30.0 V must be < V_max = -40.0 V"),
+    ("BeltDrive", "m_load", -2.0, "m_load = -2.0 kg is out of range: must be >= 0"),
+    ("BeltDrive", "c_spec", 0.0, "c_spec = 0.0 N is out of range: must be > 0"),
+    ("BeltDrive", "substeps", 0, "substeps = 0 1 is out of range: must be >= 1"),
+    ("BeltDrive", "encoder_cpr", 0, "encoder_cpr = 0 1 is out of range: must be >= 1"),
+    ("PiezoPair", "m_e", -0.01, "m_e = -0.01 kg is out of range: must be > 0"),
+    ("PiezoPair", "k_L", 0.0, "k_L = 0.0 N/m is out of range: must be > 0"),
+    ("PiezoPair", "substeps", 0, "substeps = 0 1 is out of range: must be >= 1"),
+    ("Trajectory", "shape", "square", "shape = 'square' is not a known shape"),
+]
+
+
+@pytest.mark.parametrize("fmu, name, value, message", BAD_PARAMETERS)
+def test_out_of_range_parameter_is_refused_with_its_name_value_and_range(fmus, fmu, name, value, message):
+    out = probe(fmus[fmu], {"parameters": {name: value}, "steps": STEP})
+    errors = [m for s, m in out["log"] if s == "error"]
+    assert any(message in m for m in errors), out["log"]
+    assert out["steps"] == ["discard"]
+    assert message in out["log"][-1][1]            # doStep repeats why
+
+
+NAN_INPUTS = [("AdalineSmc", "y"), ("MadalineSmc", "F"), ("BeltDrive", "i_ref"), ("PiezoPair", "V2_cmd")]
+
+
+@pytest.mark.parametrize("fmu, name", NAN_INPUTS)
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_non_finite_input_is_discarded_with_its_name(fmus, fmu, name, value):
+    out = probe(fmus[fmu], {"steps": [{"h": 1e-4}, {"h": 1e-4, "inputs": {name: value}}]})
+    assert out["steps"] == ["ok", "discard"]
+    assert f"input {name} = {value!r}" in out["log"][-1][1]
+
+
+@pytest.mark.parametrize("fmu", ["AdalineSmc", "BeltDrive", "PiezoPair", "Trajectory"])
+@pytest.mark.parametrize("h", [0.0, -1e-4, math.nan])
+def test_bad_communication_step_is_discarded(fmus, fmu, h):
+    out = probe(fmus[fmu], {"steps": [{"h": h}]})
+    assert out["steps"] == ["discard"]
+    assert "communication step" in out["log"][-1][1] and "must be finite and > 0" in out["log"][-1][1]
+
+
+@pytest.mark.parametrize("fmu", ["AdalineSmc", "MadalineSmc"])
+def test_step_neither_multiple_nor_divisor_of_ts_is_discarded(fmus, fmu):
+    out = probe(fmus[fmu], {"steps": [{"h": 1.5e-4}]})
+    assert out["steps"] == ["discard"]
+    assert "neither a multiple nor a divisor of the sampling time Ts = 0.0001 s" in out["log"][-1][1]
+
+
+@pytest.mark.parametrize("fmu", ["AdalineSmc", "MadalineSmc", "BeltDrive", "PiezoPair", "Trajectory"])
+def test_do_step_before_initialisation_is_discarded(fmus, fmu):
+    out = probe(fmus[fmu], {"init": False, "steps": STEP})
+    assert out["steps"] == ["discard"]
+    assert "before initialisation" in out["log"][-1][1]
+
+
+def test_carriage_past_its_stroke_is_reported_not_integrated(fmus):
+    out = probe(fmus["BeltDrive"], {"steps": [{"h": 1e-4, "inputs": {"i_ref": 6.6}, "repeat": 20000}]})
+    assert out["steps"][-1] == "discard" and set(out["steps"][:-1]) == {"ok"}
+    assert "has left its stroke" in out["log"][-1][1]
+    assert out["outputs"]["x_load"] == pytest.approx(1.4, abs=0.01)   # stopped at the stroke end
