@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from plant_models.belt_drive import BeltDrive, BeltDriveParameters
 
@@ -128,3 +130,15 @@ def test_leaving_the_stroke_is_reported():
 def test_start_outside_the_stroke_is_refused():
     with pytest.raises(ValueError, match="xa0"):
         BeltDrive(BeltDriveParameters(xa0=0.05))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), m_load=st.floats(0.0, 50.0), c_spec=st.floats(1e4, 1e6),
+       substeps=st.integers(1, 4))
+def test_state_stays_finite_under_any_bounded_current(seed, m_load, c_spec, substeps):
+    rng = np.random.default_rng(seed)
+    plant = BeltDrive(BeltDriveParameters(m_load=m_load, c_spec=c_spec, substeps=substeps))
+    for u in rng.uniform(-20.0, 20.0, size=500):      # beyond i_max: the drive clips it
+        plant.step(float(u), H)
+    assert all(math.isfinite(x) for x in plant.get_state())
+    assert abs(plant.i) <= plant.params.i_max + 1e-9

@@ -143,3 +143,19 @@ def test_velocity_estimator_difference_and_filter():
     out = [f.step(1e-4 * (k + 1)) for k in range(2000)]   # unit ramp: v -> 1
     assert out[0] == pytest.approx(1.0 - math.exp(-2 * math.pi * 100 * 1e-4))
     assert out[-1] == pytest.approx(1.0, rel=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    C=st.floats(0.1, 1e4), D=st.floats(0.1, 1e4), eta=st.floats(1e-9, 1.0), GB=st.floats(1e-3, 1e4),
+    u_max=st.floats(0.1, 100.0), mu=st.floats(0.0, 10.0), f=st.floats(0.0, 5e3),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_weights_and_outputs_stay_finite_under_bounded_inputs(C, D, eta, GB, u_max, mu, f, seed):
+    rng = np.random.default_rng(seed)
+    law = SlidingModeNeuroController([[C, 1.0]], GB, D, eta, 1e-4, mu=mu, u_min=-u_max, u_max=u_max)
+    vel = VelocityEstimator(1e-4, f)
+    for y_ref, y in rng.uniform(-1.0, 1.0, size=(300, 2)):
+        u = law.step((y_ref - y, -vel.step(y)))[0]
+        assert abs(u) <= u_max
+    assert all(math.isfinite(x) for x in law.get_state())
