@@ -221,6 +221,46 @@ class SlidingModeNeuroController:
         list of m floats
             The control ``u(k)``, computed with the weights after the update.
         """
+        if self.m == 1:
+            return self._step_siso(e_t)
+        return self._step_general(e_t)
+
+    def _step_siso(self, e_t: Sequence[float]) -> list[float]:
+        """:meth:`_step_general` for one output, the same operations in the same order."""
+        G0, W0 = self.G[0], self.W[0]
+        sigma = 0
+        for g, e in zip(G0, e_t):
+            sigma += g * e
+        sigma_dot = 0.0 if self.k == 0 else (sigma - self.sigma[0]) * (1.0 / self.Ts)
+        s = sigma_dot + (0 + self.D[0][0] * sigma)
+        if self.mu and sigma != 0.0:
+            s = s + self.mu * sigma / sqrt(0 + sigma * sigma)
+        grad = self.eta[0] * (0 + s * self.GB[0][0])
+        u_max = self.u_max[0]
+        tanh_act = self.activation == "tanh"
+        if tanh_act:
+            net = 0
+            for w, e in zip(W0, e_t):
+                net += w * e
+            t = tanh((net + self.w0[0]) / u_max)
+            grad *= 1.0 - t * t
+        if self.adapt_e_weights:
+            for j, e in enumerate(e_t):
+                W0[j] += grad * e
+        w0 = self.w0[0] + grad
+        self.w0[0] = w0
+        net = 0
+        for w, e in zip(W0, e_t):
+            net += w * e
+        net = net + w0
+        u = u_max * tanh(net / u_max) if tanh_act else net
+        u = min(max(u, self.u_min[0]), u_max)
+        self.sigma, self.sigma_dot, self.s, self.u = [sigma], [sigma_dot], [s], [u]
+        self.E = 0.5 * (0 + s * s)
+        self.k += 1
+        return self.u
+
+    def _step_general(self, e_t: Sequence[float]) -> list[float]:
         m, n, G, W, w0 = self.m, self.n, self.G, self.W, self.w0
         sigma = [sum(G[i][j] * e_t[j] for j in range(n)) for i in range(m)]
         if self.k == 0:

@@ -3,6 +3,8 @@
     cosim build [--out DIR]
     cosim list
     cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--stop-time T] [--out DIR] [--plot]
+    cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
+    cosim host-env
 
 Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceback).
 """
@@ -53,7 +55,7 @@ def _format(value: float) -> str:
 
 def _cmd_run(args) -> int:
     from cosim.experiments import get_experiment
-    from cosim.runner import ProgressBar, run_experiment, write_outputs
+    from cosim.runner import ProgressBar, profile_lines, run_experiment, write_outputs
 
     try:
         exp = get_experiment(args.experiment)
@@ -70,7 +72,7 @@ def _cmd_run(args) -> int:
     except OSError as exc:
         raise UsageError(f"--out {str(out)!r}: cannot write there ({exc.strerror or exc})") from None
     run = run_experiment(exp, _parse_sets(args.set), stop_time=args.stop_time, fmu_dir=args.fmus,
-                         progress=ProgressBar())
+                         progress=ProgressBar(), profile=args.profile)
     files = write_outputs(run, out, plot=args.plot)
     width = max((len(k) for k in run.metrics), default=10)
     print(f"{run.experiment.name}: {run.experiment.description}")
@@ -79,11 +81,32 @@ def _cmd_run(args) -> int:
     r = run.result
     print(f"wall time {r.wall_time:.2f} s for {r.simulated_time:.3f} s simulated: "
           f"real-time factor {r.real_time_factor:.2f}")
+    for line in profile_lines(r):
+        print(line)
     print(f"results in {out}/ ({', '.join(sorted(p.name for p in files.values()))})")
     if run.error:
         print(f"error: run failed part way: {run.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _cmd_export_ssp(args) -> int:
+    from cosim.experiments import get_experiment
+    from cosim.ssp import export_ssp_command
+
+    try:
+        get_experiment(args.experiment)
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+    if args.stop_time is not None and not args.stop_time > 0:
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    return export_ssp_command(args.experiment, args.file, _parse_sets(args.set), stop_time=args.stop_time,
+                              fmu_dir=args.fmus)
+
+
+def _cmd_host_env(args) -> int:
+    from cosim.hosts import host_env_command
+    return host_env_command()
 
 
 def main(argv=None) -> int:
@@ -99,15 +122,24 @@ def main(argv=None) -> int:
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
     p.add_argument("--plot", action="store_true", help="write the figures as PNG")
+    p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = sub.add_parser("export-ssp", help="write an experiment as an SSP 1.0 archive")
+    p.add_argument("experiment")
+    p.add_argument("file", help="the .ssp file to write")
+    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    sub.add_parser("host-env", help="print the environment a C host needs for these FMUs")
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
-    if args.command == "run" and args.fmus is None:
+    if args.command in ("run", "export-ssp") and args.fmus is None:
         args.fmus = DEFAULT_OUT
     try:
-        return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run}[args.command](args)
+        return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
+                "host-env": _cmd_host_env}[args.command](args)
     except Exception as exc:
         from cosim.master import ConfigurationError
         if args.debug:

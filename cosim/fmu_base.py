@@ -154,6 +154,27 @@ class FmuShell(Fmi2Slave):
             self.register_variable(var)
         self._inputs = tuple(v.name for v in self.variables
                              if v.causality == "input" and isinstance(v.start, float))
+        # value reference -> attribute name of each Real variable (None for other types)
+        self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
+
+    # --- fast Real access (called by the export library every step) ---------------------
+    def get_real(self, vrs):
+        names = self._real_names
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]
+        except (IndexError, TypeError):
+            bad = [vr for vr in vrs if not (0 <= vr < len(names) and names[vr])]
+            self._error(f"{self.instance_name}: getReal: value references {bad} are not Real variables")
+            return [math.nan] * len(vrs)
+
+    def set_real(self, vrs, values):
+        names = self._real_names
+        try:
+            for vr, value in zip(vrs, values):
+                setattr(self, names[vr], value)
+        except (IndexError, TypeError):
+            bad = [vr for vr in vrs if not (0 <= vr < len(names) and names[vr])]
+            self._error(f"{self.instance_name}: setReal: value references {bad} are not Real variables")
 
     # --- to implement -----------------------------------------------------------------
     def initialize(self) -> None:
@@ -223,26 +244,44 @@ class FmuShell(Fmi2Slave):
     def _get_fmu_state(self):
         # The export library keeps this dict itself as the fmi2FMUstate (and JSON-encodes it
         # to serialise): it must hold plain copies, never lists the model goes on mutating.
+        # Like every entry point, it never raises into pythonfmu: a failure is logged and
+        # travels in the state, and restoring that state makes the instance refuse doStep.
         state = super()._get_fmu_state()
-        state["_internal"] = _plain(self.get_internal_state())
         state["_initialized"] = self._initialized
         state["_t0"] = self._t0
+        try:
+            state["_internal"] = _plain(self.get_internal_state()) if self._initialized else None
+        except Exception as exc:
+            state["_internal"] = None
+            state["_failed"] = f"fmi2GetFMUstate failed: {exc}"
+            self._error(f"{self.instance_name}: {state['_failed']}")
         return state
 
     def _set_fmu_state(self, state):
-        state = dict(state)
-        internal = state.pop("_internal", None)
-        initialized = state.pop("_initialized", self._initialized)
-        self._t0 = float(state.pop("_t0", self._t0))
-        super()._set_fmu_state(state)
-        if initialized:
-            self.initialize()          # the model as the restored parameters define it
-            if internal is not None:
-                self.set_internal_state(_plain(internal))
-            # initialize() may have written outputs (start values, published initial state):
-            # the registered variables are put back exactly as they were saved
+        # never raises into pythonfmu (see exit_initialization_mode): a bad state is logged and
+        # every later doStep returns fmi2Discard with the message, until a good state is set
+        try:
+            state = dict(state)
+            internal = state.pop("_internal", None)
+            initialized = bool(state.pop("_initialized", self._initialized))
+            failed = state.pop("_failed", "")
+            if failed:
+                raise ValueError(f"the state was saved from a failed fmi2GetFMUstate ({failed})")
+            self._t0 = float(state.pop("_t0", self._t0))
             super()._set_fmu_state(state)
-        self._initialized = initialized
+            if initialized:
+                self.initialize()          # the model as the restored parameters define it
+                if internal is not None:
+                    self.set_internal_state(_plain(internal))
+                # initialize() may have written outputs (start values, published initial state):
+                # the registered variables are put back exactly as they were saved
+                super()._set_fmu_state(state)
+            self._initialized = initialized
+            self._failed = ""
+        except Exception as exc:
+            self._initialized = False
+            self._failed = f"fmi2SetFMUstate failed: {exc}"
+            self._error(f"{self.instance_name}: {self._failed}")
 
 
 def _plain(value):

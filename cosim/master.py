@@ -186,8 +186,13 @@ class Master:
 
     # --- running -------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0,
-            progress: Callable[[float, float], None] | None = None) -> Result:
-        """Run from ``start_time`` to ``stop_time`` [s]; returns the recorded :class:`Result`."""
+            progress: Callable[[float, float], None] | None = None, profile: bool = False) -> Result:
+        """Run from ``start_time`` to ``stop_time`` [s]; returns the recorded :class:`Result`.
+
+        With ``profile``, every FMI call and the recording are timed: ``result.profile``
+        maps ``"Component.fmi2DoStep"`` (and SetReal, GetReal), ``"recording"`` and
+        ``"loop"`` (the whole stepping loop) to seconds. Timing adds its own overhead.
+        """
         h = self.step
         if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > start_time):
             raise ConfigurationError(f"stop time {stop_time!r} s must be a finite number > start time "
@@ -213,15 +218,26 @@ class Master:
             plan = [self.components[c] for c in self.order]
             chunk = max(1, 2000 // every)
             t_now = start_time
+            timers = {f"{c.name}.{call}": 0.0 for c in plan
+                      for call in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")} if profile else None
+            step = (lambda p, t, dt: self._step_profiled(p, t, dt, timers)) if profile else self._step
+            clock = _time.perf_counter
+            recording = 0.0
+            loop0 = clock()
             try:
                 while row < n_rows:
                     stop_row = min(n_rows, row + chunk)
                     for row in range(row, stop_row):
                         for _ in range(every):
                             t_now = start_time + k * h
-                            self._step(plan, t_now, h)
+                            step(plan, t_now, h)
                             k += 1
-                        data[row] = view
+                        if profile:
+                            r0 = clock()
+                            data[row] = view
+                            recording += clock() - r0
+                        else:
+                            data[row] = view
                     row = stop_row
                     if progress is not None:
                         progress(start_time + k * h, stop_time)
@@ -231,7 +247,11 @@ class Master:
                                     status=f"failed at t = {exc.time:.6g} s: {exc}",
                                     wall_time=_time.perf_counter() - wall0)
                 raise
-            return Result(times, keep_names, data[:, keep], status="ok", wall_time=_time.perf_counter() - wall0)
+            loop = clock() - loop0
+            result = Result(times, keep_names, data[:, keep], status="ok", wall_time=_time.perf_counter() - wall0)
+            if profile:
+                result.profile = {**timers, "recording": recording, "loop": loop, "steps": k}
+            return result
         finally:
             self._free()
 
@@ -360,6 +380,31 @@ class Master:
                     status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
                     if status > 1:
                         self._check(c, "fmi2GetReal", t + h, status)
+
+    def _step_profiled(self, plan, t, h, timers):
+        """:meth:`_step` with every FMI call timed into ``timers``."""
+        clock, buf = _time.perf_counter, self._buffer
+        jacobi = self.algorithm == "jacobi"
+        for phase in (("set", "step", "get"),) if not jacobi else (("set",), ("step",), ("get",)):
+            for c in plan:
+                if "set" in phase and c.n_in:
+                    t0 = clock()
+                    vals = c.in_val
+                    for j, src in c.copies:
+                        vals[j] = buf[src]
+                    status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
+                    timers[f"{c.name}.fmi2SetReal"] += clock() - t0
+                    self._check(c, "fmi2SetReal", t, status)
+                if "step" in phase:
+                    t0 = clock()
+                    status = c.do_step(c.handle, t, h, 1)
+                    timers[f"{c.name}.fmi2DoStep"] += clock() - t0
+                    self._check(c, "fmi2DoStep", t, status)
+                if "get" in phase and c.n_out:
+                    t0 = clock()
+                    status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
+                    timers[f"{c.name}.fmi2GetReal"] += clock() - t0
+                    self._check(c, "fmi2GetReal", t + h, status)
 
     def _free(self):
         for comp in self.components.values():

@@ -34,6 +34,7 @@ class Result:
         self.data = np.asarray(data, dtype=float).reshape(len(self.time), len(self.names))
         self.status = status
         self.wall_time = wall_time
+        self.profile: dict[str, float] | None = None
         self._index = {n: i for i, n in enumerate(self.names)}
 
     def __getitem__(self, name: str) -> np.ndarray:

@@ -36,7 +36,8 @@ class Run:
 
 def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | None = None, *,
                    stop_time: float | None = None, fmu_dir: Path | str = DEFAULT_OUT,
-                   record_every: int = 1, progress: Callable[[float, float], None] | None = None) -> Run:
+                   record_every: int = 1, progress: Callable[[float, float], None] | None = None,
+                   profile: bool = False) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
     Configuration errors (unknown names, bad values, bad time grid) raise
@@ -51,7 +52,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every)
     try:
-        result = master.run(exp.stop_time, progress=progress)
+        result = master.run(exp.stop_time, progress=progress, profile=profile)
         error = None
     except CoSimulationError as exc:
         result, error = exc.result, str(exc)
@@ -86,6 +87,27 @@ def write_outputs(run: Run, out: Path | str, plot: bool = False) -> dict[str, Pa
         from cosim.figures import draw_figures
         files.update(draw_figures(run, out))
     return files
+
+
+def profile_lines(result: Result) -> list[str]:
+    """The breakdown of a profiled run: FMI calls per component, recording, master overhead."""
+    prof = result.profile
+    if not prof:
+        return []
+    k = max(1, int(prof["steps"]))
+    us = lambda seconds: seconds / k * 1e6  # noqa: E731
+    comps = list(dict.fromkeys(key.split(".")[0] for key in prof if "." in key))
+    lines = ["profile, us per step (timing adds its own cost):"]
+    fmi = 0.0
+    for comp in comps:
+        calls = [prof[f"{comp}.{c}"] for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        fmi += sum(calls)
+        lines.append(f"  {comp:14s} setReal {us(calls[0]):6.2f}  doStep {us(calls[1]):6.2f}  getReal {us(calls[2]):6.2f}")
+    loop = prof["loop"]
+    overhead = loop - fmi - prof["recording"]
+    lines.append(f"  FMI calls {us(fmi):.2f}, recording {us(prof['recording']):.2f}, master overhead "
+                 f"{us(overhead):.2f} ({100 * overhead / loop:.1f} % of {us(loop):.2f})")
+    return lines
 
 
 def _json_default(x):

@@ -18,7 +18,8 @@ Equations (shared/design/plants.md, section 1)::
 
 Friction is the regularised (tanh) Coulomb/Stribeck law: below breakaway the
 carriage creeps at about ``v_eps atanh(F/F_s)`` instead of sticking.
-Integration: classic RK4 with ``substeps`` steps per communication step.
+Integration: the current loop exactly, the mechanics by classic RK4 with
+``substeps`` steps per communication step.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ class BeltDriveParameters:
     v_eps: float = 1e-3         #: m/s, tanh smoothing speed of the carriage friction
     encoder_cpr: int = 16384    #: counts per motor revolution (4096 lines x 4)
     quantize: bool = True       #: y is quantised to whole encoder counts
-    substeps: int = 2           #: RK4 steps per communication step
+    substeps: int = 1           #: RK4 steps per communication step (mechanics)
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter out of its accepted range."""
@@ -125,6 +126,7 @@ class BeltDrive:
         p.validate()
         self.substeps = int(p.substeps)
         self.count = 2 * math.pi * p.r / p.encoder_cpr   # m of y per encoder count
+        self._prepare()
         self.reset()
 
     def reset(self) -> None:
@@ -157,32 +159,48 @@ class BeltDrive:
 
     def belt_force(self) -> float:
         """Belt force F_b on the carriage [N]."""
-        return self._belt(self.theta, self.omega, self.x, self.v)
+        r, c_spec, L_lo, L_hi, cb_fac = self._belt_constants
+        x = self.x
+        L_A = max(L_lo + x, L_MIN)
+        L_B = max(L_hi - x, L_MIN)
+        k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+        return k_b * (r * self.theta - x) + cb_fac * sqrt(k_b) * (r * self.omega - self.v)
 
-    def _belt(self, th, w, x, v):
+    def _prepare(self) -> None:
+        """Constants of the right-hand side, computed once."""
         p = self.params
-        L_A = max(p.xa0 + x, L_MIN)
-        L_B = max(2 * p.L_ax - p.xa0 - x, L_MIN)
-        k_b = p.c_spec * (1 / L_A + 1 / L_B)
-        m_red = 1.0 / (1.0 / p.M_L + p.r * p.r / p.J_M)
-        c_b = 2 * p.zeta_b * sqrt(k_b * m_red)
-        return k_b * (p.r * th - x) + c_b * (p.r * w - v)
+        r = p.r
+        inv_JM, inv_ML = 1.0 / p.J_M, 1.0 / p.M_L
+        m_red = 1.0 / (inv_ML + r * r * inv_JM)
+        cb_fac = 2 * p.zeta_b * sqrt(m_red)            # c_b = cb_fac sqrt(k_b)
+        L_lo, L_hi = p.xa0, 2 * p.L_ax - p.xa0           # L_A = L_lo + x, L_B = L_hi - x
+        self._belt_constants = (r, p.c_spec, L_lo, L_hi, cb_fac)
+        self._rhs_constants = (r, p.Kt, inv_JM, inv_ML, p.c_spec, L_lo, L_hi, cb_fac, p.T_c, 1.0 / p.w_s,
+                               p.b_m, p.F_c, p.F_s - p.F_c, 1.0 / p.v_st, 1.0 / p.v_eps, p.b_v)
+        self._h = None
 
     # --- integration ---------------------------------------------------------------
     def step(self, u: float, h: float) -> None:
-        """Advance the state by h [s] with the current command u [A] held."""
-        p = self.params
-        r, Kt = p.r, p.Kt
-        inv_JM, inv_ML = 1.0 / p.J_M, 1.0 / p.M_L
-        m_red = 1.0 / (inv_ML + r * r * inv_JM)
-        c_spec, L_lo, L_hi = p.c_spec, p.xa0, 2 * p.L_ax - p.xa0
-        cb_fac = 2 * p.zeta_b * sqrt(m_red)
-        T_c, inv_ws, b_m = p.T_c, 1.0 / p.w_s, p.b_m
-        F_c, dF, inv_vst, inv_veps, b_v = p.F_c, p.F_s - p.F_c, 1.0 / p.v_st, 1.0 / p.v_eps, p.b_v
-        i_cmd = min(max(u, -p.i_max), p.i_max)
-        inv_tau = 1.0 / p.tau_i
+        """Advance the state by h [s] with the current command u [A] held.
 
-        def deriv(th, w, x, v, i):
+        The current loop is linear and its input is held, so i(t) is exact:
+        ``i = i_cmd + (i_0 - i_cmd) exp(-t / tau_i)``; the mechanics (theta, omega, x, v)
+        are integrated by classic RK4 with ``substeps`` steps, fed the exact i(t) at the
+        stage times.
+        """
+        (r, Kt, inv_JM, inv_ML, c_spec, L_lo, L_hi, cb_fac, T_c, inv_ws, b_m,
+         F_c, dF, inv_vst, inv_veps, b_v) = self._rhs_constants
+        n = self.substeps
+        dt = h / n
+        if h != self._h:                                  # decay of the current over dt/2 and dt
+            tau = self.params.tau_i
+            self._h, self._decay = h, (exp(-0.5 * dt / tau), exp(-dt / tau))
+        d_half, d_full = self._decay
+        i_max = self.params.i_max
+        i_cmd = -i_max if u < -i_max else (i_max if u > i_max else u)
+        half, sixth = 0.5 * dt, dt / 6.0
+
+        def accel(th, w, x, v, i):
             L_A = L_lo + x
             L_B = L_hi - x
             if L_A < L_MIN:
@@ -191,25 +209,27 @@ class BeltDrive:
                 L_B = L_MIN
             k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
             F_b = k_b * (r * th - x) + cb_fac * sqrt(k_b) * (r * w - v)
-            dw = (Kt * i - r * F_b - (T_c * tanh(w * inv_ws) + b_m * w)) * inv_JM
             vs = v * inv_vst
-            dv = (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v * inv_veps) + b_v * v)) * inv_ML
-            return w, dw, v, dv, (i_cmd - i) * inv_tau
+            return ((Kt * i - r * F_b - (T_c * tanh(w * inv_ws) + b_m * w)) * inv_JM,
+                    (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v * inv_veps) + b_v * v)) * inv_ML)
 
-        dt = h / self.substeps
-        half = 0.5 * dt
         th, w, x, v, i = self.theta, self.omega, self.x, self.v, self.i
-        for _ in range(self.substeps):
-            k1 = deriv(th, w, x, v, i)
-            k2 = deriv(th + half * k1[0], w + half * k1[1], x + half * k1[2], v + half * k1[3], i + half * k1[4])
-            k3 = deriv(th + half * k2[0], w + half * k2[1], x + half * k2[2], v + half * k2[3], i + half * k2[4])
-            k4 = deriv(th + dt * k3[0], w + dt * k3[1], x + dt * k3[2], v + dt * k3[3], i + dt * k3[4])
-            s = dt / 6.0
-            th += s * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            w += s * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            x += s * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            v += s * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
-            i += s * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+        for _ in range(n):
+            di = i - i_cmd
+            i_mid = i_cmd + di * d_half
+            i_end = i_cmd + di * d_full
+            a1w, a1v = accel(th, w, x, v, i)
+            w2, v2 = w + half * a1w, v + half * a1v
+            a2w, a2v = accel(th + half * w, w2, x + half * v, v2, i_mid)
+            w3, v3 = w + half * a2w, v + half * a2v
+            a3w, a3v = accel(th + half * w2, w3, x + half * v2, v3, i_mid)
+            w4, v4 = w + dt * a3w, v + dt * a3v
+            a4w, a4v = accel(th + dt * w3, w4, x + dt * v3, v4, i_end)
+            th += sixth * (w + 2.0 * (w2 + w3) + w4)
+            x += sixth * (v + 2.0 * (v2 + v3) + v4)
+            w += sixth * (a1w + 2.0 * (a2w + a3w) + a4w)
+            v += sixth * (a1v + 2.0 * (a2v + a3v) + a4v)
+            i = i_end
         self.theta, self.omega, self.x, self.v, self.i = th, w, x, v, i
 
     def get_state(self) -> list[float]:

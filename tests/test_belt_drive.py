@@ -89,8 +89,8 @@ def _run(substeps: int, T: float = 0.4):
 def test_rk4_at_the_default_substeps_matches_a_ten_times_finer_step():
     """Max difference relative to each signal's range < 1e-5.
 
-    Measured: positions 1e-10, speeds 1e-8 to 1e-9, belt force 7e-8, current 3e-6 (the
-    current loop's RK4 error per step, (h/tau_i)^5/120 with h = 50 us, tau_i = 0.25 ms).
+    Measured at the default single substep: positions 8e-9, speeds 2e-7 and 6e-8, belt
+    force 1.3e-6; the current is exact (4e-16).
     """
     default = BeltDriveParameters().substeps
     coarse, fine = _run(default), _run(10 * default)

@@ -159,3 +159,17 @@ def test_weights_and_outputs_stay_finite_under_bounded_inputs(C, D, eta, GB, u_m
         u = law.step((y_ref - y, -vel.step(y)))[0]
         assert abs(u) <= u_max
     assert all(math.isfinite(x) for x in law.get_state())
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), mu=st.sampled_from([0.0, 3.0]), activation=st.sampled_from(["linear", "tanh"]),
+       adapt=st.booleans())
+def test_the_one_output_fast_path_equals_the_general_law_bit_for_bit(seed, mu, activation, adapt):
+    rng = np.random.default_rng(seed)
+    args = dict(G=[[10.0, 1.0]], GB=63.0, D=200.0, eta=1e-5, Ts=1e-4)
+    kw = dict(mu=mu, activation=activation, u_min=-6.6, u_max=6.6, adapt_e_weights=adapt,
+              w_init=[[1.0, -2.0]], w0_init=[0.3])
+    fast, general = SlidingModeNeuroController(**args, **kw), SlidingModeNeuroController(**args, **kw)
+    for e_t in rng.normal(size=(200, 2)) * [1e-3, 1e-2]:
+        assert fast.step(e_t) == general._step_general(e_t)
+    assert fast.get_state() == general.get_state()
