@@ -210,7 +210,7 @@ def main(argv=None):
         prof = r.profile
         k = prof["steps"]
         fmi = sum(v for key, v in prof.items() if "." in key)
-        print(f"  breakdown of (a), profiled run (timing adds its own cost), us/step:")
+        print("  breakdown of (a), profiled run (timing adds its own cost), us/step:")
         for comp in exp.order:
             calls = {c: prof[f"{comp}.{c}"] / k * 1e6 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}
             model = inside[comp] / k * 1e6

@@ -12,7 +12,6 @@ Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceb
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import traceback
 from pathlib import Path

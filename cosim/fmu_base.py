@@ -17,13 +17,13 @@ error at fmi2ExitInitializationMode, and every later doStep is refused with it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Sequence
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["Variable", "FmuShell", "SampleClock", "parameter", "input_", "output"]
+__all__ = ["Variable", "FmuShell", "SampleClock", "parameter", "input_", "output", "dataclass_parameters"]
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,21 @@ def input_(name, start, unit="", description="", min=None, max=None) -> Variable
 def output(name, start, unit="", description="", min=None, max=None) -> Variable:
     """An output row."""
     return Variable(name, "output", start, unit, description, min, max)
+
+
+def dataclass_parameters(datacls, table) -> tuple[Variable, ...]:
+    """Parameter rows for every field of a parameter dataclass, defaults from the dataclass.
+
+    ``table[name] = (unit, description[, min[, min_open]])`` for each field.
+    """
+    defaults = datacls()
+    rows = []
+    for f in fields(datacls):
+        unit, description, *limits = table[f.name]
+        lo = limits[0] if limits else None
+        rows.append(parameter(f.name, getattr(defaults, f.name), unit, description, min=lo,
+                              min_open=bool(limits[1]) if len(limits) > 1 else False))
+    return tuple(rows)
 
 
 _TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
@@ -194,6 +209,10 @@ class FmuShell(Fmi2Slave):
     # --- FMI plumbing ------------------------------------------------------------------
     def _error(self, msg: str) -> None:
         self.log(msg, Fmi2Status.error)
+
+    def read_parameters(self, datacls):
+        """An instance of a parameter dataclass from this FMU's parameter values."""
+        return datacls(**{f.name: getattr(self, f.name) for f in fields(datacls)})
 
     def check_parameters(self) -> None:
         """Raise ValueError for the first parameter outside its accepted range."""

@@ -266,7 +266,8 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
 
 
 # --- container FMU ---------------------------------------------------------------------
-def _start_text(value) -> str:
+def value_text(value) -> str:
+    """A parameter value as FMI and SSP files write it: true/false, repr of a float."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -322,7 +323,7 @@ def build_container(experiment: Experiment | str, path: Path | str, overrides: M
         for (sc, sv), (dc, dv) in system.connections:
             node.add_link(f"{sc}.fmu", sv.name, f"{dc}.fmu", dv.name)
         for comp, sv, value in system.parameters:
-            node.add_start_value(f"{comp}.fmu", sv.name, _start_text(value))
+            node.add_start_value(f"{comp}.fmu", sv.name, value_text(value))
         for qname in system.outputs:
             comp, _, var = qname.partition(".")
             node.add_output(f"{comp}.fmu", var, qname)

@@ -27,7 +27,7 @@ from lxml import etree
 
 from cosim.build import DEFAULT_OUT
 from cosim.experiments import Experiment
-from cosim.hosts import HostError, System, _libcosim, _step_ns, load_system, record_libcosim
+from cosim.hosts import HostError, System, _libcosim, _step_ns, load_system, record_libcosim, value_text
 from cosim.result import Result
 
 __all__ = ["export_ssp", "read_ssp_experiment", "run_ssp_libcosim", "NAMESPACES"]
@@ -52,21 +52,13 @@ def _el(parent, prefix: str, tag: str, **attrs):
     return etree.SubElement(parent, _q(prefix, tag), {k: v for k, v in attrs.items() if v is not None})
 
 
-def _value_text(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def _ssv(component: str, parameters: list) -> bytes:
     root = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NAMESPACES["ssv"]},
                          version="1.0", name=component)
     params = _el(root, "ssv", "Parameters")
     for sv, value in parameters:
         p = _el(params, "ssv", "Parameter", name=sv.name)
-        _el(p, "ssv", sv.type, value=_value_text(value))
+        _el(p, "ssv", sv.type, value=value_text(value))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 

@@ -6,13 +6,9 @@ state at the end of the step (no direct feed-through).
 
 from __future__ import annotations
 
-from dataclasses import fields
-
-from cosim.fmu_base import FmuShell, input_, output, parameter
+from cosim.fmu_base import FmuShell, dataclass_parameters, input_, output
 from plant_models.belt_drive import BeltDrive as BeltDriveModel
 from plant_models.belt_drive import BeltDriveParameters
-
-_P = BeltDriveParameters()
 
 #: (unit, description, min, min_open) per parameter of BeltDriveParameters
 _PARAMETERS = {
@@ -49,11 +45,7 @@ class BeltDrive(FmuShell):
     """Festo DGEL-25 toothed-belt axis with MTR-AC-70 servo motor and current loop."""
 
     description = "Toothed-belt linear drive: motor, flexible belt, carriage with Stribeck friction, encoder"
-    variables = tuple(
-        parameter(f.name, getattr(_P, f.name), *_PARAMETERS[f.name][:2],
-                  min=_PARAMETERS[f.name][2], min_open=_PARAMETERS[f.name][3])
-        for f in fields(BeltDriveParameters)
-    ) + (
+    variables = dataclass_parameters(BeltDriveParameters, _PARAMETERS) + (
         input_("i_ref", 0.0, "A", "current command (clipped to +-i_max)"),
         output("y", 0.0, "m", "encoder reading of the motor position r theta"),
         output("y_true", 0.0, "m", "motor position r theta"),
@@ -66,7 +58,7 @@ class BeltDrive(FmuShell):
     )
 
     def initialize(self):
-        params = BeltDriveParameters(**{f.name: getattr(self, f.name) for f in fields(BeltDriveParameters)})
+        params = self.read_parameters(BeltDriveParameters)
         self.model = BeltDriveModel(params)
         self.publish()
 

@@ -8,13 +8,9 @@ feed-through). ``x1`` and ``F`` are what the strain gauge and the load cell read
 
 from __future__ import annotations
 
-from dataclasses import fields
-
-from cosim.fmu_base import FmuShell, input_, output, parameter
+from cosim.fmu_base import FmuShell, dataclass_parameters, input_, output
 from plant_models.piezo_pair import PiezoPair as PiezoPairModel
 from plant_models.piezo_pair import PiezoPairParameters
-
-_P = PiezoPairParameters()
 
 #: (unit, description, min, min_open) per parameter of PiezoPairParameters
 _PARAMETERS = {
@@ -47,11 +43,7 @@ class PiezoPair(FmuShell):
     """PD-1 and PD-2 (PSt150/5/60 class) with amplifiers, Bouc-Wen hysteresis and a load cell."""
 
     description = "Two piezo stacks with slew-limited amplifiers and Bouc-Wen hysteresis, pressing on a load cell"
-    variables = tuple(
-        parameter(f.name, getattr(_P, f.name), *_PARAMETERS[f.name][:2],
-                  min=_PARAMETERS[f.name][2], min_open=_PARAMETERS[f.name][3])
-        for f in fields(PiezoPairParameters)
-    ) + (
+    variables = dataclass_parameters(PiezoPairParameters, _PARAMETERS) + (
         input_("V1_cmd", 0.0, "V", "voltage command of PD-1"),
         input_("V2_cmd", 0.0, "V", "voltage command of PD-2"),
         output("x1", 0.0, "m", "PD-1 tip position as the strain gauge reads it"),
@@ -66,7 +58,7 @@ class PiezoPair(FmuShell):
     )
 
     def initialize(self):
-        params = PiezoPairParameters(**{f.name: getattr(self, f.name) for f in fields(PiezoPairParameters)})
+        params = self.read_parameters(PiezoPairParameters)
         self.model = PiezoPairModel(params)
         self.publish()
 

@@ -6,13 +6,9 @@ the start time. The signal's unit is the user's (m for a position, N for a force
 
 from __future__ import annotations
 
-from dataclasses import fields
-
-from cosim.fmu_base import FmuShell, output, parameter
+from cosim.fmu_base import FmuShell, dataclass_parameters, output
 from plant_models.trajectory import SHAPES, TrajectoryParameters
 from plant_models.trajectory import Trajectory as TrajectoryModel
-
-_P = TrajectoryParameters()
 
 _PARAMETERS = {
     "shape": ("", "one of: " + ", ".join(SHAPES), None),
@@ -32,17 +28,14 @@ class Trajectory(FmuShell):
     """Sigmoid, pulse or ramped sine reference with its first two derivatives."""
 
     description = "Reference trajectory: sigmoid, pulse or ramped sine, with analytic derivatives"
-    variables = tuple(
-        parameter(f.name, getattr(_P, f.name), *_PARAMETERS[f.name][:2], min=_PARAMETERS[f.name][2])
-        for f in fields(TrajectoryParameters)
-    ) + (
+    variables = dataclass_parameters(TrajectoryParameters, _PARAMETERS) + (
         output("y", 0.0, "", "reference value"),
         output("dy", 0.0, "", "first time derivative (signal units per s)"),
         output("ddy", 0.0, "", "second time derivative (signal units per s2)"),
     )
 
     def initialize(self):
-        params = TrajectoryParameters(**{f.name: getattr(self, f.name) for f in fields(TrajectoryParameters)})
+        params = self.read_parameters(TrajectoryParameters)
         self.model = TrajectoryModel(params)
         self.publish(self._t0)
 
