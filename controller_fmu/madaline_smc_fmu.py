@@ -27,14 +27,18 @@ class MadalineSmc(SampledControllerShell):
     description = "MADALINE sliding-mode neuro-controller, position and force (Yildiz, Sabanovic, Abidi 2007)"
     variables = (
         parameter("m", 2, "1", "controlled channels: 2 = position and force, 1 = position only", min=1, max=2),
-        parameter("C", 200.0, "1/s", "position sliding line sigma_x = e_x_dot + C e_x", min=0.0, min_open=True),
+        parameter("C", 1e4, "1/s", "position sliding line sigma_x = e_x_dot + C e_x (tuned: docs/mimo-tuning.md)",
+                  min=0.0, min_open=True),
         parameter("D", 400.0, "1/s", "reaching law sigma_dot + D sigma = 0 (both channels)",
                   min=0.0, min_open=True),
-        parameter("eta_x", 1e-4, "V2.s4/m2", "learning rate of the position channel (V1)",
+        parameter("eta_x", 5e4, "V2.s2/m2", "learning rate of the position channel (V1); bias path "
+                  "K_x = eta_x GB_x / Ts = 175 V.s/m", min=0.0, min_open=True),
+        parameter("eta_F", 4.5e-5, "V2.s/N2", "learning rate of the force channel (V2); bias path "
+                  "K_F = eta_F GB_F / Ts = 0.81 V/N", min=0.0, min_open=True),
+        parameter("GB_x", 0.35e-6, "m/V", "nominal gain of PD-1's position per V1 (symmetry line of the "
+                  "hysteresis)", min=0.0, min_open=True),
+        parameter("GB_F", 1.8, "N/V", "nominal gain of the force per V2 (symmetry line of the hysteresis)",
                   min=0.0, min_open=True),
-        parameter("eta_F", 1e-6, "V2.s2/N2", "learning rate of the force channel (V2)", min=0.0, min_open=True),
-        parameter("GB_x", 0.4e-6, "m/V", "nominal gain of PD-1's position per V1", min=0.0, min_open=True),
-        parameter("GB_F", 2.0, "N/V", "nominal gain of the force per V2", min=0.0, min_open=True),
         parameter("GB_xV2", 0.0, "m/V", "nominal coupling: position per V2"),
         parameter("GB_FV1", 0.0, "N/V", "nominal coupling: force per V1"),
         parameter("Ts", 1e-4, "s", "sampling time", min=0.0, min_open=True),
@@ -42,7 +46,8 @@ class MadalineSmc(SampledControllerShell):
         parameter("V_max", 150.0, "V", "upper output limit"),
         parameter("mu", 0.0, "1", "gain of the discontinuous term mu sigma/|sigma| (eq. 6)", min=0.0),
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
-        parameter("adapt_e_weights", True, "", "false freezes the e-weights: only the biases learn"),
+        parameter("adapt_e_weights", True, "", "false freezes the e-weights: only the biases learn (the "
+                  "piezo experiments do: in SI the e_F weights grow with e_F^2 [N2] and diverge)"),
         input_("x_ref", 0.0, "m", "PD-1 position reference"),
         input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
         input_("x", 0.0, "m", "measured PD-1 position"),

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "get_experiment"]
+__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "get_experiment"]
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,63 @@ BELT_PULSE = Experiment(
                 "Trajectory.t_on": 0.1, "Trajectory.t_off": 1.1},
     stop_time=2.0, step_response=StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma"), **_BELT_COMMON)
 
-EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (BELT_SIGMOID, BELT_PULSE)}
+# --- piezo pair (MIMO, paper section V.B) ------------------------------------------------
+# Gains: docs/mimo-tuning.md. With SI on every variable the e-weights' share of the output is
+# ||e_t||^2 times the bias path's, e_F in N: they would carry 99 % of the 10 N contact approach
+# and leave a force P gain of ~V2/e_F ~ 8 V/N (stable up to ~2 V/N), and they grow without
+# bound with e_F^2 afterwards. So the piezo runs freeze them (adapt_e_weights = False): the
+# bias path alone, a fixed PID on e_x and PI on e_F, compensates hysteresis and coupling.
+PIEZO_HOLD = 0.3  # s, contact phase: both references hold their offsets until then
+_PIEZO_FMUS = {"MadalineSmc": "MadalineSmc", "PiezoPair": "PiezoPair",
+               "PositionRef": "Trajectory", "ForceRef": "Trajectory"}
+_PIEZO_CONNECTIONS = (
+    ("PositionRef.y", "MadalineSmc.x_ref"),
+    ("PositionRef.dy", "MadalineSmc.dx_ref"),
+    ("PiezoPair.x1", "MadalineSmc.x"),
+    ("ForceRef.y", "MadalineSmc.F_ref"),
+    ("PiezoPair.F", "MadalineSmc.F"),
+    ("MadalineSmc.V1", "PiezoPair.V1_cmd"),
+    ("MadalineSmc.V2", "PiezoPair.V2_cmd"),
+)
+_PIEZO_GAINS = {"MadalineSmc.m": 2, "MadalineSmc.C": 1e4, "MadalineSmc.D": 400.0,
+                "MadalineSmc.eta_x": 5e4, "MadalineSmc.eta_F": 4.5e-5,
+                "MadalineSmc.GB_x": 0.35e-6, "MadalineSmc.GB_F": 1.8, "MadalineSmc.Ts": 1e-4,
+                "MadalineSmc.V_min": -30.0, "MadalineSmc.V_max": 150.0,
+                "MadalineSmc.adapt_e_weights": False,
+                "PositionRef.t_hold": PIEZO_HOLD, "ForceRef.t_hold": PIEZO_HOLD}
+_PIEZO_COMMON = dict(
+    fmus=_PIEZO_FMUS, connections=_PIEZO_CONNECTIONS,
+    order=("MadalineSmc", "PiezoPair", "PositionRef", "ForceRef"),
+    channels=(Channel("x", "PositionRef.y", "PiezoPair.x1_true", "m"),
+              Channel("F", "ForceRef.y", "PiezoPair.F_true", "N")),
+    controls=(("V1", "MadalineSmc.V1"), ("V2", "MadalineSmc.V2")),
+    weights=tuple((w, f"MadalineSmc.{w}") for w in
+                  ("w_x_e", "w_x_de", "w_x_eF", "w_x_0", "w_F_e", "w_F_de", "w_F_eF", "w_F_0")),
+    figures="piezo", t_metrics=PIEZO_HOLD,
+)
+
+PIEZO_SIGMOID = Experiment(
+    name="piezo-sigmoid",
+    description="Piezo pair: contact hold 0.3 s, then x1 5 -> 25 um and F 10 -> 60 N sigmoids (paper figs. 15-21)",
+    parameters={**_PIEZO_GAINS,
+                "PositionRef.shape": "sigmoid", "PositionRef.offset": 5e-6, "PositionRef.A": 20e-6,
+                "PositionRef.a": 15.0, "PositionRef.t0": 0.7,
+                "ForceRef.shape": "sigmoid", "ForceRef.offset": 10.0, "ForceRef.A": 50.0,
+                "ForceRef.a": 15.0, "ForceRef.t0": 0.7},
+    stop_time=2.0, **_PIEZO_COMMON)
+
+PIEZO_SINE = Experiment(
+    name="piezo-sine",
+    description="Piezo pair: contact hold 0.3 s at 15 um / 35 N, then x1 = 15 + 10 sin(2 pi 2 t) um and "
+                "F = 35 + 25 sin(2 pi t) N, ramped in over 0.25 s (paper figs. 22-23)",
+    parameters={**_PIEZO_GAINS,
+                "PositionRef.shape": "sine", "PositionRef.offset": 15e-6, "PositionRef.A": 10e-6,
+                "PositionRef.f": 2.0, "PositionRef.t_ramp": 0.25,
+                "ForceRef.shape": "sine", "ForceRef.offset": 35.0, "ForceRef.A": 25.0,
+                "ForceRef.f": 1.0, "ForceRef.t_ramp": 0.25},
+    stop_time=2.0, **_PIEZO_COMMON)
+
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (BELT_SIGMOID, BELT_PULSE, PIEZO_SIGMOID, PIEZO_SINE)}
 
 
 def get_experiment(name: str) -> Experiment:

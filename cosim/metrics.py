@@ -29,13 +29,15 @@ def _window(t: np.ndarray, start: float) -> np.ndarray:
     return t >= start - 1e-12
 
 
-def compute_metrics(result: Result, experiment: Experiment) -> dict[str, float]:
+def compute_metrics(result: Result, experiment: Experiment) -> dict[str, float | str]:
     """All metrics of the experiment's result (see module docstring)."""
     t = result.time
     out: dict[str, float] = {}
     if len(t) < 2:
         return out
     active = _window(t, experiment.t_metrics)
+    if not active.any():          # the run ended before the metrics window (e.g. inside a hold)
+        return {"note": f"no samples after t_metrics = {experiment.t_metrics:g} s"}
     last_ss = _window(t, t[-1] - SS_WINDOW)
     last_w = _window(t, t[-1] - WEIGHT_WINDOW)
     for ch in experiment.channels:

@@ -70,3 +70,9 @@ def test_a_run_that_fails_part_way_writes_what_it_computed(fmus, tmp_path):
     assert summary["status"].startswith("failed at t = ") and "BeltDrive" in summary["status"]
     rows = (tmp_path / "result.csv").read_text().strip().splitlines()
     assert 1000 < len(rows) < 30001
+
+
+def test_a_run_that_ends_inside_the_hold_reports_no_metrics_window(fmus, tmp_path):
+    proc = cosim("run", "piezo-sigmoid", "--stop-time", "0.2", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert "no samples after t_metrics = 0.3 s" in proc.stdout

@@ -1,0 +1,161 @@
+"""Figures of a piezo-pair run, like the paper's figs. 15-23 (PNG; axes in um, N, V, s).
+
+Every time plot shades the contact hold (``t < t_metrics``) and marks the first contact
+(first ``F_true > 0``). Error plots are scaled to the errors after the hold; the larger
+errors of the contact phase are clipped there, the hold is shown in the tracking plots.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cosim.figures import _save, plt
+
+__all__ = ["piezo_figures"]
+
+UM = 1e6  # m -> um
+
+
+def _mark(ax, t_hold: float, t_contact: float | None, label: bool = False) -> None:
+    """Shade the contact hold [s] and draw the first-contact instant [s]."""
+    if t_hold > 0:
+        ax.axvspan(0.0, t_hold, color="0.92", zorder=0, label="contact hold" if label else None)
+    if t_contact is not None:
+        ax.axvline(t_contact, color="0.5", ls=":", lw=1.0, label="first contact" if label else None)
+    ax.grid(True, lw=0.4, alpha=0.6)
+
+
+def _error_limits(ax, t: np.ndarray, e: np.ndarray, t_hold: float) -> None:
+    """y-limits from the error after the hold (the hold's transient is clipped)."""
+    after = t >= t_hold
+    if after.any():
+        lim = float(np.max(np.abs(e[after])))
+        if lim > 0:
+            ax.set_ylim(-1.3 * lim, 1.9 * lim)   # headroom for the legend
+
+
+def piezo_figures(run, out: Path | str) -> dict[str, Path]:
+    """Write the figures of a ``piezo-*`` run into ``out``.
+
+    Parameters
+    ----------
+    run : cosim.runner.Run
+        A finished run of an experiment with figures kind ``"piezo"``.
+    out : path
+        Output folder (exists).
+
+    Returns
+    -------
+    dict of str to Path
+        ``position`` (figs. 15-17: PD-1 tracking, its error, V1), ``force`` (figs. 18-20:
+        force tracking, its error, V2), ``pd2`` (fig. 21: PD-2's position), ``weights``
+        (bias weights) and, for a sine reference, ``sine`` (figs. 22-23).
+    """
+    out = Path(out)
+    r, exp = run.result, run.experiment
+    name, t_hold = exp.name, exp.t_metrics
+    t = r.time
+    x_ref, x1, x1_meas = r["PositionRef.y"], r["PiezoPair.x1_true"], r["PiezoPair.x1"]
+    F_ref, F, F_meas = r["ForceRef.y"], r["PiezoPair.F_true"], r["PiezoPair.F"]
+    x2 = r["PiezoPair.x2_true"]
+    V1c, V2c = r["MadalineSmc.V1"], r["MadalineSmc.V2"]
+    V1, V2 = r["PiezoPair.V1"], r["PiezoPair.V2"]
+    touching = np.nonzero(F > 0.0)[0]
+    t_contact = float(t[touching[0]]) if len(touching) else None
+    V_lo = float(exp.parameters.get("MadalineSmc.V_min", -30.0))
+    V_hi = float(exp.parameters.get("MadalineSmc.V_max", 150.0))
+    files = {}
+
+    # figs. 15-17: PD-1
+    fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
+    ax = axes[0]
+    _mark(ax, t_hold, t_contact, label=True)
+    ax.plot(t, x_ref * UM, "k--", lw=1.3, label="reference $x_{1r}$")
+    ax.plot(t, x1 * UM, lw=1.0, label="PD-1 position $x_1$")
+    ax.set(ylabel="position [µm]", title="Position tracking of PD-1 (fig. 15)")
+    ax.legend(loc="upper left", fontsize=9)
+    ax = axes[1]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, (x_ref - x1_meas) * UM, color="0.7", lw=0.5, label="as the strain gauge reads it")
+    ax.plot(t, (x_ref - x1) * UM, lw=0.9, label="true $e_x = x_{1r} - x_1$")
+    _error_limits(ax, np.concatenate([t, t]), np.concatenate([x_ref - x1, x_ref - x1_meas]) * UM, t_hold)
+    ax.set(ylabel="error [µm]", title="Tracking error of PD-1 (fig. 16)")
+    ax.legend(loc="upper left", ncol=2, fontsize=9)
+    ax = axes[2]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, V1c, lw=0.7, label="command $V_1$")
+    ax.plot(t, V1, lw=0.9, ls="--", label="amplifier output")
+    ax.axhline(V_hi, color="r", lw=0.6, ls=":")
+    ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
+    ax.set(xlabel="time [s]", ylabel="voltage [V]", title="Control input for PD-1 (fig. 17)")
+    ax.legend(loc="lower right", fontsize=9)
+    files["position"] = _save(fig, out / f"{name}-position.png")
+
+    # figs. 18-20: force (PD-2)
+    fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
+    ax = axes[0]
+    _mark(ax, t_hold, t_contact, label=True)
+    ax.plot(t, F_ref, "k--", lw=1.3, label="reference $F_r$")
+    ax.plot(t, F, lw=1.0, label="load-cell force $F$")
+    ax.set(ylabel="force [N]", title="Force tracking (fig. 18)")
+    ax.legend(loc="upper left", fontsize=9)
+    ax = axes[1]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, F_ref - F_meas, color="0.7", lw=0.5, label="as the load cell reads it (noise, drift)")
+    ax.plot(t, F_ref - F, lw=0.9, label="true $e_F = F_r - F$")
+    _error_limits(ax, np.concatenate([t, t]), np.concatenate([F_ref - F, F_ref - F_meas]), t_hold)
+    ax.set(ylabel="error [N]", title="Force tracking error (fig. 19)")
+    ax.legend(loc="upper left", ncol=2, fontsize=9)
+    ax = axes[2]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, V2c, lw=0.7, label="command $V_2$")
+    ax.plot(t, V2, lw=0.9, ls="--", label="amplifier output")
+    ax.axhline(V_hi, color="r", lw=0.6, ls=":")
+    ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
+    ax.set(xlabel="time [s]", ylabel="voltage [V]", title="Control input for PD-2 (fig. 20)")
+    ax.legend(loc="lower right", fontsize=9)
+    files["force"] = _save(fig, out / f"{name}-force.png")
+
+    # fig. 21: PD-2
+    fig, ax = plt.subplots(figsize=(8.5, 3.8))
+    _mark(ax, t_hold, t_contact, label=True)
+    ax.plot(t, x2 * UM, lw=1.0, label="PD-2 position $x_2$")
+    ax.set(xlabel="time [s]", ylabel="position [µm]", title="Position of PD-2 (fig. 21)")
+    ax.legend(loc="best", fontsize=9)
+    files["pd2"] = _save(fig, out / f"{name}-pd2.png")
+
+    # bias weights (the e-weights are recorded too; frozen at 0 in the piezo experiments)
+    fig, axes = plt.subplots(2, 1, figsize=(8.5, 5.5), sharex=True)
+    for ax, (col, label) in zip(axes, (("MadalineSmc.w_x_0", "$w_{x0}$ (bias of $V_1$)"),
+                                       ("MadalineSmc.w_F_0", "$w_{F0}$ (bias of $V_2$)"))):
+        _mark(ax, t_hold, t_contact)
+        ax.plot(t, r[col], lw=0.9)
+        ax.set(ylabel=f"{label} [V]")
+    frozen = exp.parameters.get("MadalineSmc.adapt_e_weights") is False
+    axes[0].set_title("Bias weights" + (" (e-weights frozen at 0)" if frozen else ""))
+    axes[-1].set(xlabel="time [s]")
+    files["weights"] = _save(fig, out / f"{name}-weights.png")
+
+    if exp.parameters.get("PositionRef.shape") == "sine":
+        fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
+        ax = axes[0]
+        _mark(ax, t_hold, t_contact, label=True)
+        ax.plot(t, x_ref * UM, "k--", lw=1.3, label="reference $x_{1r}$")
+        ax.plot(t, x1 * UM, lw=1.0, label="PD-1 position $x_1$")
+        ax.set(ylabel="position [µm]", title="(a) Position tracking of PD-1 (fig. 22a)")
+        ax.legend(loc="upper left", fontsize=9)
+        ax = axes[1]
+        _mark(ax, t_hold, t_contact)
+        ax.plot(t, x2 * UM, lw=1.0, color="C2", label="PD-2 position $x_2$")
+        ax.set(ylabel="position [µm]", title="(b) Position of PD-2 producing the force below (fig. 22b)")
+        ax.legend(loc="lower right", fontsize=9)
+        ax = axes[2]
+        _mark(ax, t_hold, t_contact)
+        ax.plot(t, F_ref, "k--", lw=1.3, label="reference $F_r$")
+        ax.plot(t, F, lw=1.0, label="load-cell force $F$")
+        ax.set(xlabel="time [s]", ylabel="force [N]", title="Force tracking (fig. 23)")
+        ax.legend(loc="upper left", fontsize=9)
+        files["sine"] = _save(fig, out / f"{name}-figs22-23.png")
+    return files
