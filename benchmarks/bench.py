@@ -156,6 +156,8 @@ def stats(xs):
 
 
 def memory_probe():
+    ensure_built(sorted(set(get_experiment("belt-sigmoid").fmus.values())))   # no build inside the probe
+
     def probe(*args):
         out = subprocess.run([sys.executable, "-m", "tests.memory_probe", *args], cwd=ROOT, capture_output=True,
                              text=True, check=True).stdout
