@@ -202,14 +202,18 @@ class Master:
             raise ConfigurationError(f"step {h!r} s does not divide the run from {start_time!r} s to "
                                      f"{stop_time!r} s into whole steps")
         every = self.record_every
-        n_rows = n_steps // every + 1
+        # rows after every `every` steps, and after the last step if the run is not a multiple
+        row_steps = list(range(0, n_steps + 1, every))
+        if row_steps[-1] != n_steps:
+            row_steps.append(n_steps)
+        n_rows = len(row_steps)
         wall0 = _time.perf_counter()
         try:
             self._instantiate(start_time)
             buffer, names = self._wire()
             view = np.frombuffer(buffer, dtype=np.float64) if len(buffer) else np.zeros(0)
             data = np.empty((n_rows, len(names)))
-            times = start_time + np.arange(n_rows) * (every * h)
+            times = start_time + np.array(row_steps, dtype=float) * h
             data[0] = view
             wanted = [f"{c}.{v.name}" for c, v in self.record]
             keep = [names.index(n) for n in wanted]        # recorded columns; the rest feed connections
@@ -228,7 +232,7 @@ class Master:
                 while row < n_rows:
                     stop_row = min(n_rows, row + chunk)
                     for row in range(row, stop_row):
-                        for _ in range(every):
+                        for _ in range(row_steps[row] - row_steps[row - 1]):
                             t_now = start_time + k * h
                             step(plan, t_now, h)
                             k += 1

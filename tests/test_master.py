@@ -86,7 +86,7 @@ def test_time_is_taken_from_integer_ticks_and_recording_decimates(fmus):
                record_every=10)
     r = m.run(1.0)
     assert len(r) == 1001
-    np.testing.assert_array_equal(r.time, np.arange(1001) * 1e-3)
+    np.testing.assert_array_equal(r.time, np.arange(0, 10001, 10) * 1e-4)      # t = k h, k the step count
     np.testing.assert_allclose(r["Trajectory.y"], 0.2 * np.sin(2 * np.pi * r.time), atol=1e-12)
 
 
@@ -104,3 +104,11 @@ def test_jacobi_and_gauss_seidel_both_track(fmus):
         r = belt(fmus, algorithm=algorithm).run(1.0)
         e = r["Trajectory.y"] - r["BeltDrive.y_true"]
         assert np.sqrt(np.mean(e ** 2)) < 5e-5, algorithm
+
+
+def test_decimated_recording_still_runs_to_the_stop_time(fmus):
+    m = Master({"Trajectory": fmus["Trajectory"]}, parameters={"Trajectory.shape": "sine", "Trajectory.t_ramp": 0.0},
+               record_every=3)
+    r = m.run(0.001)                                   # 10 steps: rows after 0, 3, 6, 9 and 10 steps
+    np.testing.assert_allclose(r.time, [0.0, 3e-4, 6e-4, 9e-4, 1e-3])
+    assert r["Trajectory.y"][-1] == pytest.approx(0.2 * np.sin(2 * np.pi * 1e-3), rel=1e-12)
