@@ -31,6 +31,10 @@ class AdalineSmc(SampledControllerShell):
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
         parameter("activation", 0, "", "0 = linear (paper), 1 = u_max tanh(n/u_max)", min=0, max=1),
         parameter("adapt_e_weights", True, "", "false freezes w_e, w_de: only the bias learns"),
+        parameter("leak", 0.0, "1/s", "sigma-modification of w_e, w_de: w_dot = ... - leak w (0 = off)", min=0.0),
+        parameter("leak_bias", 0.0, "1/s", "sigma-modification of the bias w_0 (0 = off)", min=0.0),
+        parameter("dead_zone", 0.0, "m/s2", "no weight update while |sigma_dot + D sigma| < dead_zone (0 = off)",
+                  min=0.0),
         parameter("w_e_init", 0.0, "A/m", "initial w_e"),
         parameter("w_de_init", 0.0, "A.s/m", "initial w_de"),
         parameter("w_0_init", 0.0, "A", "initial w_0"),
@@ -54,7 +58,8 @@ class AdalineSmc(SampledControllerShell):
             mu=self.mu, activation=("linear", "tanh")[self.activation],
             u_min=-self.u_max, u_max=self.u_max,
             w_init=[[self.w_e_init, self.w_de_init]], w0_init=[self.w_0_init],
-            adapt_e_weights=self.adapt_e_weights)
+            adapt_e_weights=self.adapt_e_weights, leak=self.leak, leak_bias=self.leak_bias,
+            dead_zone=self.dead_zone)
         self.velocity = VelocityEstimator(self.Ts, self.f_velocity)
         self.w_e, self.w_de, self.w_0 = self.w_e_init, self.w_de_init, self.w_0_init
 

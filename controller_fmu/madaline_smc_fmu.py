@@ -48,6 +48,13 @@ class MadalineSmc(SampledControllerShell):
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
         parameter("adapt_e_weights", True, "", "false freezes the e-weights: only the biases learn (the "
                   "piezo experiments do: in SI the e_F weights grow with e_F^2 [N2] and diverge)"),
+        parameter("leak", 0.0, "1/s", "sigma-modification of the e-weights: w_dot = ... - leak w (0 = off)",
+                  min=0.0),
+        parameter("leak_bias", 0.0, "1/s", "sigma-modification of the bias weights (0 = off)", min=0.0),
+        parameter("dead_zone_x", 0.0, "m/s2", "no update of the V1 weights while |s_x| < dead_zone_x (0 = off)",
+                  min=0.0),
+        parameter("dead_zone_F", 0.0, "N/s", "no update of the V2 weights while |s_F| < dead_zone_F (0 = off)",
+                  min=0.0),
         input_("x_ref", 0.0, "m", "PD-1 position reference"),
         input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
         input_("x", 0.0, "m", "measured PD-1 position"),
@@ -75,7 +82,8 @@ class MadalineSmc(SampledControllerShell):
             G, GB, eta = sliding_matrix((2,), self.C), self.GB_x, self.eta_x
         self.law = SlidingModeNeuroController(
             G, GB, self.D, eta, self.Ts, mu=self.mu, u_min=self.V_min, u_max=self.V_max,
-            adapt_e_weights=self.adapt_e_weights)
+            adapt_e_weights=self.adapt_e_weights, leak=self.leak, leak_bias=self.leak_bias,
+            dead_zone=[self.dead_zone_x, self.dead_zone_F][:m])
         self.velocity = VelocityEstimator(self.Ts, self.f_velocity)
 
     def sample(self):

@@ -140,11 +140,23 @@ class SlidingModeNeuroController:
     adapt_e_weights : bool
         False freezes the e-weights at their initial values: only the bias learns
         (the "frozen" fixed PI on sigma).
+    leak : scalar or m entries
+        Sigma-modification of the e-weights [1/s] (default 0 = off, the paper's
+        law): ``w_ij(k+1) = w_ij(k) - leak_i Ts w_ij(k) + update``, i.e.
+        ``w_dot = ... - leak w``; bounds the weights when the update term has a
+        non-zero mean (quantisation, noise).
+    leak_bias : scalar or m entries
+        The same for the bias weights [1/s] (default 0). The bias is the
+        integral action of the law: leaking it leaves a steady-state
+        ``s = leak_bias w_0 / K`` (K = eta GB / Ts) against a constant load.
+    dead_zone : scalar or m entries
+        Dead zone on s [units of s] (default 0 = off): output i's weights are
+        not updated (and not leaked) at a sample where ``|s_i| < dead_zone_i``.
     """
 
     def __init__(self, G, GB, D, eta, Ts, *, mu=0.0, activation="linear",
                  u_min=-math.inf, u_max=math.inf, w_init=None, w0_init=None,
-                 adapt_e_weights=True):
+                 adapt_e_weights=True, leak=0.0, leak_bias=0.0, dead_zone=0.0):
         self.G = [[float(x) for x in row] for row in G]
         m = len(self.G)
         if m < 1 or any(len(r) != len(self.G[0]) for r in self.G) or not self.G[0]:
@@ -160,6 +172,10 @@ class SlidingModeNeuroController:
         self.mu = float(mu)
         self.activation = activation
         self.adapt_e_weights = bool(adapt_e_weights)
+        self.leak = _vector(leak, m, "leak")
+        self.leak_bias = _vector(leak_bias, m, "leak_bias")
+        self.dead_zone = _vector(dead_zone, m, "dead_zone")
+        self._robust = any(self.leak) or any(self.leak_bias) or any(self.dead_zone)
         self._w_init = [[0.0] * n for _ in range(m)] if w_init is None else \
             [[float(x) for x in row] for row in w_init]
         self._w0_init = [0.0] * m if w0_init is None else _vector(w0_init, m, "w0_init")
@@ -188,6 +204,12 @@ class SlidingModeNeuroController:
             raise ValueError("G must be finite")
         if not (isfinite(self.mu) and self.mu >= 0):
             raise ValueError(f"mu = {self.mu!r} is out of range: must be finite and >= 0")
+        for name, unit in (("leak", "1/s"), ("leak_bias", "1/s"), ("dead_zone", "units of s")):
+            for i, x in enumerate(getattr(self, name)):
+                if not (isfinite(x) and x >= 0):
+                    raise ValueError(f"{name}[{i}] = {x!r} {unit} is out of range: must be finite and >= 0")
+                if name != "dead_zone" and x * self.Ts >= 1.0:
+                    raise ValueError(f"{name}[{i}] = {x!r} 1/s is out of range: leak Ts must be < 1")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation = {self.activation!r}: must be one of {ACTIVATIONS}")
         if self.activation == "tanh":
@@ -244,11 +266,14 @@ class SlidingModeNeuroController:
                 net += w * e
             t = tanh((net + self.w0[0]) / u_max)
             grad *= 1.0 - t * t
-        if self.adapt_e_weights:
-            for j, e in enumerate(e_t):
-                W0[j] += grad * e
-        w0 = self.w0[0] + grad
-        self.w0[0] = w0
+        if self._robust:
+            w0 = self._robust_update(0, W0, e_t, grad, s)
+        else:
+            if self.adapt_e_weights:
+                for j, e in enumerate(e_t):
+                    W0[j] += grad * e
+            w0 = self.w0[0] + grad
+            self.w0[0] = w0
         net = 0
         for w, e in zip(W0, e_t):
             net += w * e
@@ -283,11 +308,14 @@ class SlidingModeNeuroController:
                 net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
                 t = tanh(net / self.u_max[i])
                 grad *= 1.0 - t * t
-            if adapt:
-                Wi = W[i]
-                for j in range(n):
-                    Wi[j] += grad * e_t[j]
-            w0[i] += grad
+            if self._robust:
+                self._robust_update(i, W[i], e_t, grad, s[i])
+            else:
+                if adapt:
+                    Wi = W[i]
+                    for j in range(n):
+                        Wi[j] += grad * e_t[j]
+                w0[i] += grad
             net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
             ui = self.u_max[i] * tanh(net / self.u_max[i]) if tanh_act else net
             u[i] = min(max(ui, self.u_min[i]), self.u_max[i])
@@ -295,6 +323,18 @@ class SlidingModeNeuroController:
         self.E = 0.5 * sum(x * x for x in s)
         self.k += 1
         return u
+
+    def _robust_update(self, i: int, Wi: list, e_t: Sequence[float], grad: float, s_i: float) -> float:
+        """Output i's update with dead zone and leakage (only when one of them is on)."""
+        if abs(s_i) < self.dead_zone[i]:
+            return self.w0[i]
+        if self.adapt_e_weights:
+            lk = self.leak[i] * self.Ts
+            for j, e in enumerate(e_t):
+                Wi[j] += grad * e - lk * Wi[j]
+        w0 = self.w0[i] + grad - self.leak_bias[i] * self.Ts * self.w0[i]
+        self.w0[i] = w0
+        return w0
 
     def get_state(self) -> list[float]:
         """Everything the next samples depend on, as a flat list of floats."""

@@ -44,6 +44,11 @@ FMU_SOURCES = {
                   ("controller_fmu/smc.py", "controller_fmu/sampled_shell.py", "cosim/fmu_base.py")),
         FmuSource("MadalineSmc", "controller_fmu/madaline_smc_fmu.py",
                   ("controller_fmu/smc.py", "controller_fmu/sampled_shell.py", "cosim/fmu_base.py")),
+        *(FmuSource(name, f"controller_fmu/{script}.py",
+                    ("controller_fmu/baselines.py", "controller_fmu/smc.py", "controller_fmu/sampled_shell.py",
+                     "cosim/fmu_base.py"))
+          for name, script in (("Pid", "pid_fmu"), ("BoundaryLayerSmc", "boundary_layer_smc_fmu"),
+                               ("PidMimo", "pid_mimo_fmu"), ("BoundaryLayerSmcMimo", "boundary_layer_smc_mimo_fmu"))),
         FmuSource("BeltDrive", "plant_models/belt_drive_fmu.py",
                   ("plant_models/belt_drive.py", "cosim/fmu_base.py")),
         FmuSource("PiezoPair", "plant_models/piezo_pair_fmu.py",

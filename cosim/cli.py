@@ -2,7 +2,10 @@
 
     cosim build [--out DIR]
     cosim list
-    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--stop-time T] [--out DIR] [--plot]
+    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--stop-time T] [--out DIR] [--plot]
+    cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
+                [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T] [--out DIR]
+    cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim host-env
 
@@ -53,26 +56,18 @@ def _format(value: float) -> str:
 
 
 def _cmd_run(args) -> int:
-    from cosim.experiments import get_experiment
     from cosim.runner import ProgressBar, profile_lines, run_experiment, write_outputs
 
-    try:
-        exp = get_experiment(args.experiment)
-    except KeyError as exc:
-        raise UsageError(exc.args[0]) from None
+    exp = _experiment(args.experiment, args.controller)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
-    out = Path(args.out or Path("results") / exp.name)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise UsageError(f"--out {str(out)!r}: cannot write there ({exc.strerror or exc})") from None
+    out = _writable(args.out or Path("results") / exp.name)
     run = run_experiment(exp, _parse_sets(args.set), stop_time=args.stop_time, fmu_dir=args.fmus,
                          progress=ProgressBar(), profile=args.profile)
-    files = write_outputs(run, out, plot=args.plot)
+    files = write_outputs(run, out, plot=args.plot and args.controller is None)
+    if args.plot and args.controller is not None:
+        from cosim.studies import draw_run_figures
+        files.update(draw_run_figures(run, out))
     width = max((len(k) for k in run.metrics), default=10)
     print(f"{run.experiment.name}: {run.experiment.description}")
     for key, value in run.metrics.items():
@@ -86,6 +81,82 @@ def _cmd_run(args) -> int:
     if run.error:
         print(f"error: run failed part way: {run.error}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _experiment(name: str, controller: str | None):
+    """The named experiment, with its controller swapped for ``--controller`` (cosim.studies)."""
+    from cosim.experiments import get_experiment
+
+    try:
+        exp = get_experiment(name)
+    except KeyError as exc:
+        raise UsageError(exc.args[0]) from None
+    if controller is None:
+        return exp
+    from cosim.studies import apply_controller
+    try:
+        return apply_controller(exp, controller)
+    except (KeyError, ValueError) as exc:
+        raise UsageError(f"--controller {controller!r}: {exc.args[0] if exc.args else exc}") from None
+
+
+def _writable(out) -> Path:
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"--out {str(out)!r}: cannot write there ({exc.strerror or exc})") from None
+    return out
+
+
+def _cmd_sweep(args) -> int:
+    from cosim import sweep as sw
+
+    exp = _experiment(args.experiment, args.controller)
+    if args.stop_time is not None and not args.stop_time > 0:
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    if args.workers < 1 and args.scheduler is None:
+        raise UsageError(f"--workers {args.workers!r}: must be >= 1")
+    if (args.samples is not None or args.seed is not None) and not args.sample:
+        raise UsageError("--samples and --seed need at least one --sample")
+    try:
+        grid = sw.grid_points(args.grid) if args.grid else None
+        sample = sw.sample_points(args.sample, args.samples or 10, args.seed or 0) if args.sample else None
+        points = sw.combine_points(grid, sample)
+        fixed = _parse_sets(args.set)
+        sw.check_names(exp, list(fixed) + list(points[0]), args.fmus)
+    except sw.SweepError as exc:
+        raise UsageError(str(exc)) from None
+    out = _writable(args.out or Path("results") / f"sweep-{exp.name}")
+    rows = sw.sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
+                    scheduler=args.scheduler, fmu_dir=args.fmus)
+    files = sw.write_table(rows, out, "sweep", title=f"sweep of {exp.name}")
+    failed = sum(r["status"] != "ok" for r in rows)
+    wall = sum(r["wall_s"] for r in rows if r["wall_s"] == r["wall_s"])
+    print(f"{exp.name}: {len(rows)} runs, {failed} failed, {wall:.1f} s of run wall time")
+    print(f"table in {files['csv']} and {files['md']}")
+    return 1 if failed == len(rows) else 0
+
+
+def _cmd_study(args) -> int:
+    from cosim import studies
+
+    out = _writable(args.out or Path("results") / "studies")
+    kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
+    names = ("belt", "hold", "piezo") if args.study == "all" else (args.study,)
+    for name in names:
+        if name == "belt":
+            studies.belt_study(out, **kw)
+        elif name == "hold":
+            studies.hold_study(out, **kw)
+        elif studies.piezo_study(out, **kw) is None:
+            print("piezo study skipped: the experiments piezo-sigmoid and piezo-sine do not exist yet")
+            continue
+        print(f"{name}: {out / (name + '.md')}")
     return 0
 
 
@@ -123,6 +194,28 @@ def main(argv=None) -> int:
     p.add_argument("--plot", action="store_true", help="write the figures as PNG")
     p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p.add_argument("--controller", default=None, metavar="CHOICE",
+                   help="swap the controller: paper, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
+    p = sub.add_parser("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
+    p.add_argument("experiment")
+    p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
+    p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
+                   help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B")
+    p.add_argument("--samples", type=int, default=None, help="number of random points (default 10)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random sample (default 0)")
+    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override at every point")
+    p.add_argument("--controller", default=None, metavar="CHOICE", help="swap the controller (as for run)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (default 2)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
+    p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = sub.add_parser("study", help="robustness studies: paper's law against the baselines")
+    p.add_argument("study", choices=("belt", "hold", "piezo", "all"))
+    p.add_argument("--out", default=None, help="output folder (default results/studies)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 0 = serial, no Dask)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = sub.add_parser("export-ssp", help="write an experiment as an SSP 1.0 archive")
     p.add_argument("experiment")
     p.add_argument("file", help="the .ssp file to write")
@@ -134,10 +227,11 @@ def main(argv=None) -> int:
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
-    if args.command in ("run", "export-ssp") and args.fmus is None:
+    if args.command in ("run", "export-ssp", "sweep", "study") and args.fmus is None:
         args.fmus = DEFAULT_OUT
     try:
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
+                "sweep": _cmd_sweep, "study": _cmd_study,
                 "host-env": _cmd_host_env}[args.command](args)
     except Exception as exc:
         from cosim.master import ConfigurationError

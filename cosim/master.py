@@ -19,12 +19,15 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import hashlib
+import itertools
 import math
 import os
 import shutil
 import sys
 import tempfile
 import time as _time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -33,7 +36,7 @@ import numpy as np
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
     fmi2CallbackFreeMemoryTYPE
-from fmpy.fmi1 import FMICallException
+from fmpy.fmi1 import FMICallException, printLogMessage
 
 from cosim.result import Result
 
@@ -100,6 +103,43 @@ class _Logger:
 
     def last(self, name: str, n: int = 5) -> list[str]:
         return self.messages.get(name, [])[-n:]
+
+
+# fmpy's logger proxy (it formats the variadic message in C) keeps ONE process-wide pointer to
+# the Python logger it forwards to, whoever installed it last. A logger thunk that dies while
+# that pointer still names it makes every later FMU message, from any host in the process, call
+# freed memory. So one dispatcher lives for the whole process and routes each message by the
+# callbacks' componentEnvironment to the master that made them; others print as fmpy does.
+_SINKS: "weakref.WeakValueDictionary[int, _Logger]" = weakref.WeakValueDictionary()
+_SINK_KEYS = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message):
+    sink = _SINKS.get(env or 0)
+    if sink is not None:
+        sink(env, instance, status, category, message)
+    else:
+        printLogMessage(env, instance, status, category, message)
+
+
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
+
+def _callbacks(logger: _Logger) -> fmi2CallbackFunctions:
+    """Callback functions whose log messages reach ``logger`` (kept alive by the caller)."""
+    key = next(_SINK_KEYS)
+    _SINKS[key] = logger
+    cb = fmi2CallbackFunctions()
+    cb.logger = _DISPATCH
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.componentEnvironment = key
+    try:
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(ctypes.byref(cb))                  # points the proxy at _DISPATCH, which never dies
+    except Exception:                                     # pragma: no cover - fmpy without the proxy
+        pass
+    return cb
 
 
 class Master:
@@ -260,16 +300,7 @@ class Master:
             self._free()
 
     def _instantiate(self, start_time):
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:                                   # pragma: no cover - fmpy without the proxy
-            pass
-        self._callbacks = cb
+        self._callbacks = cb = _callbacks(self._logger)
         for comp in self.components.values():
             md = comp.md
             comp.slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
@@ -460,8 +491,33 @@ def _open_fmu(name: str, path: Path):
             raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
         if md.coSimulation is None:
             raise ConfigurationError(f"{name}: {str(path)!r} has no co-simulation interface")
+        _share_library(Path(unzip), md.coSimulation.modelIdentifier)
         _EXTRACTED[key] = (unzip, md)
     return _EXTRACTED[key]
+
+
+_LIBRARIES: dict[str, Path] = {}
+
+
+def _share_library(unzip: Path, model_identifier: str) -> None:
+    """Make byte-identical FMU binaries one file, so the process loads one library.
+
+    Every pythonfmu FMU carries the same export library. Loaded once per FMU file,
+    each copy runs pythonfmu's exit-time finaliser, which reads memory the C++
+    runtime has already freed; with several copies that corrupts the heap at exit.
+    dlopen of a hard link to an already loaded file returns the loaded library.
+    """
+    lib = unzip / "binaries" / "linux64" / f"{model_identifier}.so"
+    if not lib.is_file():
+        return
+    digest = hashlib.sha256(lib.read_bytes()).hexdigest()
+    first = _LIBRARIES.setdefault(digest, lib)
+    if first != lib:
+        try:
+            lib.unlink()
+            os.link(first, lib)
+        except OSError:                       # another file system: keep the copy
+            shutil.copy2(first, lib)
 
 
 def _convert(qname: str, var, value):

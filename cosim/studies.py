@@ -1,0 +1,519 @@
+"""Controller swaps and robustness studies: the paper's law against fixed baselines.
+
+**Controllers.** An experiment names one controller component. :func:`with_controller`
+puts another FMU of the same interface in its place (renaming the component and
+every column that refers to it, dropping the old controller's parameters except the
+shared interface ones: Ts, limits, speed filter, nominal GB). :func:`apply_controller`
+does that for a named choice of :data:`CONTROLLERS`:
+
+============== ================================ =====================================
+choice          belt (SISO)                      piezo (MIMO)
+============== ================================ =====================================
+paper           AdalineSmc, as printed           MadalineSmc with adapt_e_weights=true
+frozen          AdalineSmc, adapt_e_weights=false (the bias path only: a fixed PID on e)
+pid             Pid (triple pole, anti-windup)   PidMimo (SIMC PI per channel)
+bl-smc          BoundaryLayerSmc                 BoundaryLayerSmcMimo
+paper-leak      paper + leak = 10 1/s on the e-weights
+paper-dead-zone paper + dead zone on s (one sensor resolution of error, see DEAD_ZONE)
+============== ================================ =====================================
+
+**Studies** (:func:`belt_study`, :func:`hold_study`, :func:`piezo_study`) run a grid of
+plant variants for every controller on the sweep engine (:mod:`cosim.sweep`) and
+write a table (CSV, Markdown) and figures into a folder.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from cosim.experiments import EXPERIMENTS, Experiment, get_experiment
+from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
+
+__all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
+           "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
+           "draw_run_figures", "hold_metrics"]
+
+CONTROLLER_FMUS = {"siso": ("AdalineSmc", "Pid", "BoundaryLayerSmc"),
+                   "mimo": ("MadalineSmc", "PidMimo", "BoundaryLayerSmcMimo")}
+#: parameters with the same meaning on every controller of a family: kept across a swap
+SHARED = ("Ts", "u_max", "V_min", "V_max", "f_velocity", "GB", "GB_x", "GB_F", "GB_xV2", "GB_FV1")
+
+#: dead zones on s of one sensor resolution of error: D C (one encoder count, 3.8 um)
+#: for the belt [m/s2]; D C sigma_x (10 nm) and D sigma_F (0.05 N) for the piezo [m/s2, N/s]
+DEAD_ZONE = {"siso": {"dead_zone": 200.0 * 10.0 * 2 * math.pi * 0.0105 / 16384},
+             "mimo": {"dead_zone_x": 400.0 * 1e4 * 10e-9, "dead_zone_F": 400.0 * 0.05}}
+LEAK = 10.0   # 1/s: the e-weights forget over 0.1 s = 1/C of the belt
+
+CONTROLLERS: dict[str, dict[str, tuple[str, dict]]] = {
+    "paper": {"siso": ("AdalineSmc", {"adapt_e_weights": True}),
+              "mimo": ("MadalineSmc", {"adapt_e_weights": True})},
+    "frozen": {"siso": ("AdalineSmc", {"adapt_e_weights": False}),
+               "mimo": ("MadalineSmc", {"adapt_e_weights": False})},
+    "pid": {"siso": ("Pid", {}), "mimo": ("PidMimo", {})},
+    "bl-smc": {"siso": ("BoundaryLayerSmc", {}), "mimo": ("BoundaryLayerSmcMimo", {})},
+    "paper-leak": {"siso": ("AdalineSmc", {"adapt_e_weights": True, "leak": LEAK}),
+                   "mimo": ("MadalineSmc", {"adapt_e_weights": True, "leak": LEAK})},
+    "paper-dead-zone": {"siso": ("AdalineSmc", {"adapt_e_weights": True, **DEAD_ZONE["siso"]}),
+                        "mimo": ("MadalineSmc", {"adapt_e_weights": True, **DEAD_ZONE["mimo"]})},
+}
+BASELINE_CHOICES = ("paper", "frozen", "pid", "bl-smc")
+
+
+# --- swapping the controller -------------------------------------------------------------
+def _fmu_variables(fmu: str) -> dict[str, str]:
+    """Variable name -> causality of a project FMU, from its class's variable table."""
+    from cosim.build import FMU_SOURCES
+
+    if fmu not in FMU_SOURCES:
+        raise KeyError(f"unknown FMU {fmu!r}: known are {', '.join(FMU_SOURCES)}")
+    module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
+    return {v.name: v.causality for v in getattr(module, fmu).variables}
+
+
+def controller_component(experiment: Experiment) -> tuple[str, str]:
+    """``(component, family)`` of the experiment's controller; family is "siso" or "mimo"."""
+    found = [(c, fam) for c, f in experiment.fmus.items() for fam, fmus in CONTROLLER_FMUS.items() if f in fmus]
+    if len(found) != 1:
+        raise ValueError(f"experiment {experiment.name!r} has {len(found)} controller components: "
+                         "a controller swap needs exactly one")
+    return found[0]
+
+
+def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = None) -> Experiment:
+    """The experiment with its controller replaced by the FMU ``fmu`` (component renamed to ``fmu``).
+
+    Connections, order, channels, controls, weights and the step response's sigma are
+    renamed; the old controller's parameters are dropped except the :data:`SHARED` ones
+    the new FMU has; controls and weights the new FMU lacks are dropped (and so is a
+    step response whose sigma it lacks). ``parameters`` (plain names) are then set on
+    the new controller.
+
+    Raises
+    ------
+    ValueError
+        If ``fmu`` is not a controller of the same family (interface).
+    """
+    old, family = controller_component(experiment)
+    if fmu not in CONTROLLER_FMUS[family]:
+        raise ValueError(f"{fmu!r} cannot replace {experiment.fmus[old]!r}: the {family.upper()} controllers are "
+                         f"{', '.join(CONTROLLER_FMUS[family])}")
+    variables = _fmu_variables(fmu)
+    outputs = {n for n, c in variables.items() if c == "output"}
+    new = fmu
+    if new != old and new in experiment.fmus:
+        raise ValueError(f"experiment {experiment.name!r} already has a component named {new!r}")
+
+    def ren(col: str) -> str:
+        comp, _, var = col.partition(".")
+        return f"{new}.{var}" if comp == old else col
+
+    def has(col: str) -> bool:
+        comp, _, var = col.partition(".")
+        return comp != old or var in outputs
+
+    if new == old:
+        params = dict(experiment.parameters)
+    else:
+        params = {}
+        for k, v in experiment.parameters.items():
+            comp, _, var = k.partition(".")
+            if comp != old:
+                params[k] = v
+            elif var in SHARED and var in variables:
+                params[f"{new}.{var}"] = v
+    for k, v in (parameters or {}).items():
+        if variables.get(k) != "parameter":
+            raise ValueError(f"{fmu} has no parameter {k!r}")
+        params[f"{new}.{k}"] = v
+    for src, dst in experiment.connections:
+        for col, kind in ((src, "output"), (dst, "input")):
+            comp, _, var = col.partition(".")
+            if comp == old and variables.get(var) != kind:
+                raise ValueError(f"{fmu} has no {kind} {var!r} for the connection {src} -> {dst}")
+    step = experiment.step_response
+    if step is not None:
+        step = replace(step, sigma=ren(step.sigma)) if has(step.sigma) else None
+    return replace(
+        experiment,
+        fmus={(new if c == old else c): (fmu if c == old else f) for c, f in experiment.fmus.items()},
+        connections=tuple((ren(s), ren(d)) for s, d in experiment.connections),
+        parameters=params,
+        order=tuple(new if c == old else c for c in experiment.order),
+        channels=tuple(replace(ch, reference=ren(ch.reference), output=ren(ch.output)) for ch in experiment.channels),
+        controls=tuple((lab, ren(col)) for lab, col in experiment.controls if has(col)),
+        weights=tuple((lab, ren(col)) for lab, col in experiment.weights if has(col)),
+        step_response=step,
+    )
+
+
+def apply_controller(experiment: Experiment | str, choice: str) -> Experiment:
+    """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``)."""
+    exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    if choice not in CONTROLLERS:
+        raise KeyError(f"unknown controller {choice!r}: choices are {', '.join(CONTROLLERS)}")
+    _, family = controller_component(exp)
+    fmu, params = CONTROLLERS[choice][family]
+    swapped = with_controller(exp, fmu, params)
+    return replace(swapped, name=f"{exp.name}+{choice}",
+                   description=f"{exp.description} [controller: {choice}, {fmu}]")
+
+
+# --- studies -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Variant:
+    """A plant (or gain) variant of a study: overrides, and the controllers it applies to (None = all)."""
+
+    label: str
+    overrides: dict = field(default_factory=dict)
+    controllers: tuple[str, ...] | None = None
+
+
+def _friction(scale: float) -> dict:
+    nominal = {"F_c": 8.0, "F_s": 12.0, "T_c": 0.02, "b_v": 15.0, "b_m": 2e-5}
+    return {f"BeltDrive.{k}": v * scale for k, v in nominal.items()}
+
+
+BELT_VARIANTS = (
+    Variant("nominal"),
+    Variant("m_load x0.5", {"BeltDrive.m_load": 1.0}),
+    Variant("m_load x2", {"BeltDrive.m_load": 4.0}),
+    Variant("m_load x5", {"BeltDrive.m_load": 10.0}),
+    Variant("friction x0.5", _friction(0.5)),
+    Variant("friction x2", _friction(2.0)),
+    Variant("encoder 4096", {"BeltDrive.encoder_cpr": 4096}),
+    Variant("eta x0.1", {"AdalineSmc.eta": 1e-6}, ("paper", "frozen")),
+    Variant("eta x10", {"AdalineSmc.eta": 1e-4}, ("paper", "frozen")),
+)
+
+PIEZO_VARIANTS = (
+    Variant("nominal"),
+    Variant("hysteresis x0", {"PiezoPair.alpha": 0.0}),
+    Variant("hysteresis x2", {"PiezoPair.alpha": 0.6}),
+    Variant("d -20 %", {"PiezoPair.d1": 0.46e-6 * 0.8, "PiezoPair.d2": 0.44e-6 * 0.8}),
+    Variant("d +20 %", {"PiezoPair.d1": 0.46e-6 * 1.2, "PiezoPair.d2": 0.44e-6 * 1.2}),
+    Variant("k_L x1/3", {"PiezoPair.k_L": 1e7}),
+    # stiffer load cell: the in-contact period falls to 50 us, 8 substeps keep dt below a third of it
+    Variant("k_L x3", {"PiezoPair.k_L": 9e7, "PiezoPair.substeps": 8}),
+)
+
+#: metrics shown in the Markdown tables: (metric, heading, scale)
+BELT_SHOWN = (("e_rms", "e_rms [um]", 1e6), ("e_max", "e_max [um]", 1e6), ("e_ss", "e_ss [um]", 1e6),
+              ("u_tv", "u total variation [A]", 1.0))
+PIEZO_SHOWN = (("x_rms", "x_rms [um]", 1e6), ("x_max", "x_max [um]", 1e6), ("F_rms", "F_rms [N]", 1.0),
+               ("F_max", "F_max [N]", 1.0), ("V2_tv", "V2 total variation [V]", 1.0))
+
+
+def _grid_tasks(experiment: str, variants: Sequence[Variant], controllers: Sequence[str],
+                stop_time: float | None, key_prefix: tuple = ()) -> list[Task]:
+    tasks = []
+    base = get_experiment(experiment)
+    for v in variants:
+        for c in controllers:
+            if v.controllers is not None and c not in v.controllers:
+                continue
+            tasks.append(Task(key_prefix + (v.label, c), apply_controller(base, c), dict(v.overrides), stop_time))
+    return tasks
+
+
+def _rows(tasks: Sequence[Task], results: Sequence[TaskResult], fields: Sequence[str]) -> list[dict]:
+    rows = []
+    for t, r in zip(tasks, results):
+        row = dict(zip(fields, t.key))
+        row.update(status=r.status, error=r.error or "", wall_s=r.wall_s,
+                   overrides=json.dumps(t.overrides, sort_keys=True))
+        row.update(r.metrics)
+        rows.append(row)
+    return rows
+
+
+def _wide(rows: Sequence[dict], metric: str, scale: float, row_key: str, controllers: Sequence[str],
+          fmt: str = "{:.3g}") -> str:
+    """A Markdown table: one line per ``row_key`` value, one column per controller."""
+    labels = list(dict.fromkeys(r[row_key] for r in rows))
+    cells = {(r[row_key], r["controller"]): r for r in rows}
+    lines = [f"| {row_key} | " + " | ".join(controllers) + " |", "|---|" + "---:|" * len(controllers)]
+    for lab in labels:
+        out = []
+        for c in controllers:
+            r = cells.get((lab, c))
+            if r is None or (r["status"] == "ok" and metric not in r):
+                out.append("—")
+            elif r["status"] != "ok":
+                out.append(f"failed{' (' + fmt.format(r[metric] * scale) + ')' if metric in r else ''}")
+            else:
+                out.append(fmt.format(r[metric] * scale))
+        lines.append(f"| {lab} | " + " | ".join(out) + " |")
+    return "\n".join(lines)
+
+
+def _study_markdown(title: str, intro: str, rows, shown, controllers, row_key="variant") -> str:
+    parts = [f"# {title}", "", intro, ""]
+    for metric, heading, scale in shown:
+        parts += [f"## {heading}", "", _wide(rows, metric, scale, row_key, controllers), ""]
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        parts += ["## Failed runs", ""]
+        parts += [f"- {r[row_key]}, {r['controller']}: {r['error']}" for r in failed]
+        parts.append("")
+    return "\n".join(parts)
+
+
+def _bar_figure(rows, metric, scale, ylabel, controllers, path: Path, row_key="variant", title=""):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(dict.fromkeys(r[row_key] for r in rows))
+    cells = {(r[row_key], r["controller"]): r for r in rows}
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.1 * len(labels)), 4.2))
+    width = 0.8 / len(controllers)
+    for j, c in enumerate(controllers):
+        xs, ys, bad = [], [], []
+        for i, lab in enumerate(labels):
+            r = cells.get((lab, c))
+            x = i + (j - (len(controllers) - 1) / 2) * width
+            if r is None:
+                continue
+            if r["status"] == "ok" and metric in r and r[metric] > 0:
+                xs.append(x)
+                ys.append(r[metric] * scale)
+            else:
+                bad.append(x)
+        bars = ax.bar(xs, ys, width, label=c)
+        for x in bad:      # a failed run: a red x at the top of its slot
+            ax.text(x, 0.97, "x", ha="center", va="top", color=bars.patches[0].get_facecolor() if bars.patches
+                    else "red", transform=ax.get_xaxis_transform())
+    ax.set_yscale("log")
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right")
+    ax.set(ylabel=ylabel, title=title)
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def belt_study(out: str | Path, *, variants: Sequence[Variant] = BELT_VARIANTS,
+               controllers: Sequence[str] = BASELINE_CHOICES, stop_time: float | None = None,
+               workers: int = 2, scheduler: str | None = None, fmu_dir=None, progress=True) -> list[dict]:
+    """belt-sigmoid for every variant and controller: ``belt.csv``, ``belt.md``, ``belt-*.png`` in ``out``."""
+    out = Path(out)
+    tasks = _grid_tasks("belt-sigmoid", variants, controllers, stop_time)
+    results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
+    rows = _rows(tasks, results, ("variant", "controller"))
+    write_table(rows, out, "belt")
+    intro = ("belt-sigmoid (0.2 m sigmoid, 3 s) per plant variant and controller; metrics on the true motor "
+             "position r theta. eta rows apply to the paper's law only. Friction scales F_c, F_s, T_c, b_v, "
+             "b_m together.")
+    (out / "belt.md").write_text(_study_markdown("Belt drive: robustness", intro, rows, BELT_SHOWN, controllers))
+    out.mkdir(parents=True, exist_ok=True)
+    _bar_figure(rows, "e_rms", 1e6, "e_rms [µm]", controllers, out / "belt-e_rms.png",
+                title="belt-sigmoid: RMS tracking error")
+    _bar_figure(rows, "u_tv", 1.0, "total variation of u [A]", controllers, out / "belt-u_tv.png",
+                title="belt-sigmoid: control activity")
+    return rows
+
+
+# --- long holds --------------------------------------------------------------------------
+HOLD_CONTROLLERS = ("paper", "frozen", "paper-leak", "paper-dead-zone", "pid", "bl-smc")
+HOLD_ENCODERS = (16384, 4096)
+
+
+def hold_metrics(series: dict, experiment: Experiment, t_hold: float) -> dict[str, float]:
+    """Metrics of the hold phase (t >= t_hold) of a long run from its returned columns.
+
+    ``e_rms_hold`` [m], ``u_tv_per_s`` [A/s]; per weight ``w``: ``{w}_at_hold`` (value at
+    t_hold), ``{w}_final`` and ``{w}_slope`` (least-squares slope over the second half of
+    the hold, per second): a weight that converges has a slope near 0.
+    """
+    t = series["time"]
+    hold = t >= t_hold - 1e-12
+    ch = experiment.channels[0]
+    out: dict[str, float] = {}
+    if ch.reference in series and ch.output in series:
+        e = series[ch.reference] - series[ch.output]
+        out["e_rms_hold"] = float(np.sqrt(np.mean(e[hold] ** 2)))
+        out["e_max_hold"] = float(np.max(np.abs(e[hold])))
+    for label, col in experiment.controls:
+        if col in series:
+            u = series[col][hold]
+            span = t[hold][-1] - t[hold][0]
+            out[f"{label}_tv_per_s"] = float(np.sum(np.abs(np.diff(u))) / span) if span > 0 else math.nan
+    half = t >= 0.5 * (t_hold + t[-1])
+    for label, col in experiment.weights:
+        if col in series:
+            w = series[col]
+            out[f"{label}_at_hold"] = float(np.interp(t_hold, t, w))
+            out[f"{label}_final"] = float(w[-1])
+            out[f"{label}_slope"] = float(np.polyfit(t[half], w[half], 1)[0]) if half.sum() > 2 else math.nan
+    return out
+
+
+def hold_study(out: str | Path, *, stop_time: float = 20.0, t_hold: float = 3.0,
+               controllers: Sequence[str] = HOLD_CONTROLLERS, encoders: Sequence[int] = HOLD_ENCODERS,
+               workers: int = 2, scheduler: str | None = None, fmu_dir=None, progress=True,
+               keep_every: int = 10) -> list[dict]:
+    """belt-sigmoid run to ``stop_time`` (the sigmoid ends by 2.5 s, then holds 0.2 m).
+
+    Writes ``hold.csv``, ``hold.md`` and ``hold-weights.png`` (w_de, w_e, w_0 against
+    time) into ``out``. The long run shows whether the weights converge or drift.
+    """
+    out = Path(out)
+    base = get_experiment("belt-sigmoid")
+    tasks = []
+    for cpr in encoders:
+        for c in controllers:
+            exp = apply_controller(base, c)
+            cols = tuple({ch.reference for ch in exp.channels} | {ch.output for ch in exp.channels}
+                         | {col for _, col in exp.controls} | {col for _, col in exp.weights})
+            tasks.append(Task((f"encoder {cpr}", c), exp, {"BeltDrive.encoder_cpr": cpr}, stop_time,
+                              columns=tuple(sorted(cols)), keep_every=keep_every))
+    results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
+    rows = []
+    for t, r in zip(tasks, results):
+        row = {"encoder": t.key[0], "controller": t.key[1], "status": r.status, "error": r.error or "",
+               "wall_s": r.wall_s}
+        row.update({k: r.metrics[k] for k in ("e_rms", "e_max", "e_ss") if k in r.metrics})
+        if r.series is not None:
+            row.update(hold_metrics(r.series, t.experiment, t_hold))
+        rows.append(row)
+    write_table(rows, out, "hold")
+    shown = (("e_max", "e_max over the whole run (the motion included) [um]", 1e6),
+             ("e_rms_hold", f"e_rms in the hold, t >= {t_hold:g} s [um]", 1e6),
+             ("e_ss", "e_ss, last 0.2 s [um]", 1e6),
+             ("u_tv_per_s", "u total variation per second in the hold [A/s]", 1.0),
+             ("w_de_at_hold", f"w_de at t = {t_hold:g} s [A s/m]", 1.0),
+             ("w_de_final", f"w_de at t = {stop_time:g} s [A s/m]", 1.0),
+             ("w_de_slope", "w_de slope over the second half of the hold [A s/m per s]", 1.0),
+             ("w_e_final", f"w_e at t = {stop_time:g} s [A/m]", 1.0),
+             ("w_0_final", f"w_0 at t = {stop_time:g} s [A]", 1.0))
+    intro = (f"belt-sigmoid run to {stop_time:g} s: the sigmoid reaches 0.2 m by about 2.5 s and the reference "
+             f"then holds. Nominal plant, encoder of 16384 or 4096 counts per revolution. Weights are the "
+             f"paper's w1 = w_e, w2 = w_de, w3 = w_0 (— for controllers without weights).")
+    (out / "hold.md").write_text(_study_markdown("Belt drive: long hold, do the weights converge?", intro, rows,
+                                                 shown, list(controllers), row_key="encoder"))
+    _hold_figure(tasks, results, out / "hold-weights.png", t_hold)
+    return rows
+
+
+def _hold_figure(tasks, results, path: Path, t_hold: float):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    encs = list(dict.fromkeys(t.key[0] for t in tasks))
+    fig, axes = plt.subplots(3, len(encs), figsize=(5.5 * len(encs), 8), sharex=True, squeeze=False)
+    for t, r in zip(tasks, results):
+        if r.series is None:
+            continue
+        j = encs.index(t.key[0])
+        for i, (label, unit) in enumerate((("w_de", "A·s/m"), ("w_e", "A/m"), ("w_0", "A"))):
+            col = dict(t.experiment.weights).get(label)
+            if col and col in r.series:
+                axes[i, j].plot(r.series["time"], r.series[col], lw=0.8, label=t.key[1])
+                axes[i, j].set(ylabel=f"{label} [{unit}]")
+    for j, enc in enumerate(encs):
+        axes[0, j].set_title(f"{enc} counts/rev")
+        axes[-1, j].set(xlabel="time [s]")
+        for i in range(3):
+            axes[i, j].axvline(t_hold, color="0.7", lw=0.8)
+            axes[i, j].grid(True, alpha=0.3)
+        axes[0, j].legend(fontsize=8)
+    fig.suptitle("Weights in a long hold (sigmoid, then holding 0.2 m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --- piezo -------------------------------------------------------------------------------
+PIEZO_EXPERIMENTS = ("piezo-sigmoid", "piezo-sine")
+PIEZO_CONTROLLERS = ("paper", "frozen", "pid", "bl-smc", "paper-leak")
+
+
+def piezo_study(out: str | Path, *, experiments: Sequence[str] = PIEZO_EXPERIMENTS,
+                variants: Sequence[Variant] = PIEZO_VARIANTS, controllers: Sequence[str] = PIEZO_CONTROLLERS,
+                stop_time: float | None = None, workers: int = 2, scheduler: str | None = None, fmu_dir=None,
+                progress=True) -> list[dict] | None:
+    """The piezo experiments for every variant and controller: ``piezo.csv``, ``piezo.md``, figures.
+
+    Returns None (and writes nothing) while the piezo experiments do not exist.
+    """
+    missing = [e for e in experiments if e not in EXPERIMENTS]
+    if missing:
+        return None
+    out = Path(out)
+    tasks = []
+    for e in experiments:
+        tasks += _grid_tasks(e, variants, controllers, stop_time, key_prefix=(e,))
+    results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
+    rows = _rows(tasks, results, ("experiment", "variant", "controller"))
+    write_table(rows, out, "piezo")
+    parts = ["# Piezo pair: robustness", "",
+             "Metrics after the 0.3 s contact hold, on the true plant outputs. 'paper' is MadalineSmc with "
+             "adapt_e_weights = true (the law as printed); 'frozen' is the experiments' setting (bias path "
+             "only). Hysteresis scales PiezoPair.alpha (0.3), d scales d1 and d2 together, k_L the load cell "
+             "(k_L x3 with 8 substeps).", ""]
+    for e in experiments:
+        sub = [r for r in rows if r["experiment"] == e]
+        for metric, heading, scale in PIEZO_SHOWN:
+            parts += [f"## {e}: {heading}", "", _wide(sub, metric, scale, "variant", list(controllers)), ""]
+        _bar_figure(sub, "x_rms", 1e6, "x_rms [µm]", list(controllers), out / f"{e}-x_rms.png",
+                    title=f"{e}: RMS position error")
+        _bar_figure(sub, "F_rms", 1.0, "F_rms [N]", list(controllers), out / f"{e}-F_rms.png",
+                    title=f"{e}: RMS force error")
+    (out / "piezo.md").write_text("\n".join(parts))
+    return rows
+
+
+# --- figures of a single run with a swapped controller -------------------------------------
+def draw_run_figures(run, out: str | Path) -> dict[str, Path]:
+    """The experiment's own figures, or, for a swapped controller, a generic tracking figure.
+
+    :mod:`cosim.figures` reads AdalineSmc/MadalineSmc columns by name; with a baseline
+    controller this draws each channel (reference, output, error) and each control.
+    """
+    from cosim.figures import draw_figures
+
+    comp, family = controller_component(run.experiment)
+    if comp == CONTROLLER_FMUS[family][0]:
+        return draw_figures(run, out)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    r, exp = run.result, run.experiment
+    n = len(exp.channels)
+    fig, axes = plt.subplots(n + 1, 2, figsize=(11, 3.2 * (n + 1)), squeeze=False)
+    for i, ch in enumerate(exp.channels):
+        axes[i, 0].plot(r.time, r[ch.reference], "k--", lw=1.2, label="reference")
+        axes[i, 0].plot(r.time, r[ch.output], lw=1.0, label=ch.output)
+        axes[i, 0].set(ylabel=f"{ch.label} [{ch.unit}]")
+        axes[i, 0].legend(fontsize=8)
+        axes[i, 1].plot(r.time, r[ch.reference] - r[ch.output], lw=0.8)
+        axes[i, 1].set(ylabel=f"error [{ch.unit}]")
+    for label, col in exp.controls:
+        axes[n, 0].plot(r.time, r[col], lw=0.6, label=label)
+    axes[n, 0].legend(fontsize=8)
+    axes[n, 0].set(xlabel="time [s]", ylabel="control")
+    axes[n, 1].axis("off")
+    fig.suptitle(exp.description, fontsize=9)
+    fig.tight_layout()
+    path = out / f"{exp.name}-tracking.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return {"tracking": path}
+
+
+def study_markdown_table(rows: Sequence[dict]) -> str:
+    """All rows of a study as one Markdown table (for quick looks)."""
+    return markdown_table(rows)
