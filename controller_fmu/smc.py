@@ -286,41 +286,68 @@ class SlidingModeNeuroController:
         return self.u
 
     def _step_general(self, e_t: Sequence[float]) -> list[float]:
-        m, n, G, W, w0 = self.m, self.n, self.G, self.W, self.w0
-        sigma = [sum(G[i][j] * e_t[j] for j in range(n)) for i in range(m)]
+        # explicit loops (sums start at 0 and run left to right, as sum() would): no generators
+        m, G, W, w0 = self.m, self.G, self.W, self.w0
+        rows = range(m)
+        sigma = []
+        for Gi in G:
+            acc = 0
+            for g, e in zip(Gi, e_t):
+                acc += g * e
+            sigma.append(acc)
         if self.k == 0:
             sigma_dot = [0.0] * m
         else:
             inv_Ts = 1.0 / self.Ts
-            sigma_dot = [(sigma[i] - self.sigma[i]) * inv_Ts for i in range(m)]
-        D = self.D
-        s = [sigma_dot[i] + sum(D[i][j] * sigma[j] for j in range(m)) for i in range(m)]
+            prev = self.sigma
+            sigma_dot = [(sigma[i] - prev[i]) * inv_Ts for i in rows]
+        s = []
+        for i, Di in enumerate(self.D):
+            acc = 0
+            for d, sg in zip(Di, sigma):
+                acc += d * sg
+            s.append(sigma_dot[i] + acc)
         if self.mu:
-            norm = sqrt(sum(x * x for x in sigma))
+            acc = 0
+            for x in sigma:
+                acc += x * x
+            norm = sqrt(acc)
             if norm > 0.0:
-                s = [s[i] + self.mu * sigma[i] / norm for i in range(m)]
+                s = [s[i] + self.mu * sigma[i] / norm for i in rows]
         GB, eta, adapt = self.GB, self.eta, self.adapt_e_weights
         tanh_act = self.activation == "tanh"
+        u_min, u_max = self.u_min, self.u_max
         u = [0.0] * m
-        for i in range(m):
-            grad = eta[i] * sum(s[j] * GB[j][i] for j in range(m))   # eta_i s^T GB_i
+        for i in rows:
+            acc = 0
+            for j in rows:
+                acc += s[j] * GB[j][i]
+            grad = eta[i] * acc                                   # eta_i s^T GB_i
+            Wi = W[i]
             if tanh_act:
-                net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
-                t = tanh(net / self.u_max[i])
+                net = 0
+                for w, e in zip(Wi, e_t):
+                    net += w * e
+                t = tanh((net + w0[i]) / u_max[i])
                 grad *= 1.0 - t * t
             if self._robust:
-                self._robust_update(i, W[i], e_t, grad, s[i])
+                self._robust_update(i, Wi, e_t, grad, s[i])
             else:
                 if adapt:
-                    Wi = W[i]
-                    for j in range(n):
-                        Wi[j] += grad * e_t[j]
+                    for j, e in enumerate(e_t):
+                        Wi[j] += grad * e
                 w0[i] += grad
-            net = sum(W[i][j] * e_t[j] for j in range(n)) + w0[i]
-            ui = self.u_max[i] * tanh(net / self.u_max[i]) if tanh_act else net
-            u[i] = min(max(ui, self.u_min[i]), self.u_max[i])
+            net = 0
+            for w, e in zip(Wi, e_t):
+                net += w * e
+            net = net + w0[i]
+            ui = u_max[i] * tanh(net / u_max[i]) if tanh_act else net
+            u[i] = min(max(ui, u_min[i]), u_max[i])
         self.sigma, self.sigma_dot, self.s, self.u = sigma, sigma_dot, s, u
-        self.E = 0.5 * sum(x * x for x in s)
+        acc = 0
+        for x in s:
+            acc += x * x
+        self.E = 0.5 * acc
         self.k += 1
         return u
 
