@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import sys
 
 from cosim.build import ensure_built
@@ -16,10 +15,15 @@ from cosim.experiments import get_experiment
 from cosim.master import Master
 
 
-def rss_mib() -> float:
+def rss_mib(field: str = "VmRSS") -> float:
+    """Resident set size (or its peak, ``VmHWM``) of this process [MiB].
+
+    ``getrusage``'s ru_maxrss is not used: Linux carries it over exec from the parent
+    that forked this process, so a small child of a large parent reports the parent's peak.
+    """
     with open("/proc/self/status") as f:
         for line in f:
-            if line.startswith("VmRSS:"):
+            if line.startswith(field + ":"):
                 return int(line.split()[1]) / 1024
     return float("nan")
 
@@ -34,7 +38,7 @@ def master(**kw) -> Master:
 if __name__ == "__main__":
     if sys.argv[1] == "long":
         r = master(record_every=int(sys.argv[3])).run(float(sys.argv[2]))
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        peak = rss_mib("VmHWM")
         print(json.dumps({"peak_rss_mib": peak, "rows": len(r), "status": r.status}))
     else:
         n = int(sys.argv[2])
