@@ -11,8 +11,8 @@ Outputs come from the last sample: no direct feed-through within a step.
 from __future__ import annotations
 
 from controller_fmu.smc import SlidingModeNeuroController, VelocityEstimator, siso_sliding_row
-from controller_fmu.sampled_shell import SampledControllerShell
-from cosim.fmu_base import input_, output, parameter
+from controller_fmu.sampled_shell import SISO_INTERFACE, SampledControllerShell
+from cosim.fmu_base import output, parameter
 
 
 class AdalineSmc(SampledControllerShell):
@@ -38,10 +38,7 @@ class AdalineSmc(SampledControllerShell):
         parameter("w_e_init", 0.0, "A/m", "initial w_e"),
         parameter("w_de_init", 0.0, "A.s/m", "initial w_de"),
         parameter("w_0_init", 0.0, "A", "initial w_0"),
-        input_("y_ref", 0.0, "m", "position reference"),
-        input_("dy_ref", 0.0, "m/s", "analytic derivative of the reference"),
-        input_("y", 0.0, "m", "measured position"),
-        output("u", 0.0, "A", "control: current command"),
+    ) + SISO_INTERFACE + (
         output("sigma", 0.0, "m/s", "sliding function sigma = e_dot + C e"),
         output("sigma_dot", 0.0, "m/s2", "backward difference of sigma"),
         output("E", 0.0, "m2/s4", "cost 1/2 (sigma_dot + D sigma)^2"),

@@ -20,9 +20,9 @@ inside the layer both nominal poles are at ``-lambda``.
 from __future__ import annotations
 
 from controller_fmu.baselines import BoundaryLayerSmcLaw
-from controller_fmu.sampled_shell import SampledControllerShell
+from controller_fmu.sampled_shell import SISO_INTERFACE, SampledControllerShell
 from controller_fmu.smc import VelocityEstimator
-from cosim.fmu_base import input_, output, parameter
+from cosim.fmu_base import output, parameter
 
 LAMBDA = 250.0     # rad/s
 K_SWITCH = 30.0    # m/s2
@@ -42,10 +42,7 @@ class BoundaryLayerSmc(SampledControllerShell):
         parameter("Ts", 1e-4, "s", "sampling time", min=0.0, min_open=True),
         parameter("u_max", 6.6, "A", "output limit |u| <= u_max", min=0.0, min_open=True),
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
-        input_("y_ref", 0.0, "m", "position reference"),
-        input_("dy_ref", 0.0, "m/s", "analytic derivative of the reference"),
-        input_("y", 0.0, "m", "measured position"),
-        output("u", 0.0, "A", "control: current command"),
+    ) + SISO_INTERFACE + (
         output("sigma", 0.0, "m/s", "sliding function sigma = e_dot + C e"),
         output("e", 0.0, "m", "position error the controller sees"),
         output("de", 0.0, "m/s", "speed error the controller sees"),

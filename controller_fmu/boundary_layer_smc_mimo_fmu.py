@@ -20,9 +20,9 @@ coupling 2.5 N/V x |V1_dot| = 900 N/s plus PD-2's hysteresis and gain error).
 from __future__ import annotations
 
 from controller_fmu.baselines import RateSmcLaw
-from controller_fmu.sampled_shell import SampledControllerShell
+from controller_fmu.sampled_shell import MIMO_INTERFACE, SampledControllerShell
 from controller_fmu.smc import VelocityEstimator
-from cosim.fmu_base import input_, output, parameter
+from cosim.fmu_base import output, parameter
 
 LAMBDA = 1500.0   # rad/s
 K_X, K_F = 2e-4, 2000.0
@@ -45,13 +45,7 @@ class BoundaryLayerSmcMimo(SampledControllerShell):
         parameter("Ts", 1e-4, "s", "sampling time", min=0.0, min_open=True),
         parameter("V_min", -30.0, "V", "lower output limit"),
         parameter("V_max", 150.0, "V", "upper output limit"),
-        input_("x_ref", 0.0, "m", "PD-1 position reference"),
-        input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
-        input_("x", 0.0, "m", "measured PD-1 position"),
-        input_("F_ref", 0.0, "N", "force reference"),
-        input_("F", 0.0, "N", "measured load-cell force"),
-        output("V1", 0.0, "V", "voltage command of PD-1"),
-        output("V2", 0.0, "V", "voltage command of PD-2"),
+    ) + MIMO_INTERFACE + (
         output("sigma_x", 0.0, "m", "position sliding function sigma_x = e_x"),
         output("sigma_F", 0.0, "N", "force sliding function sigma_F = e_F"),
         output("dF_ref", 0.0, "N/s", "force-reference rate: backward difference of F_ref"),

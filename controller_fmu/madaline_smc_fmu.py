@@ -14,8 +14,8 @@ then it is exactly ``AdalineSmc``.
 from __future__ import annotations
 
 from controller_fmu.smc import SlidingModeNeuroController, VelocityEstimator, sliding_matrix
-from controller_fmu.sampled_shell import SampledControllerShell
-from cosim.fmu_base import input_, output, parameter
+from controller_fmu.sampled_shell import MIMO_INTERFACE, SampledControllerShell
+from cosim.fmu_base import output, parameter
 
 _WEIGHTS = (("w_x_e", "V/m"), ("w_x_de", "V.s/m"), ("w_x_eF", "V/N"), ("w_x_0", "V"),
             ("w_F_e", "V/m"), ("w_F_de", "V.s/m"), ("w_F_eF", "V/N"), ("w_F_0", "V"))
@@ -55,13 +55,7 @@ class MadalineSmc(SampledControllerShell):
                   min=0.0),
         parameter("dead_zone_F", 0.0, "N/s", "no update of the V2 weights while |s_F| < dead_zone_F (0 = off)",
                   min=0.0),
-        input_("x_ref", 0.0, "m", "PD-1 position reference"),
-        input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
-        input_("x", 0.0, "m", "measured PD-1 position"),
-        input_("F_ref", 0.0, "N", "force reference"),
-        input_("F", 0.0, "N", "measured load-cell force"),
-        output("V1", 0.0, "V", "voltage command of PD-1"),
-        output("V2", 0.0, "V", "voltage command of PD-2"),
+    ) + MIMO_INTERFACE + (
         output("sigma_x", 0.0, "m/s", "position sliding function"),
         output("sigma_F", 0.0, "N", "force sliding function"),
         output("E", 0.0, "1", "cost 1/2 s^T s (mixed units: (m/s2)^2 + (N/s)^2)"),

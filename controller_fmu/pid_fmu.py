@@ -17,9 +17,9 @@ sigmoid's travel (125 Hz = 786 rad/s at y = 0.2 m; Slotine & Li's bandwidth boun
 from __future__ import annotations
 
 from controller_fmu.baselines import PidLaw, triple_pole_pid
-from controller_fmu.sampled_shell import SampledControllerShell
+from controller_fmu.sampled_shell import SISO_INTERFACE, SampledControllerShell
 from controller_fmu.smc import VelocityEstimator
-from cosim.fmu_base import input_, output, parameter
+from cosim.fmu_base import output, parameter
 
 OMEGA = 250.0                      # rad/s, the design pole
 GB_NOMINAL = 63.0                  # m/(A.s2), the paper's nominal Kt r / J
@@ -41,10 +41,7 @@ class Pid(SampledControllerShell):
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
         parameter("C", 10.0, "1/s", "slope of the reported sigma = e_dot + C e (diagnostic only, not in the law)",
                   min=0.0, min_open=True),
-        input_("y_ref", 0.0, "m", "position reference"),
-        input_("dy_ref", 0.0, "m/s", "analytic derivative of the reference"),
-        input_("y", 0.0, "m", "measured position"),
-        output("u", 0.0, "A", "control: current command"),
+    ) + SISO_INTERFACE + (
         output("sigma", 0.0, "m/s", "e_dot + C e, the paper's sliding function (diagnostic)"),
         output("e", 0.0, "m", "position error the controller sees"),
         output("de", 0.0, "m/s", "speed error the controller sees"),

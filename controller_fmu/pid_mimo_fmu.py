@@ -17,9 +17,9 @@ Slotine & Li's bound for actuator lag). Then ``Ti = tau``, ``Kp = tau/(g (tau_c 
 from __future__ import annotations
 
 from controller_fmu.baselines import PidLaw, simc_pi
-from controller_fmu.sampled_shell import SampledControllerShell
+from controller_fmu.sampled_shell import MIMO_INTERFACE, SampledControllerShell
 from controller_fmu.smc import VelocityEstimator
-from cosim.fmu_base import input_, output, parameter
+from cosim.fmu_base import output, parameter
 
 LAMBDA = 1500.0          # rad/s
 TAU_A = 0.159e-3         # s, amplifier lag 1/(2 pi 1 kHz)
@@ -45,13 +45,7 @@ class PidMimo(SampledControllerShell):
         parameter("V_min", -30.0, "V", "lower output limit"),
         parameter("V_max", 150.0, "V", "upper output limit"),
         parameter("f_velocity", 0.0, "Hz", "cut-off of the low-pass on the speed estimate; 0 = none", min=0.0),
-        input_("x_ref", 0.0, "m", "PD-1 position reference"),
-        input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
-        input_("x", 0.0, "m", "measured PD-1 position"),
-        input_("F_ref", 0.0, "N", "force reference"),
-        input_("F", 0.0, "N", "measured load-cell force"),
-        output("V1", 0.0, "V", "voltage command of PD-1"),
-        output("V2", 0.0, "V", "voltage command of PD-2"),
+    ) + MIMO_INTERFACE + (
         output("e_x", 0.0, "m", "position error the controller sees"),
         output("de_x", 0.0, "m/s", "speed error the controller sees"),
         output("e_F", 0.0, "N", "force error the controller sees"),

@@ -2,7 +2,27 @@
 
 from __future__ import annotations
 
-from cosim.fmu_base import FmuShell, SampleClock
+from cosim.fmu_base import FmuShell, SampleClock, input_, output
+
+#: The interface every SISO position controller shares (AdalineSmc and its baselines):
+#: swap one for another and the connections stay.
+SISO_INTERFACE = (
+        input_("y_ref", 0.0, "m", "position reference"),
+        input_("dy_ref", 0.0, "m/s", "analytic derivative of the reference"),
+        input_("y", 0.0, "m", "measured position"),
+        output("u", 0.0, "A", "control: current command"),
+)
+
+#: The interface every position-and-force controller shares (MadalineSmc and its baselines).
+MIMO_INTERFACE = (
+        input_("x_ref", 0.0, "m", "PD-1 position reference"),
+        input_("dx_ref", 0.0, "m/s", "analytic derivative of the position reference"),
+        input_("x", 0.0, "m", "measured PD-1 position"),
+        input_("F_ref", 0.0, "N", "force reference"),
+        input_("F", 0.0, "N", "measured load-cell force"),
+        output("V1", 0.0, "V", "voltage command of PD-1"),
+        output("V2", 0.0, "V", "voltage command of PD-2"),
+)
 
 
 class SampledControllerShell(FmuShell):

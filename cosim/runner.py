@@ -17,7 +17,7 @@ from cosim.master import CoSimulationError, Master
 from cosim.metrics import compute_metrics
 from cosim.result import Result
 
-__all__ = ["Run", "run_experiment", "write_outputs", "ProgressBar"]
+__all__ = ["Run", "run_experiment", "run_on", "write_outputs", "ProgressBar"]
 
 
 @dataclass
@@ -49,6 +49,12 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         from dataclasses import replace
         exp = replace(exp, stop_time=stop_time)
     paths = ensure_built(sorted(set(exp.fmus.values())), fmu_dir)
+    return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile)
+
+
+def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
+           progress: Callable[[float, float], None] | None = None, profile: bool = False) -> Run:
+    """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step."""
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every)
     try:

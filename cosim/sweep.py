@@ -241,24 +241,11 @@ def execute_task(task: Task, blobs: dict[str, tuple[str, bytes]] | None = None,
 
 
 def _run(task: Task, paths: dict):
-    """:func:`cosim.runner.run_experiment` on the given FMU files (no build step)."""
-    from cosim.master import CoSimulationError, Master
-    from cosim.metrics import compute_metrics
-    from cosim.result import Result
-    from cosim.runner import Run
+    """:func:`cosim.runner.run_on` for a task (no build step)."""
+    from cosim.runner import run_on
 
     exp = with_stop_time(task.experiment.with_parameters(task.overrides), task.stop_time)
-    master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
-                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=task.record_every)
-    try:
-        result, error = master.run(exp.stop_time), None
-    except CoSimulationError as exc:
-        result, error = exc.result, str(exc)
-        if result is None:
-            result = Result([], [], [], status=f"failed: {exc}")
-    finally:
-        master.close()
-    return Run(exp, result, compute_metrics(result, exp), error)
+    return run_on(exp, paths, record_every=task.record_every)
 
 
 def fmu_blobs(names: Iterable[str], fmu_dir=None) -> dict[str, tuple[str, bytes]]:
