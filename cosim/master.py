@@ -261,7 +261,6 @@ class Master:
             row, k = 1, 0
             plan = [self.components[c] for c in self.order]
             chunk = max(1, 2000 // every)
-            t_now = start_time
             timers = {f"{c.name}.{call}": 0.0 for c in plan
                       for call in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")} if profile else None
             step = (lambda p, t, dt: self._step_profiled(p, t, dt, timers)) if profile else self._step
@@ -269,12 +268,10 @@ class Master:
             recording = 0.0
             loop0 = clock()
             try:
-                while row < n_rows:
-                    stop_row = min(n_rows, row + chunk)
-                    for row in range(row, stop_row):
+                for first in range(1, n_rows, chunk):          # chunks of rows, progress between them
+                    for row in range(first, min(n_rows, first + chunk)):
                         for _ in range(row_steps[row] - row_steps[row - 1]):
-                            t_now = start_time + k * h
-                            step(plan, t_now, h)
+                            step(plan, start_time + k * h, h)
                             k += 1
                         if profile:
                             r0 = clock()
@@ -282,11 +279,10 @@ class Master:
                             recording += clock() - r0
                         else:
                             data[row] = view
-                    row = stop_row
                     if progress is not None:
                         progress(start_time + k * h, stop_time)
             except CoSimulationError as exc:
-                done = row
+                done = row                                     # rows 0 .. row-1 are complete
                 exc.result = Result(times[:done], keep_names, data[:done][:, keep],
                                     status=f"failed at t = {exc.time:.6g} s: {exc}",
                                     wall_time=_time.perf_counter() - wall0)
