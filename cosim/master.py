@@ -460,6 +460,30 @@ class Master:
         return list(self._logger.messages.get(component, []))
 
 
+def _skip_native_finalisers_at_exit() -> None:
+    """End this process with ``_exit`` once Python has finalised itself.
+
+    pythonfmu 0.7's export library has an exit-time finaliser that reads memory the
+    C++ runtime freed before it; with several copies of the library loaded (one per
+    FMU file a host extracts: libcosim, fmpy, ours) that corrupts the heap and the
+    process aborts after its work is done. Registered with glibc's ``on_exit``, the
+    C function ``_exit`` runs after Python's finalisation (stdout and stderr are
+    flushed, Python's atexit handlers have run) and before the libraries' finalisers,
+    with the process's exit status. Only the native libraries' exit-time finalisers
+    are skipped. Linux/glibc only; elsewhere nothing is registered.
+    """
+    try:
+        libc = ctypes.CDLL(None)
+        on_exit, _exit = libc.on_exit, libc._exit
+    except (OSError, AttributeError):                  # pragma: no cover - not glibc
+        return
+    on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    on_exit(ctypes.cast(_exit, ctypes.c_void_p), None)   # called as _exit(status, arg): status in the first register
+
+
+if sys.platform.startswith("linux"):
+    _skip_native_finalisers_at_exit()
+
 _EXTRACTED: dict[tuple, tuple[str, Any]] = {}
 _EXTRACT_ROOT: list[str] = []
 

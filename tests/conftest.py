@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+import cosim.master  # noqa: F401  (ends the test process without the FMU libraries' exit finalisers)
 from cosim.build import FMU_SOURCES, ROOT, ensure_built
 
 

@@ -88,3 +88,30 @@ def test_a_seed_changes_the_noise_and_nothing_else(fmus):
     for k in ("x1", "F"):
         assert not np.array_equal(a[k], b[k]), k
         np.testing.assert_array_equal(a[k], c[k], err_msg=k)
+
+
+def test_a_process_that_loaded_many_fmu_libraries_exits_with_its_own_status(fmus):
+    """Separately extracted copies of pythonfmu's export library, then exit code 7.
+
+    cosim.master ends the process with _exit after Python's finalisation, so the
+    libraries' exit-time finalisers (which corrupt the heap when several copies are
+    loaded: the full test suite aborted with 134 before) never run. This checks that
+    the exit status and the flushed output come through that path, three times.
+    """
+    script = f"""
+import sys
+sys.path.insert(0, {str(ROOT)!r})
+import cosim.master
+from tests.fmu_helpers import Slave
+paths = {[str(p) for p in fmus.values()]!r}
+slaves = [Slave(p, name=f"s{{k}}") for k, p in enumerate(paths)]
+for s in slaves:
+    s.fmu.doStep(0.0, 1e-4)
+    s.close()
+print("done", flush=True)
+sys.exit(7)
+"""
+    for _ in range(3):
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+        assert proc.stdout.strip() == "done", proc.stderr[-2000:]
+        assert proc.returncode == 7, proc.stderr[-2000:]
