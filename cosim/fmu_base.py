@@ -23,7 +23,7 @@ from typing import Any, ClassVar, Sequence
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["Variable", "FmuShell", "SampleClock", "parameter", "input_", "output", "dataclass_parameters"]
+__all__ = ["Variable", "FmuShell", "PlantShell", "SampleClock", "parameter", "input_", "output", "dataclass_parameters"]
 
 
 @dataclass(frozen=True)
@@ -319,3 +319,30 @@ def _plain(value):
         return _plain(value.tolist())
     raise TypeError(f"FMU state holds a {type(value).__name__}: get_internal_state must return "
                     "numbers, strings, lists and dicts")
+
+
+class PlantShell(FmuShell):
+    """An FMU over a plain-Python model built from a parameter dataclass.
+
+    Subclasses set ``parameters_class`` and ``model_class`` (its constructor takes the
+    parameters; it has ``get_state``/``set_state``) and implement :meth:`step` and
+    :meth:`publish` (outputs from the model state).
+    """
+
+    parameters_class: ClassVar[type]
+    model_class: ClassVar[type]
+
+    def initialize(self):
+        self.model = self.model_class(self.read_parameters(self.parameters_class))
+        self.publish()
+
+    def publish(self) -> None:
+        """Write the outputs from the model state."""
+        raise NotImplementedError
+
+    def get_internal_state(self):
+        return list(self.model.get_state())
+
+    def set_internal_state(self, state):
+        self.model.set_state(state)
+        self.publish()

@@ -6,7 +6,7 @@ state at the end of the step (no direct feed-through).
 
 from __future__ import annotations
 
-from cosim.fmu_base import FmuShell, dataclass_parameters, input_, output
+from cosim.fmu_base import PlantShell, dataclass_parameters, input_, output
 from plant_models.belt_drive import BeltDrive as BeltDriveModel
 from plant_models.belt_drive import BeltDriveParameters
 
@@ -41,10 +41,12 @@ _PARAMETERS = {
 }
 
 
-class BeltDrive(FmuShell):
+class BeltDrive(PlantShell):
     """Festo DGEL-25 toothed-belt axis with MTR-AC-70 servo motor and current loop."""
 
     description = "Toothed-belt linear drive: motor, flexible belt, carriage with Stribeck friction, encoder"
+    parameters_class = BeltDriveParameters
+    model_class = BeltDriveModel
     variables = dataclass_parameters(BeltDriveParameters, _PARAMETERS) + (
         input_("i_ref", 0.0, "A", "current command (clipped to +-i_max)"),
         output("y", 0.0, "m", "encoder reading of the motor position r theta"),
@@ -56,11 +58,6 @@ class BeltDrive(FmuShell):
         output("current", 0.0, "A", "motor current"),
         output("belt_force", 0.0, "N", "belt force on the carriage"),
     )
-
-    def initialize(self):
-        params = self.read_parameters(BeltDriveParameters)
-        self.model = BeltDriveModel(params)
-        self.publish()
 
     def step(self, t, h):
         self.model.step(self.i_ref, h)
@@ -76,10 +73,3 @@ class BeltDrive(FmuShell):
         self.x_load, self.v_load, self.omega, self.current = m.x, m.v, m.omega, m.i
         self.dy_true = m.params.r * m.omega
         self.belt_force = m.belt_force()
-
-    def get_internal_state(self):
-        return self.model.get_state()
-
-    def set_internal_state(self, state):
-        self.model.set_state(state)
-        self.publish()

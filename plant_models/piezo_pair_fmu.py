@@ -8,7 +8,7 @@ feed-through). ``x1`` and ``F`` are what the strain gauge and the load cell read
 
 from __future__ import annotations
 
-from cosim.fmu_base import FmuShell, dataclass_parameters, input_, output
+from cosim.fmu_base import PlantShell, dataclass_parameters, input_, output
 from plant_models.piezo_pair import PiezoPair as PiezoPairModel
 from plant_models.piezo_pair import PiezoPairParameters
 
@@ -39,10 +39,12 @@ _PARAMETERS = {
 }
 
 
-class PiezoPair(FmuShell):
+class PiezoPair(PlantShell):
     """PD-1 and PD-2 (PSt150/5/60 class) with amplifiers, Bouc-Wen hysteresis and a load cell."""
 
     description = "Two piezo stacks with slew-limited amplifiers and Bouc-Wen hysteresis, pressing on a load cell"
+    parameters_class = PiezoPairParameters
+    model_class = PiezoPairModel
     variables = dataclass_parameters(PiezoPairParameters, _PARAMETERS) + (
         input_("V1_cmd", 0.0, "V", "voltage command of PD-1"),
         input_("V2_cmd", 0.0, "V", "voltage command of PD-2"),
@@ -57,11 +59,6 @@ class PiezoPair(FmuShell):
         output("h2", 0.0, "m", "PD-2 hysteresis state"),
     )
 
-    def initialize(self):
-        params = self.read_parameters(PiezoPairParameters)
-        self.model = PiezoPairModel(params)
-        self.publish()
-
     def step(self, t, h):
         self.model.step(self.V1_cmd, self.V2_cmd, h)
         self.publish()
@@ -72,10 +69,3 @@ class PiezoPair(FmuShell):
         self.x1, self.F = m.x1_meas, m.F_meas
         self.x1_true, self.x2_true, self.F_true = m.x1, m.x2, m.F
         self.V1, self.V2, self.h1, self.h2 = m.V1, m.V2, m.h1, m.h2
-
-    def get_internal_state(self):
-        return list(self.model.get_state())
-
-    def set_internal_state(self, state):
-        self.model.set_state(state)
-        self.publish()
