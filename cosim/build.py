@@ -12,8 +12,10 @@ from __future__ import annotations
 import importlib
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +37,7 @@ class FmuSource:
     modules: tuple[str, ...]
 
     def files(self) -> list[Path]:
-        return [ROOT / self.script] + [ROOT / m for m in self.modules]
+        return [ROOT / self.script] + [ROOT / m for m in self.modules] + [ROOT / "cosim" / "status_shim.c"]
 
 
 FMU_SOURCES = {
@@ -182,13 +184,46 @@ def build_fmu(name: str | FmuSource, out: Path | str = DEFAULT_OUT) -> Path:
             canGetAndSetFMUstate=True, canSerializeFMUstate=True,
         )
         target = fmu_path(name, out)
+        shim = status_shim()
+        linux_binary = f"binaries/linux64/{name}.so"
         with zipfile.ZipFile(built) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():
                 data = zin.read(item.filename)
                 if item.filename == "modelDescription.xml":
                     data = finish_model_description(data, cls)
+                elif item.filename == linux_binary and shim is not None:
+                    zout.writestr("binaries/linux64/pythonfmu-export.so", data)
+                    data = shim
                 zout.writestr(item, data)
     return target
+
+
+_SHIM: list = []
+
+
+def status_shim() -> bytes | None:
+    """The compiled ``cosim/status_shim.c`` (once per process), or None without a C compiler.
+
+    The shim goes in front of pythonfmu's export library in ``binaries/linux64``: it
+    turns an initialisation that logged fmi2Error into an fmi2Error status, which the
+    export library cannot (it ignores what Python returns there).
+    """
+    if not _SHIM:
+        cc = shutil.which("gcc") or shutil.which("cc")
+        if cc is None:
+            warnings.warn("no C compiler: FMUs are built without the status shim (a refused parameter "
+                          "then returns fmi2OK at initialisation and fmi2Discard at the first step)")
+            _SHIM.append(None)
+        else:
+            with tempfile.TemporaryDirectory(prefix="cosim_shim_") as tmp:
+                so = Path(tmp) / "shim.so"
+                done = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(so),
+                                       str(Path(__file__).with_name("status_shim.c")), "-ldl"],
+                                      capture_output=True, text=True)
+                if done.returncode != 0:
+                    raise RuntimeError(f"compiling cosim/status_shim.c failed: {done.stderr.strip()}")
+                _SHIM.append(so.read_bytes())
+    return _SHIM[0]
 
 
 def is_stale(name: str, out: Path | str = DEFAULT_OUT) -> bool:

@@ -64,6 +64,8 @@ def _cmd_run(args) -> int:
     out = _writable(args.out or Path("results") / exp.name)
     run = run_experiment(exp, _parse_sets(args.set), stop_time=args.stop_time, fmu_dir=args.fmus,
                          progress=ProgressBar(), profile=args.profile)
+    if run.error and len(run.result) == 0:          # refused before the first step: bad input, nothing computed
+        raise UsageError(run.error)
     files = write_outputs(run, out, plot=args.plot and args.controller is None)
     if args.plot and args.controller is not None:
         from cosim.studies import draw_run_figures

@@ -12,6 +12,8 @@ log; the return value of the initialisation calls is ignored, and an exception
 escaping into the export library gives fmi2Fatal and corrupts the host's memory.
 So nothing here raises into pythonfmu: a bad parameter is logged with status
 error at fmi2ExitInitializationMode, and every later doStep is refused with it.
+``cosim/status_shim.c``, which ``cosim build`` puts in front of the export library,
+turns that logged error into the fmi2Error status of fmi2ExitInitializationMode.
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ def cosim(*args, cwd=ROOT):
     (["run", "belt-sigmoid", "--stop-time", "0"], "--stop-time 0.0: must be > 0"),
     (["run", "belt-sigmoid", "--stop-time", "0.00015"], "does not divide the run"),
     (["run", "belt-sigmoid", "--out", "/proc/no-such-folder"], "cannot write there"),
+    (["run", "belt-sigmoid", "--set", "BeltDrive.m_load=-1"], "m_load = -1.0 kg is out of range: must be >= 0"),
 ])
 def test_bad_input_gives_one_line_and_exit_code_2(fmus, args, message):
     proc = cosim(*args)

@@ -1,9 +1,9 @@
 """Bad parameters, bad inputs, bad steps and calls out of order: a status and a message, never a crash.
 
 Each scenario runs in a fresh process (tests/fmu_probe.py): a crash fails its test, not the suite.
-pythonfmu 0.7 ignores the status Python returns from initialisation, so a refused parameter is
-logged with status error at fmi2ExitInitializationMode and every doStep after it returns fmi2Discard
-with the same message (see cosim/fmu_base.py).
+pythonfmu 0.7 ignores the status Python returns from initialisation; the status shim that
+cosim/build.py puts in front of its export library (cosim/status_shim.c) turns an initialisation
+that logged an error into fmi2Error. Every doStep after it returns fmi2Discard with the message.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ BAD_PARAMETERS = [
 @pytest.mark.parametrize("fmu, name, value, message", BAD_PARAMETERS)
 def test_out_of_range_parameter_is_refused_with_its_name_value_and_range(fmus, fmu, name, value, message):
     out = probe(fmus[fmu], {"parameters": {name: value}, "steps": STEP})
+    assert out["init"] == "error"
     errors = [m for s, m in out["log"] if s == "error"]
     assert any(message in m for m in errors), out["log"]
     assert out["steps"] == ["discard"]

@@ -1,0 +1,234 @@
+/* FMI 2.0 co-simulation shim in front of pythonfmu's export library.
+ *
+ * pythonfmu 0.7 ignores the status Python returns from initialisation, so an FMU that
+ * refuses its parameters can only log the error and answer fmi2OK. This shim forwards
+ * every call to the export library (pythonfmu-export.so beside this file) and watches
+ * the statuses the FMU logs: fmi2ExitInitializationMode that logged fmi2Error (or
+ * worse) returns fmi2Error. Everything else is passed through unchanged.
+ *
+ * Built by cosim/build.py with the system C compiler; binaries/linux64 only.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <libgen.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void *);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+/* One record per instance: the host's callbacks, ours, and the worst status logged. */
+typedef struct Instance {
+    fmi2CallbackFunctions host;
+    fmi2CallbackFunctions mine;
+    fmi2Component real;
+    int worst;
+    struct Instance *next;
+} Instance;
+
+static Instance *instances = NULL;
+static void *library = NULL;
+static char load_error[2048] = "";
+
+static void *symbol(const char *name) {
+    if (!library) {
+        Dl_info info;
+        char path[PATH_MAX];
+        if (!dladdr((void *)symbol, &info) || !info.dli_fname) return NULL;
+        strncpy(path, info.dli_fname, sizeof path - 1);
+        path[sizeof path - 1] = '\0';
+        char joined[PATH_MAX];
+        snprintf(joined, sizeof joined, "%s/pythonfmu-export.so", dirname(path));
+        library = dlopen(joined, RTLD_NOW | RTLD_LOCAL);
+        if (!library) {
+            const char *why = dlerror();
+            snprintf(load_error, sizeof load_error, "cannot load %s: %s", joined, why ? why : "unknown error");
+            return NULL;
+        }
+    }
+    return dlsym(library, name);
+}
+
+static Instance *find(fmi2Component c) {
+    for (Instance *i = instances; i; i = i->next)
+        if (i->real == c) return i;
+    return NULL;
+}
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    Instance *inst = (Instance *)env;
+    char text[8192];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(text, sizeof text, message ? message : "", args);
+    va_end(args);
+    if ((int)status > inst->worst) inst->worst = (int)status;
+    if (inst->host.logger)
+        inst->host.logger(inst->host.componentEnvironment, name, status, category, "%s", text);
+}
+
+#define REAL(ret, fn, params) typedef ret(*fn##_t) params; static fn##_t fn##_real(void) { \
+    static fn##_t f = NULL; if (!f) f = (fn##_t)symbol(#fn); return f; }
+
+REAL(const char *, fmi2GetTypesPlatform, (void))
+REAL(const char *, fmi2GetVersion, (void))
+REAL(fmi2Status, fmi2SetDebugLogging, (fmi2Component, fmi2Boolean, size_t, const fmi2String[]))
+REAL(fmi2Component, fmi2Instantiate, (fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
+                                      fmi2Boolean, fmi2Boolean))
+REAL(void, fmi2FreeInstance, (fmi2Component))
+REAL(fmi2Status, fmi2SetupExperiment, (fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real))
+REAL(fmi2Status, fmi2EnterInitializationMode, (fmi2Component))
+REAL(fmi2Status, fmi2ExitInitializationMode, (fmi2Component))
+REAL(fmi2Status, fmi2Terminate, (fmi2Component))
+REAL(fmi2Status, fmi2Reset, (fmi2Component))
+REAL(fmi2Status, fmi2GetReal, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]))
+REAL(fmi2Status, fmi2GetInteger, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Integer[]))
+REAL(fmi2Status, fmi2GetBoolean, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]))
+REAL(fmi2Status, fmi2GetString, (fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]))
+REAL(fmi2Status, fmi2SetReal, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]))
+REAL(fmi2Status, fmi2SetInteger, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[]))
+REAL(fmi2Status, fmi2SetBoolean, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Boolean[]))
+REAL(fmi2Status, fmi2SetString, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]))
+REAL(fmi2Status, fmi2GetFMUstate, (fmi2Component, fmi2FMUstate *))
+REAL(fmi2Status, fmi2SetFMUstate, (fmi2Component, fmi2FMUstate))
+REAL(fmi2Status, fmi2FreeFMUstate, (fmi2Component, fmi2FMUstate *))
+REAL(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component, fmi2FMUstate, size_t *))
+REAL(fmi2Status, fmi2SerializeFMUstate, (fmi2Component, fmi2FMUstate, fmi2Byte[], size_t))
+REAL(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *))
+REAL(fmi2Status, fmi2GetDirectionalDerivative, (fmi2Component, const fmi2ValueReference[], size_t,
+                                                const fmi2ValueReference[], size_t, const fmi2Real[], fmi2Real[]))
+REAL(fmi2Status, fmi2SetRealInputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,
+                                               const fmi2Integer[], const fmi2Real[]))
+REAL(fmi2Status, fmi2GetRealOutputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,
+                                                const fmi2Integer[], fmi2Real[]))
+REAL(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))
+REAL(fmi2Status, fmi2CancelStep, (fmi2Component))
+REAL(fmi2Status, fmi2GetStatus, (fmi2Component, const fmi2StatusKind, fmi2Status *))
+REAL(fmi2Status, fmi2GetRealStatus, (fmi2Component, const fmi2StatusKind, fmi2Real *))
+REAL(fmi2Status, fmi2GetIntegerStatus, (fmi2Component, const fmi2StatusKind, fmi2Integer *))
+REAL(fmi2Status, fmi2GetBooleanStatus, (fmi2Component, const fmi2StatusKind, fmi2Boolean *))
+REAL(fmi2Status, fmi2GetStringStatus, (fmi2Component, const fmi2StatusKind, fmi2String *))
+
+#define EXPORT __attribute__((visibility("default")))
+#define MISSING fmi2Error
+
+EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2GetTypesPlatform_real() ? fmi2GetTypesPlatform_real()() : "default"; }
+EXPORT const char *fmi2GetVersion(void) { return fmi2GetVersion_real() ? fmi2GetVersion_real()() : "2.0"; }
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
+                                     const fmi2CallbackFunctions *callbacks, fmi2Boolean visible,
+                                     fmi2Boolean loggingOn) {
+    fmi2Instantiate_t f = fmi2Instantiate_real();
+    if (!callbacks) return NULL;
+    if (!f) {
+        if (callbacks->logger)
+            callbacks->logger(callbacks->componentEnvironment, name, fmi2Error, "logStatusError", "%s",
+                              load_error[0] ? load_error : "pythonfmu-export.so has no fmi2Instantiate");
+        return NULL;
+    }
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst) return NULL;
+    inst->host = *callbacks;
+    inst->mine = *callbacks;
+    inst->mine.logger = logger;
+    inst->mine.componentEnvironment = inst;
+    inst->real = f(name, type, guid, resources, &inst->mine, visible, loggingOn);
+    if (!inst->real) {
+        free(inst);
+        return NULL;
+    }
+    inst->next = instances;
+    instances = inst;
+    return inst->real;
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component c) {
+    if (fmi2FreeInstance_real()) fmi2FreeInstance_real()(c);
+    for (Instance **p = &instances; *p; p = &(*p)->next) {
+        if ((*p)->real == c) {
+            Instance *gone = *p;
+            *p = gone->next;
+            free(gone);
+            break;
+        }
+    }
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    fmi2ExitInitializationMode_t f = fmi2ExitInitializationMode_real();
+    if (!f) return MISSING;
+    Instance *inst = find(c);
+    if (inst) inst->worst = fmi2OK;
+    fmi2Status status = f(c);
+    if (inst && status < fmi2Error && inst->worst >= fmi2Error) return fmi2Error;
+    return status;
+}
+
+#define FORWARD(fn, params, args) EXPORT fmi2Status fn params { \
+    fn##_t f = fn##_real(); return f ? f args : MISSING; }
+
+FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
+FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
+        (c, td, tol, t0, sd, t1))
+FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))
+FORWARD(fmi2Terminate, (fmi2Component c), (c))
+FORWARD(fmi2Reset, (fmi2Component c), (c))
+FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
+FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
+FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
+FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
+FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (c, vr, n, v))
+FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+        (c, vr, n, v))
+FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
+FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
+FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
+FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                       const fmi2ValueReference z[], size_t nz, const fmi2Real dz[], fmi2Real dv[]),
+        (c, u, nu, z, nz, dz, dv))
+FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      const fmi2Integer order[], const fmi2Real v[]), (c, vr, n, order, v))
+FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
+FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (c, t, h, noSetPrior))
+FORWARD(fmi2CancelStep, (fmi2Component c), (c))
+FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
+FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
