@@ -36,6 +36,37 @@ def _error_limits(ax, t: np.ndarray, e: np.ndarray, t_hold: float) -> None:
             ax.set_ylim(-1.3 * lim, 1.9 * lim)   # headroom for the legend
 
 
+def _channel_figure(t, marks, limits, *, scale, unit, quantity, ref, true, meas, labels, titles, command,
+                    applied):
+    """Three panels for one channel: tracking, error (true and as measured), voltage."""
+    t_hold, t_contact = marks
+    V_lo, V_hi = limits
+    l_ref, l_true, l_meas, l_err, l_cmd = labels
+    fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
+    ax = axes[0]
+    _mark(ax, t_hold, t_contact, label=True)
+    ax.plot(t, ref * scale, "k--", lw=1.3, label=l_ref)
+    ax.plot(t, true * scale, lw=1.0, label=l_true)
+    ax.set(ylabel=f"{quantity} [{unit}]", title=titles[0])
+    ax.legend(loc="upper left", fontsize=9)
+    ax = axes[1]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, (ref - meas) * scale, color="0.7", lw=0.5, label=l_meas)
+    ax.plot(t, (ref - true) * scale, lw=0.9, label=l_err)
+    _error_limits(ax, np.concatenate([t, t]), np.concatenate([ref - true, ref - meas]) * scale, t_hold)
+    ax.set(ylabel=f"error [{unit}]", title=titles[1])
+    ax.legend(loc="upper left", ncol=2, fontsize=9)
+    ax = axes[2]
+    _mark(ax, t_hold, t_contact)
+    ax.plot(t, command, lw=0.7, label=l_cmd)
+    ax.plot(t, applied, lw=0.9, ls="--", label="amplifier output")
+    ax.axhline(V_hi, color="r", lw=0.6, ls=":")
+    ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
+    ax.set(xlabel="time [s]", ylabel="voltage [V]", title=titles[2])
+    ax.legend(loc="lower right", fontsize=9)
+    return fig
+
+
 def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     """Write the figures of a ``piezo-*`` run into ``out``.
 
@@ -68,54 +99,24 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     V_hi = float(exp.parameters.get("MadalineSmc.V_max", 150.0))
     files = {}
 
+    marks = (t_hold, t_contact)
+    limits = (V_lo, V_hi)
     # figs. 15-17: PD-1
-    fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
-    ax = axes[0]
-    _mark(ax, t_hold, t_contact, label=True)
-    ax.plot(t, x_ref * UM, "k--", lw=1.3, label="reference $x_{1r}$")
-    ax.plot(t, x1 * UM, lw=1.0, label="PD-1 position $x_1$")
-    ax.set(ylabel="position [µm]", title="Position tracking of PD-1 (fig. 15)")
-    ax.legend(loc="upper left", fontsize=9)
-    ax = axes[1]
-    _mark(ax, t_hold, t_contact)
-    ax.plot(t, (x_ref - x1_meas) * UM, color="0.7", lw=0.5, label="as the strain gauge reads it")
-    ax.plot(t, (x_ref - x1) * UM, lw=0.9, label="true $e_x = x_{1r} - x_1$")
-    _error_limits(ax, np.concatenate([t, t]), np.concatenate([x_ref - x1, x_ref - x1_meas]) * UM, t_hold)
-    ax.set(ylabel="error [µm]", title="Tracking error of PD-1 (fig. 16)")
-    ax.legend(loc="upper left", ncol=2, fontsize=9)
-    ax = axes[2]
-    _mark(ax, t_hold, t_contact)
-    ax.plot(t, V1c, lw=0.7, label="command $V_1$")
-    ax.plot(t, V1, lw=0.9, ls="--", label="amplifier output")
-    ax.axhline(V_hi, color="r", lw=0.6, ls=":")
-    ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
-    ax.set(xlabel="time [s]", ylabel="voltage [V]", title="Control input for PD-1 (fig. 17)")
-    ax.legend(loc="lower right", fontsize=9)
+    fig = _channel_figure(
+        t, marks, limits, scale=UM, unit="µm", quantity="position", ref=x_ref, true=x1, meas=x1_meas,
+        labels=("reference $x_{1r}$", "PD-1 position $x_1$", "as the strain gauge reads it",
+                "true $e_x = x_{1r} - x_1$", "command $V_1$"),
+        titles=("Position tracking of PD-1 (fig. 15)", "Tracking error of PD-1 (fig. 16)",
+                "Control input for PD-1 (fig. 17)"), command=V1c, applied=V1)
     files["position"] = _save(fig, out / f"{name}-position.png")
 
     # figs. 18-20: force (PD-2)
-    fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
-    ax = axes[0]
-    _mark(ax, t_hold, t_contact, label=True)
-    ax.plot(t, F_ref, "k--", lw=1.3, label="reference $F_r$")
-    ax.plot(t, F, lw=1.0, label="load-cell force $F$")
-    ax.set(ylabel="force [N]", title="Force tracking (fig. 18)")
-    ax.legend(loc="upper left", fontsize=9)
-    ax = axes[1]
-    _mark(ax, t_hold, t_contact)
-    ax.plot(t, F_ref - F_meas, color="0.7", lw=0.5, label="as the load cell reads it (noise, drift)")
-    ax.plot(t, F_ref - F, lw=0.9, label="true $e_F = F_r - F$")
-    _error_limits(ax, np.concatenate([t, t]), np.concatenate([F_ref - F, F_ref - F_meas]), t_hold)
-    ax.set(ylabel="error [N]", title="Force tracking error (fig. 19)")
-    ax.legend(loc="upper left", ncol=2, fontsize=9)
-    ax = axes[2]
-    _mark(ax, t_hold, t_contact)
-    ax.plot(t, V2c, lw=0.7, label="command $V_2$")
-    ax.plot(t, V2, lw=0.9, ls="--", label="amplifier output")
-    ax.axhline(V_hi, color="r", lw=0.6, ls=":")
-    ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
-    ax.set(xlabel="time [s]", ylabel="voltage [V]", title="Control input for PD-2 (fig. 20)")
-    ax.legend(loc="lower right", fontsize=9)
+    fig = _channel_figure(
+        t, marks, limits, scale=1.0, unit="N", quantity="force", ref=F_ref, true=F, meas=F_meas,
+        labels=("reference $F_r$", "load-cell force $F$", "as the load cell reads it (noise, drift)",
+                "true $e_F = F_r - F$", "command $V_2$"),
+        titles=("Force tracking (fig. 18)", "Force tracking error (fig. 19)", "Control input for PD-2 (fig. 20)"),
+        command=V2c, applied=V2)
     files["force"] = _save(fig, out / f"{name}-force.png")
 
     # fig. 21: PD-2
