@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from cosim.pythonfmu_entry import entry_module_name, entry_source
+
 ROOT = Path(__file__).resolve().parent.parent
 #: fmus/ of the source checkout (an installed copy builds into ./fmus)
 DEFAULT_OUT = ROOT / "fmus" if (ROOT / "pyproject.toml").is_file() else Path.cwd() / "fmus"
@@ -28,16 +30,26 @@ DEFAULT_OUT = ROOT / "fmus" if (ROOT / "pyproject.toml").is_file() else Path.cwd
 __all__ = ["FmuSource", "FMU_SOURCES", "build_fmu", "build_all", "ensure_built", "fmu_path"]
 
 
+ENTRY_HELPER = "cosim/pythonfmu_entry.py"
+
+
 @dataclass(frozen=True)
 class FmuSource:
-    """An FMU's script (``package/module.py`` holding the class) and the modules it bundles."""
+    """An FMU's script (``package/module.py`` holding the class) and the modules it bundles.
+
+    Every FMU also bundles ``cosim/pythonfmu_entry.py`` (its entry module's helper).
+    """
 
     name: str
     script: str
     modules: tuple[str, ...]
 
+    def bundled(self) -> tuple[str, ...]:
+        """The modules bundled under ``resources/``, by path in the project."""
+        return tuple(dict.fromkeys(self.modules + (ENTRY_HELPER,)))
+
     def files(self) -> list[Path]:
-        return [ROOT / self.script] + [ROOT / m for m in self.modules] + [ROOT / "cosim" / "status_shim.c"]
+        return [ROOT / self.script] + [ROOT / m for m in self.bundled()] + [ROOT / "cosim" / "status_shim.c"]
 
 
 FMU_SOURCES = {
@@ -173,7 +185,7 @@ def build_fmu(name: str | FmuSource, out: Path | str = DEFAULT_OUT) -> Path:
         script = stage / Path(source.script).name
         shutil.copy2(ROOT / source.script, script)
         packages = stage / "packages"
-        for module in source.modules:
+        for module in source.bundled():
             dest = packages / module
             dest.parent.mkdir(parents=True, exist_ok=True)
             (dest.parent / "__init__.py").touch()
@@ -186,11 +198,19 @@ def build_fmu(name: str | FmuSource, out: Path | str = DEFAULT_OUT) -> Path:
         target = fmu_path(name, out)
         shim = status_shim()
         linux_binary = f"binaries/linux64/{name}.so"
+        script_module = script.stem
+        entry = entry_module_name(script_module)
         with zipfile.ZipFile(built) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():
                 data = zin.read(item.filename)
                 if item.filename == "modelDescription.xml":
                     data = finish_model_description(data, cls)
+                elif item.filename == "resources/slavemodule.txt":
+                    # the export library enters through a module that imports the class (cosim/pythonfmu_entry.py)
+                    if data.decode().strip() != script_module:
+                        raise RuntimeError(f"pythonfmu wrote slavemodule.txt = {data!r}, expected {script_module!r}")
+                    zout.writestr(f"resources/{entry}.py", entry_source(script_module, name))
+                    data = entry.encode()
                 elif item.filename == linux_binary and shim is not None:
                     zout.writestr("binaries/linux64/pythonfmu-export.so", data)
                     data = shim
@@ -206,7 +226,8 @@ def status_shim() -> bytes | None:
 
     The shim goes in front of pythonfmu's export library in ``binaries/linux64``: it
     turns an initialisation that logged fmi2Error into an fmi2Error status, which the
-    export library cannot (it ignores what Python returns there).
+    export library cannot (it ignores what Python returns there), and reuses freed
+    instances, since the export library keeps memory at every instantiation.
     """
     if not _SHIM:
         cc = shutil.which("gcc") or shutil.which("cc")
@@ -217,7 +238,8 @@ def status_shim() -> bytes | None:
         else:
             with tempfile.TemporaryDirectory(prefix="cosim_shim_") as tmp:
                 so = Path(tmp) / "shim.so"
-                done = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(so),
+                done = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-pthread",
+                                       "-o", str(so),
                                        str(Path(__file__).with_name("status_shim.c")), "-ldl"],
                                       capture_output=True, text=True)
                 if done.returncode != 0:

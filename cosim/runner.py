@@ -108,7 +108,8 @@ def profile_lines(result: Result) -> list[str]:
     for comp in comps:
         calls = [prof[f"{comp}.{c}"] for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
         fmi += sum(calls)
-        lines.append(f"  {comp:14s} setReal {us(calls[0]):6.2f}  doStep {us(calls[1]):6.2f}  getReal {us(calls[2]):6.2f}")
+        lines.append(f"  {comp:14s} setReal {us(calls[0]):6.2f}  doStep {us(calls[1]):6.2f}"
+                     f"  getReal {us(calls[2]):6.2f}")
     loop = prof["loop"]
     overhead = loop - fmi - prof["recording"]
     lines.append(f"  FMI calls {us(fmi):.2f}, recording {us(prof['recording']):.2f}, master overhead "

@@ -1,17 +1,33 @@
 /* FMI 2.0 co-simulation shim in front of pythonfmu's export library.
  *
- * pythonfmu 0.7 ignores the status Python returns from initialisation, so an FMU that
- * refuses its parameters can only log the error and answer fmi2OK. This shim forwards
- * every call to the export library (pythonfmu-export.so beside this file) and watches
- * the statuses the FMU logs: fmi2ExitInitializationMode that logged fmi2Error (or
- * worse) returns fmi2Error. Everything else is passed through unchanged.
+ * Forwards every call to the export library (pythonfmu-export.so beside this file) and
+ * adds two things pythonfmu 0.7 lacks:
  *
- * Built by cosim/build.py with the system C compiler; binaries/linux64 only.
+ * 1. Status at initialisation. pythonfmu ignores the status Python returns there, so an
+ *    FMU that refuses its parameters can only log the error. The shim watches the statuses
+ *    the FMU logs: fmi2ExitInitializationMode that logged fmi2Error (or worse) returns
+ *    fmi2Error.
+ *
+ * 2. Instance reuse. Every fmi2Instantiate of the export library keeps about 1 KB it never
+ *    frees (it re-executes the FMU's entry module and keeps what it inspects; see
+ *    cosim/pythonfmu_entry.py). So once an instance key (GUID, resource location, instance
+ *    name, visible, loggingOn) has been instantiated before, fmi2FreeInstance parks its
+ *    instance instead of freeing it, and the next fmi2Instantiate with that key takes it
+ *    back after fmi2Reset, which makes a new Python instance: the host sees exactly a fresh
+ *    instance, and a host that frees and re-instantiates FMUs in a loop keeps constant
+ *    memory. A host that instantiates each key once (a new unzip folder per run) never
+ *    gets an instance parked, so unloading the library loses nothing. At most MAX_PARKED
+ *    instances are parked (the oldest is freed for real beyond that); one whose debug
+ *    logging the host changed, or whose reset fails, is freed for real.
+ *
+ * Everything else is passed through unchanged. Built by cosim/build.py with the system C
+ * compiler; binaries/linux64 only.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <libgen.h>
 #include <limits.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -44,18 +60,29 @@ typedef struct {
     fmi2ComponentEnvironment componentEnvironment;
 } fmi2CallbackFunctions;
 
-/* One record per instance: the host's callbacks, ours, and the worst status logged. */
+/* One record per instance: the host's callbacks, ours, the worst status logged, and the
+ * key under which a freed instance is parked for reuse. */
 typedef struct Instance {
     fmi2CallbackFunctions host;
     fmi2CallbackFunctions mine;
     fmi2Component real;
     int worst;
+    int reusable;        /* its key was instantiated before: park it when freed */
+    int debug_changed;   /* the host called fmi2SetDebugLogging: not parked */
+    char *key;
     struct Instance *next;
 } Instance;
 
-static Instance *instances = NULL;
+#define MAX_PARKED 16
+#define SEEN_KEYS 16
+
+static Instance *instances = NULL;   /* in use by a host */
+static Instance *parked = NULL;      /* freed by their host, newest first */
+static char *seen[SEEN_KEYS];        /* keys of the last instantiations (a ring) */
+static int seen_next = 0;
+static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
 static void *library = NULL;
-static char load_error[2048] = "";
+static char load_error[PATH_MAX + 256] = "";
 
 static void *symbol(const char *name) {
     if (!library) {
@@ -77,9 +104,44 @@ static void *symbol(const char *name) {
 }
 
 static Instance *find(fmi2Component c) {
-    for (Instance *i = instances; i; i = i->next)
-        if (i->real == c) return i;
+    pthread_mutex_lock(&lock);
+    Instance *found = NULL;
+    for (Instance *i = instances; i && !found; i = i->next)
+        if (i->real == c) found = i;
+    pthread_mutex_unlock(&lock);
+    return found;
+}
+
+/* Remove and return the record of c from a list (caller holds the lock). */
+static Instance *unlink_from(Instance **list, fmi2Component c, const char *key) {
+    for (Instance **p = list; *p; p = &(*p)->next) {
+        if ((c && (*p)->real == c) || (key && strcmp((*p)->key, key) == 0)) {
+            Instance *found = *p;
+            *p = found->next;
+            found->next = NULL;
+            return found;
+        }
+    }
     return NULL;
+}
+
+static char *make_key(fmi2String guid, fmi2String resources, fmi2String name, fmi2Boolean visible,
+                      fmi2Boolean loggingOn) {
+    const char *g = guid ? guid : "", *r = resources ? resources : "", *n = name ? name : "";
+    size_t size = strlen(g) + strlen(r) + strlen(n) + 8;
+    char *key = malloc(size);
+    if (key) snprintf(key, size, "%s\n%s\n%s\n%d%d", g, r, n, visible ? 1 : 0, loggingOn ? 1 : 0);
+    return key;
+}
+
+/* True if key was instantiated recently; remembers it otherwise (caller holds the lock). */
+static int seen_before(const char *key) {
+    for (int i = 0; i < SEEN_KEYS; i++)
+        if (seen[i] && strcmp(seen[i], key) == 0) return 1;
+    free(seen[seen_next]);
+    seen[seen_next] = strdup(key);
+    seen_next = (seen_next + 1) % SEEN_KEYS;
+    return 0;
 }
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
@@ -143,6 +205,31 @@ REAL(fmi2Status, fmi2GetStringStatus, (fmi2Component, const fmi2StatusKind, fmi2
 EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2GetTypesPlatform_real() ? fmi2GetTypesPlatform_real()() : "default"; }
 EXPORT const char *fmi2GetVersion(void) { return fmi2GetVersion_real() ? fmi2GetVersion_real()() : "2.0"; }
 
+static void free_for_real(Instance *inst) {
+    if (fmi2FreeInstance_real()) fmi2FreeInstance_real()(inst->real);
+    free(inst->key);
+    free(inst);
+}
+
+/* A parked instance for this key, reset to a fresh state for the new host; NULL if none. */
+static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks) {
+    pthread_mutex_lock(&lock);
+    Instance *inst = key ? unlink_from(&parked, NULL, key) : NULL;
+    pthread_mutex_unlock(&lock);
+    if (!inst) return NULL;
+    inst->host = *callbacks;
+    inst->mine.allocateMemory = callbacks->allocateMemory;
+    inst->mine.freeMemory = callbacks->freeMemory;
+    inst->mine.stepFinished = callbacks->stepFinished;
+    inst->worst = fmi2OK;
+    fmi2Reset_t reset = fmi2Reset_real();
+    if (!reset || reset(inst->real) > fmi2Warning) {
+        free_for_real(inst);
+        return NULL;
+    }
+    return inst;
+}
+
 EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                                      const fmi2CallbackFunctions *callbacks, fmi2Boolean visible,
                                      fmi2Boolean loggingOn) {
@@ -154,32 +241,74 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
                               load_error[0] ? load_error : "pythonfmu-export.so has no fmi2Instantiate");
         return NULL;
     }
-    Instance *inst = calloc(1, sizeof *inst);
-    if (!inst) return NULL;
-    inst->host = *callbacks;
-    inst->mine = *callbacks;
-    inst->mine.logger = logger;
-    inst->mine.componentEnvironment = inst;
-    inst->real = f(name, type, guid, resources, &inst->mine, visible, loggingOn);
-    if (!inst->real) {
-        free(inst);
-        return NULL;
+    char *key = make_key(guid, resources, name, visible, loggingOn);
+    Instance *inst = reuse(key, callbacks);
+    if (inst) {
+        free(key);
+    } else {
+        inst = calloc(1, sizeof *inst);
+        if (!inst) {
+            free(key);
+            return NULL;
+        }
+        inst->key = key;
+        inst->host = *callbacks;
+        inst->mine = *callbacks;
+        inst->mine.logger = logger;
+        inst->mine.componentEnvironment = inst;
+        inst->real = f(name, type, guid, resources, &inst->mine, visible, loggingOn);
+        if (!inst->real) {
+            free(inst->key);
+            free(inst);
+            return NULL;
+        }
     }
+    pthread_mutex_lock(&lock);
+    if (!inst->reusable && inst->key) inst->reusable = seen_before(inst->key);
     inst->next = instances;
     instances = inst;
+    pthread_mutex_unlock(&lock);
     return inst->real;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
-    if (fmi2FreeInstance_real()) fmi2FreeInstance_real()(c);
-    for (Instance **p = &instances; *p; p = &(*p)->next) {
-        if ((*p)->real == c) {
-            Instance *gone = *p;
-            *p = gone->next;
-            free(gone);
-            break;
+    Instance *evicted = NULL;
+    pthread_mutex_lock(&lock);
+    Instance *inst = unlink_from(&instances, c, NULL);
+    int park = inst && inst->reusable && !inst->debug_changed;
+    if (park) {
+        memset(&inst->host, 0, sizeof inst->host);   /* nothing reaches the old host from here on */
+        inst->next = parked;
+        parked = inst;
+        int n = 0;
+        for (Instance **p = &parked; *p; p = &(*p)->next) {
+            if (++n > MAX_PARKED) {   /* the oldest ones */
+                evicted = *p;
+                *p = NULL;
+                break;
+            }
         }
     }
+    pthread_mutex_unlock(&lock);
+    if (!park) {
+        if (inst)
+            free_for_real(inst);
+        else if (c && fmi2FreeInstance_real())   /* not made through this shim */
+            fmi2FreeInstance_real()(c);
+    }
+    while (evicted) {
+        Instance *next = evicted->next;
+        free_for_real(evicted);
+        evicted = next;
+    }
+}
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    fmi2SetDebugLogging_t f = fmi2SetDebugLogging_real();
+    if (!f) return MISSING;
+    Instance *inst = find(c);
+    if (inst) inst->debug_changed = 1;
+    return f(c, on, n, cat);
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
@@ -195,7 +324,6 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 #define FORWARD(fn, params, args) EXPORT fmi2Status fn params { \
     fn##_t f = fn##_real(); return f ? f args : MISSING; }
 
-FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
 FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
         (c, td, tol, t0, sd, t1))
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))

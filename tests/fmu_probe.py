@@ -25,8 +25,12 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
-def main(path: str, scenario: dict) -> dict:
-    log = []
+def host_callbacks(log: list) -> fmi2CallbackFunctions:
+    """Host callbacks that append ``[STATUS, MESSAGE]`` to ``log``; keep the result alive while in use.
+
+    fmpy's logger proxy (which formats the variadic message) points at the last one made.
+    """
+    from fmpy.logging import addLoggerProxy
 
     def logger(env, instance, status, category, message):
         log.append([NAMES[status], message.decode("utf-8", "replace")])
@@ -35,8 +39,13 @@ def main(path: str, scenario: dict) -> dict:
     cb.logger = fmi2CallbackLoggerTYPE(logger)
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    from fmpy.logging import addLoggerProxy
     addLoggerProxy(ctypes.byref(cb))
+    return cb
+
+
+def main(path: str, scenario: dict) -> dict:
+    log = []
+    cb = host_callbacks(log)
 
     md = read_model_description(path)
     types = {v.name: (v.valueReference, v.type) for v in md.modelVariables}

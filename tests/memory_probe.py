@@ -1,11 +1,17 @@
 """Memory and file handles over long runs and repeated instantiation, in a fresh process.
 
     python -m tests.memory_probe long STOP_TIME RECORD_EVERY   -> peak RSS [MiB] after one belt-sigmoid run
-    python -m tests.memory_probe reinstantiate N               -> RSS [MiB] and open fds after N/10 and N runs
+    python -m tests.memory_probe reinstantiate N [renamed]     -> RSS [MiB], open fds and Python heap blocks
+                                                                  after N/2 and N runs
+
+Each reinstantiation run makes, runs and frees a new 3-FMU belt loop. ``renamed`` gives
+the components new instance names every run, so the FMUs cannot hand back a parked
+instance (cosim/status_shim.c) and every run is a real fmi2Instantiate.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -28,11 +34,19 @@ def rss_mib(field: str = "VmRSS") -> float:
     return float("nan")
 
 
-def master(**kw) -> Master:
+def master(suffix: str = "", **kw) -> Master:
+    """The belt-sigmoid loop, its components named ``<component><suffix>``."""
     exp = get_experiment("belt-sigmoid")
     paths = ensure_built(sorted(set(exp.fmus.values())))
-    return Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
-                  order=exp.order, **kw)
+
+    def rename(qname: str) -> str:
+        comp, _, var = qname.partition(".")
+        return f"{comp}{suffix}.{var}"
+
+    return Master({c + suffix: paths[f] for c, f in exp.fmus.items()},
+                  [(rename(a), rename(b)) for a, b in exp.connections],
+                  parameters={rename(k): v for k, v in exp.parameters.items()},
+                  order=[c + suffix for c in exp.order], **kw)
 
 
 if __name__ == "__main__":
@@ -42,9 +56,13 @@ if __name__ == "__main__":
         print(json.dumps({"peak_rss_mib": peak, "rows": len(r), "status": r.status}))
     else:
         n = int(sys.argv[2])
+        renamed = sys.argv[3:] == ["renamed"]
         marks = {}
         for i in range(1, n + 1):
-            master(record=["BeltDrive.y"]).run(0.001)
-            if i in (n // 10, n):
-                marks[i] = {"rss_mib": rss_mib(), "fds": len(os.listdir("/proc/self/fd"))}
+            suffix = f"_{i}" if renamed else ""
+            master(suffix, record=[f"BeltDrive{suffix}.y"]).run(0.001)
+            if i in (n // 2, n):
+                gc.collect()
+                marks[i] = {"rss_mib": rss_mib(), "fds": len(os.listdir("/proc/self/fd")),
+                            "blocks": sys.getallocatedblocks()}
         print(json.dumps(marks))

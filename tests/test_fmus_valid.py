@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import ctypes
+import importlib
+import sys
+import zipfile
+from pathlib import Path
+
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+
+from cosim.build import FMU_SOURCES
+from cosim.pythonfmu_entry import entry_module_name, entry_source, reentered
 
 
 def test_every_fmu_validates_with_no_message(fmus):
@@ -31,3 +40,40 @@ def test_outputs_declare_no_direct_feed_through_and_units(fmus):
 def test_units_of_key_variables(fmus, fmu, variable, unit):
     md = read_model_description(str(fmus[fmu]))
     assert {v.name: v.unit for v in md.modelVariables}[variable] == unit
+
+
+def test_the_export_library_enters_through_a_module_that_only_imports_the_class(fmus):
+    for name, path in fmus.items():
+        with zipfile.ZipFile(path) as z:
+            module = z.read("resources/slavemodule.txt").decode().strip()
+            source = z.read(f"resources/{module}.py").decode()
+        script = Path(FMU_SOURCES[name].script).stem
+        assert module == entry_module_name(script)
+        assert source == entry_source(script, name)
+        assert "class " not in source
+
+
+def test_a_re_executed_entry_module_takes_the_reference_the_export_library_releases(tmp_path, monkeypatch):
+    """What pythonfmu 0.7 does at fmi2Instantiate: sys.path gets the folder again, the module's
+    source runs with separate locals, then one reference to the module's namespace is released."""
+    (tmp_path / "thing_fmu.py").write_text("class Thing:\n    pass\n")
+    (tmp_path / "thing_fmu_entry.py").write_text(entry_source("thing_fmu", "Thing"))
+    monkeypatch.setattr(sys, "path", [str(tmp_path)] + sys.path)
+    module = importlib.import_module("thing_fmu_entry")
+    try:
+        namespace = vars(module)
+        code = compile((tmp_path / "thing_fmu_entry.py").read_text(), "thing_fmu_entry", "exec")
+        before = sys.getrefcount(namespace)
+        sys.path.insert(0, str(tmp_path))
+        local_namespace = {}
+        exec(code, namespace, local_namespace)
+        assert sys.getrefcount(namespace) == before + 1
+        assert local_namespace["Thing"] is module.Thing       # the class, not a new one
+        assert sys.path.count(str(tmp_path)) == 1
+        ctypes.pythonapi.Py_DecRef(ctypes.py_object(namespace))   # what the export library does next
+        assert sys.getrefcount(namespace) == before
+        # a plain import runs it with locals() is globals(): nothing is taken
+        assert not reentered(namespace, namespace)
+    finally:
+        for m in ("thing_fmu_entry", "thing_fmu"):
+            sys.modules.pop(m, None)

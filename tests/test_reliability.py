@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.build import ROOT
+from cosim.build import FMU_SOURCES, ROOT
 from cosim.experiments import EXPERIMENTS, get_experiment
 from cosim.master import Master
 from cosim.runner import run_experiment
@@ -31,13 +31,64 @@ def test_a_60_s_run_with_decimated_recording_keeps_memory_flat(fmus):
     assert long["peak_rss_mib"] <= short["peak_rss_mib"] + 2.0, (short, long)
 
 
-def test_re_instantiating_200_times_keeps_file_handles_and_memory_bounded(fmus):
-    """fds are constant; RSS grows by what pythonfmu 0.7 keeps per freed instance (measured ~15 KB)."""
-    marks = probe("reinstantiate", "200")
-    first, last = marks["20"], marks["200"]
+def test_re_instantiating_400_times_keeps_file_handles_and_memory_flat(fmus):
+    """Runs 200..400 (600 freed and re-made instances): fds constant, no Python heap growth, RSS flat.
+
+    Measured: +0.02 MiB RSS and -136 heap blocks (pythonfmu 0.7 alone: +9 MiB, +84,000 blocks).
+    """
+    marks = probe("reinstantiate", "400")
+    first, last = marks["200"], marks["400"]
     assert last["fds"] == first["fds"]
-    per_instance_kib = (last["rss_mib"] - first["rss_mib"]) * 1024 / (180 * 3)
-    assert per_instance_kib < 64, marks
+    assert last["blocks"] - first["blocks"] < 300, marks          # < 0.5 block per instance
+    assert (last["rss_mib"] - first["rss_mib"]) * 1024 < 600, marks  # < 1 KiB per instance
+
+
+def test_instances_that_cannot_be_reused_keep_at_most_what_the_export_library_keeps(fmus):
+    """New instance names every run: each is a real fmi2Instantiate; about 14 blocks, 2 KiB each.
+
+    Without the entry module (cosim/pythonfmu_entry.py) it was about 140 blocks, 15 KiB.
+    """
+    marks = probe("reinstantiate", "400", "renamed")
+    first, last = marks["200"], marks["400"]
+    assert last["fds"] == first["fds"]
+    assert (last["blocks"] - first["blocks"]) / 600 < 20, marks
+    assert (last["rss_mib"] - first["rss_mib"]) * 1024 / 600 < 4, marks
+
+
+def reuse_probe(fmu, specs):
+    proc = subprocess.run([sys.executable, "-m", "tests.reuse_probe", str(fmu)],
+                          input=json.dumps(specs), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, f"the FMU crashed its host (exit {proc.returncode}): {proc.stderr[-2000:]}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_a_freed_instance_comes_back_as_a_fresh_one(fmus):
+    """Same name and folder: from the third instance on the FMU hands back the parked one, reset.
+
+    Its parameters and state start from the defaults again, a refused parameter is reported to
+    the new host only, and an instance under another name is a new one.
+    """
+    heavy = {"m_load": 10.0}
+    runs = reuse_probe(fmus["BeltDrive"], [
+        {"name": "belt"}, {"name": "belt", "parameters": heavy}, {"name": "belt"},
+        {"name": "belt", "parameters": heavy}, {"name": "belt", "parameters": {"m_load": -1.0}},
+        {"name": "belt"}, {"name": "other"}])
+    default, loaded = runs[0]["outputs"], runs[1]["outputs"]
+    assert default != loaded
+    assert len({r["component"] for r in runs[1:6]}) == 1          # reused from the second on
+    assert runs[6]["component"] != runs[1]["component"]
+    assert runs[2]["outputs"] == default and runs[5]["outputs"] == default and runs[6]["outputs"] == default
+    assert runs[3]["outputs"] == loaded
+    assert runs[4]["init"] == "error"
+    assert any("m_load = -1.0 kg is out of range" in m for _, m in runs[4]["log"]), runs[4]["log"]
+    assert all(not r["log"] for k, r in enumerate(runs) if k != 4)
+
+
+@pytest.mark.parametrize("name", sorted(FMU_SOURCES))
+def test_every_fmu_reused_gives_what_a_new_one_gives(fmus, name):
+    runs = reuse_probe(fmus[name], [{"name": "x"}] * 4)
+    assert runs[2]["component"] == runs[1]["component"] == runs[3]["component"]
+    assert all(r["init"] == "ok" and r["outputs"] == runs[0]["outputs"] for r in runs), runs
 
 
 def test_fifty_instances_of_each_fmu_in_one_process_stay_independent(fmus):

@@ -1,0 +1,66 @@
+"""Instantiate, run and free one FMU several times from one unzip folder, in a fresh process.
+
+    echo '[{"name": "belt", "parameters": {...}}, ...]' | python -m tests.reuse_probe FMU.fmu
+
+Each entry is one instance: a new host logger, fmi2Instantiate with that instance name,
+the parameters, initialisation, 50 steps of 0.1 ms with every Real input at 1.0, the
+Real outputs, fmi2Terminate and fmi2FreeInstance. Prints, as JSON, a list with each
+instance's component address, initialisation status, outputs and log. Run in a
+subprocess, a crash fails the calling test instead of the test suite.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import sys
+import tempfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from tests.fmu_probe import NAMES, host_callbacks
+
+
+def one_instance(md, unzip: str, spec: dict, keep: list) -> dict:
+    log: list = []
+    cb = host_callbacks(log)
+    keep.append(cb)
+    vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=spec["name"])
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    out = {"component": ctypes.cast(fmu.component, ctypes.c_void_p).value, "log": log, "outputs": {}}
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for name, value in spec.get("parameters", {}).items():
+        ref, t = vr[name]
+        {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean}[t]([ref], [value])
+    try:
+        fmu.exitInitializationMode()
+        out["init"] = "ok"
+    except FMICallException as exc:
+        out["init"] = NAMES[exc.status]
+    if out["init"] == "ok":
+        for k in range(50):
+            if inputs:
+                fmu.setReal(inputs, [1.0] * len(inputs))
+            fmu.doStep(k * 1e-4, 1e-4)
+        out["outputs"] = {v.name: fmu.getReal([v.valueReference])[0] for v in md.modelVariables
+                          if v.causality == "output" and v.type == "Real"}
+    fmu.terminate()
+    fmu.fmi2FreeInstance(fmu.component)     # the library stays loaded
+    return out
+
+
+def main(path: str, specs: list) -> list:
+    md = read_model_description(path)
+    unzip = extract(path, tempfile.mkdtemp(prefix="reuse_probe_"))
+    keep: list = []
+    return [one_instance(md, unzip, spec, keep) for spec in specs]
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(sys.argv[1], json.loads(sys.stdin.read()))))
