@@ -1,7 +1,7 @@
 /* FMI 2.0 co-simulation shim in front of pythonfmu's export library.
  *
  * Forwards every call to the export library (pythonfmu-export.so beside this file) and
- * adds two things pythonfmu 0.7 lacks:
+ * adds three things pythonfmu 0.7 lacks:
  *
  * 1. Status at initialisation. pythonfmu ignores the status Python returns there, so an
  *    FMU that refuses its parameters can only log the error. The shim watches the statuses
@@ -20,11 +20,19 @@
  *    instances are parked (the oldest is freed for real beyond that); one whose debug
  *    logging the host changed, or whose reset fails, is freed for real.
  *
+ * 3. One export library per process. The export library cannot be unloaded while Python
+ *    objects it made live, so a host that unzips the FMU anew for every run (libcosim, for
+ *    each execution; fmpy's simulate_fmu) would load and keep one more copy each time. The
+ *    shim uses a loaded export library with the same GNU build ID when there is one, and
+ *    loads the one beside it otherwise.
+ *
  * Everything else is passed through unchanged. Built by cosim/build.py with the system C
  * compiler; binaries/linux64 only.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <elf.h>
+#include <link.h>
 #include <libgen.h>
 #include <limits.h>
 #include <pthread.h>
@@ -84,6 +92,85 @@ static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
 static void *library = NULL;
 static char load_error[PATH_MAX + 256] = "";
 
+/* The GNU build ID in a block of ELF notes: its length, 0 if there is none. */
+static size_t note_build_id(const unsigned char *notes, size_t size, unsigned char *id, size_t cap) {
+    size_t at = 0;
+    while (at + sizeof(Elf64_Nhdr) <= size) {
+        Elf64_Nhdr nh;
+        memcpy(&nh, notes + at, sizeof nh);
+        size_t name_at = at + sizeof nh, desc_at = name_at + ((nh.n_namesz + 3u) & ~3u);
+        size_t next = desc_at + ((nh.n_descsz + 3u) & ~3u);
+        if (next > size) break;
+        if (nh.n_type == NT_GNU_BUILD_ID && nh.n_namesz == 4 && memcmp(notes + name_at, "GNU", 4) == 0 &&
+            nh.n_descsz <= cap) {
+            memcpy(id, notes + desc_at, nh.n_descsz);
+            return nh.n_descsz;
+        }
+        at = next;
+    }
+    return 0;
+}
+
+/* The GNU build ID of an ELF64 file, read from its PT_NOTE segments; 0 if none. */
+static size_t file_build_id(const char *path, unsigned char *id, size_t cap) {
+    FILE *f = fopen(path, "rb");
+    if (!f) return 0;
+    Elf64_Ehdr eh;
+    size_t n = 0;
+    if (fread(&eh, sizeof eh, 1, f) == 1 && memcmp(eh.e_ident, ELFMAG, SELFMAG) == 0 &&
+        eh.e_ident[EI_CLASS] == ELFCLASS64 && eh.e_phentsize == sizeof(Elf64_Phdr)) {
+        for (int i = 0; i < eh.e_phnum && !n; i++) {
+            Elf64_Phdr ph;
+            if (fseek(f, (long)(eh.e_phoff + (Elf64_Off)i * sizeof ph), SEEK_SET) || fread(&ph, sizeof ph, 1, f) != 1)
+                break;
+            if (ph.p_type != PT_NOTE || ph.p_filesz > 65536) continue;
+            unsigned char *notes = malloc(ph.p_filesz);
+            if (notes && !fseek(f, (long)ph.p_offset, SEEK_SET) && fread(notes, 1, ph.p_filesz, f) == ph.p_filesz)
+                n = note_build_id(notes, ph.p_filesz, id, cap);
+            free(notes);
+        }
+    }
+    fclose(f);
+    return n;
+}
+
+typedef struct {
+    unsigned char id[64];
+    size_t n;
+    char path[PATH_MAX];
+} Wanted;
+
+static int find_loaded(struct dl_phdr_info *info, size_t size, void *data) {
+    Wanted *w = data;
+    (void)size;
+    if (!info->dlpi_name || !info->dlpi_name[0]) return 0;
+    for (int i = 0; i < info->dlpi_phnum; i++) {
+        const ElfW(Phdr) *ph = &info->dlpi_phdr[i];
+        unsigned char id[64];
+        if (ph->p_type == PT_NOTE &&
+            note_build_id((const unsigned char *)(info->dlpi_addr + ph->p_vaddr), ph->p_memsz, id, sizeof id) == w->n &&
+            memcmp(id, w->id, w->n) == 0) {
+            snprintf(w->path, sizeof w->path, "%s", info->dlpi_name);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The export library beside this file, or an identical one (same build ID) that the process
+ * has loaded already from another FMU's folder: hosts that unzip every FMU anew (libcosim
+ * does, for each execution) then load it once, and the export library, which cannot be
+ * unloaded, does not pile up a copy per run. */
+static void *load_export_library(const char *path) {
+    Wanted w = {.n = 0};
+    w.n = file_build_id(path, w.id, sizeof w.id);
+    if (w.n && dl_iterate_phdr(find_loaded, &w)) {
+        void *loaded = dlopen(w.path, RTLD_NOW | RTLD_NOLOAD);
+        if (loaded) return loaded;
+    }
+    return dlopen(path, RTLD_NOW | RTLD_LOCAL);
+}
+
 static void *symbol(const char *name) {
     if (!library) {
         Dl_info info;
@@ -93,7 +180,7 @@ static void *symbol(const char *name) {
         path[sizeof path - 1] = '\0';
         char joined[PATH_MAX];
         snprintf(joined, sizeof joined, "%s/pythonfmu-export.so", dirname(path));
-        library = dlopen(joined, RTLD_NOW | RTLD_LOCAL);
+        library = load_export_library(joined);
         if (!library) {
             const char *why = dlerror();
             snprintf(load_error, sizeof load_error, "cannot load %s: %s", joined, why ? why : "unknown error");

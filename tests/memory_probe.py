@@ -4,6 +4,9 @@
     python -m tests.memory_probe reinstantiate N [renamed]     -> RSS [MiB], open fds and Python heap blocks
                                                                   after N/2 and N runs
 
+    python -m tests.memory_probe unzip-anew N                  -> RSS [MiB], heap blocks and loaded export
+                                                                  libraries after N/2 and N fmpy.simulate_fmu runs
+
 Each reinstantiation run makes, runs and frees a new 3-FMU belt loop. ``renamed`` gives
 the components new instance names every run, so the FMUs cannot hand back a parked
 instance (cosim/status_shim.c) and every run is a real fmi2Instantiate.
@@ -34,6 +37,12 @@ def rss_mib(field: str = "VmRSS") -> float:
     return float("nan")
 
 
+def export_libraries() -> int:
+    """How many distinct pythonfmu export library files this process has mapped."""
+    with open("/proc/self/maps") as f:
+        return len({line.split(None, 5)[5].strip() for line in f if "pythonfmu-export" in line})
+
+
 def master(suffix: str = "", **kw) -> Master:
     """The belt-sigmoid loop, its components named ``<component><suffix>``."""
     exp = get_experiment("belt-sigmoid")
@@ -54,6 +63,20 @@ if __name__ == "__main__":
         r = master(record_every=int(sys.argv[3])).run(float(sys.argv[2]))
         peak = rss_mib("VmHWM")
         print(json.dumps({"peak_rss_mib": peak, "rows": len(r), "status": r.status}))
+    elif sys.argv[1] == "unzip-anew":
+        # fmpy's simulate_fmu unzips the FMU into a new folder, loads its library and unloads it, every run
+        from fmpy import simulate_fmu
+
+        n = int(sys.argv[2])
+        path = ensure_built(["BeltDrive"])["BeltDrive"]
+        marks = {}
+        for i in range(1, n + 1):
+            simulate_fmu(str(path), stop_time=1e-3, step_size=1e-4, output=["y"])
+            if i in (n // 2, n):
+                gc.collect()
+                marks[i] = {"rss_mib": rss_mib(), "blocks": sys.getallocatedblocks(),
+                            "export_libraries": export_libraries()}
+        print(json.dumps(marks))
     else:
         n = int(sys.argv[2])
         renamed = sys.argv[3:] == ["renamed"]

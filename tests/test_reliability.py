@@ -55,6 +55,17 @@ def test_instances_that_cannot_be_reused_keep_at_most_what_the_export_library_ke
     assert (last["rss_mib"] - first["rss_mib"]) * 1024 / 600 < 4, marks
 
 
+def test_a_host_that_unzips_the_fmu_for_every_run_loads_the_export_library_once(fmus):
+    """fmpy.simulate_fmu 100 times: one export library in the process, RSS about flat.
+
+    Measured: +0.03 MiB over runs 50..100; each run used to load a copy (about 290 KB) that stayed.
+    """
+    marks = probe("unzip-anew", "100")
+    first, last = marks["50"], marks["100"]
+    assert first["export_libraries"] == last["export_libraries"] == 1, marks
+    assert (last["rss_mib"] - first["rss_mib"]) * 1024 / 50 < 32, marks
+
+
 def reuse_probe(fmu, specs):
     proc = subprocess.run([sys.executable, "-m", "tests.reuse_probe", str(fmu)],
                           input=json.dumps(specs), cwd=ROOT, capture_output=True, text=True, timeout=120)
