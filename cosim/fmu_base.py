@@ -210,7 +210,9 @@ class FmuShell(Fmi2Slave):
 
     # --- FMI plumbing ------------------------------------------------------------------
     def _error(self, msg: str) -> None:
-        self.log(msg, Fmi2Status.error)
+        # an FMI log message is a printf format: '%' doubled, so that a value with '%' in it
+        # (a string parameter) cannot make a host that formats the message read arguments
+        self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
     def read_parameters(self, datacls):
         """An instance of a parameter dataclass from this FMU's parameter values."""

@@ -231,14 +231,19 @@ static int seen_before(const char *key) {
     return 0;
 }
 
+/* The export library passes each message, already formatted, as the format string with no
+ * arguments; the FMUs write '%' as "%%" there. So the message is text with "%%" for '%':
+ * nothing else in it is a conversion, and the host gets it as the argument of "%s". */
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
     Instance *inst = (Instance *)env;
     char text[8192];
-    va_list args;
-    va_start(args, message);
-    vsnprintf(text, sizeof text, message ? message : "", args);
-    va_end(args);
+    size_t n = 0;
+    for (const char *m = message ? message : ""; *m && n < sizeof text - 1; m++) {
+        text[n++] = *m;
+        if (m[0] == '%' && m[1] == '%') m++;
+    }
+    text[n] = '\0';
     if ((int)status > inst->worst) inst->worst = (int)status;
     if (inst->host.logger)
         inst->host.logger(inst->host.componentEnvironment, name, status, category, "%s", text);

@@ -43,6 +43,7 @@ BAD_PARAMETERS = [
     ("PiezoPair", "k_L", 0.0, "k_L = 0.0 N/m is out of range: must be > 0"),
     ("PiezoPair", "substeps", 0, "substeps = 0 1 is out of range: must be >= 1"),
     ("Trajectory", "shape", "square", "shape = 'square' is not a known shape"),
+    ("Trajectory", "shape", "%s%s%n 50%", "shape = '%s%s%n 50%' is not a known shape"),   # not a format
 ]
 
 
