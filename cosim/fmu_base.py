@@ -11,13 +11,16 @@ a ``do_step`` that returns False gives fmi2Discard, with the message in the FMU
 log; the return value of the initialisation calls is ignored, and an exception
 escaping into the export library gives fmi2Fatal and corrupts the host's memory.
 So nothing here raises into pythonfmu: a bad parameter is logged with status
-error at fmi2ExitInitializationMode, and every later doStep is refused with it.
+error at fmi2ExitInitializationMode, and every later doStep is refused with it; a
+bad value reference or a parameter set after initialisation is logged and ignored.
 ``cosim/status_shim.c``, which ``cosim build`` puts in front of the export library,
-turns that logged error into the fmi2Error status of fmi2ExitInitializationMode.
+turns an error logged during initialisation, value access or an FMU state call into
+that call's fmi2Error status.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Sequence
@@ -171,27 +174,72 @@ class FmuShell(Fmi2Slave):
             self.register_variable(var)
         self._inputs = tuple(v.name for v in self.variables
                              if v.causality == "input" and isinstance(v.start, float))
-        # value reference -> attribute name of each Real variable (None for other types)
+        # value reference -> attribute name of each Real variable (None for other types); the
+        # settable ones lose the parameters at initialisation
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
+        self._settable_real_names = self._real_names
 
-    # --- fast Real access (called by the export library every step) ---------------------
+    # --- value access (the export library calls get_real/set_real every step) -------------
+    # Nothing here raises into pythonfmu (that is fmi2Fatal): a value reference that is not a
+    # variable of the call's type, or a parameter set after initialisation, is logged as an
+    # error and ignored (the status shim then returns fmi2Error for the call).
     def get_real(self, vrs):
         names = self._real_names
         try:
             return [getattr(self, names[vr]) for vr in vrs]
         except (IndexError, TypeError):
-            bad = [vr for vr in vrs if not (0 <= vr < len(names) and names[vr])]
-            self._error(f"{self.instance_name}: getReal: value references {bad} are not Real variables")
+            self._error(self._refused("getReal", vrs, Real))
             return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
-        names = self._real_names
+        names = self._settable_real_names
         try:
             for vr, value in zip(vrs, values):
                 setattr(self, names[vr], value)
         except (IndexError, TypeError):
-            bad = [vr for vr in vrs if not (0 <= vr < len(names) and names[vr])]
-            self._error(f"{self.instance_name}: setReal: value references {bad} are not Real variables")
+            self._error(self._refused("setReal", vrs, Real))
+
+    def get_integer(self, vrs):
+        return self._get("getInteger", vrs, Integer, int, 0)
+
+    def get_boolean(self, vrs):
+        return self._get("getBoolean", vrs, Boolean, bool, False)
+
+    def get_string(self, vrs):
+        return self._get("getString", vrs, String, str, "")
+
+    def set_integer(self, vrs, values):
+        self._set("setInteger", vrs, values, Integer)
+
+    def set_boolean(self, vrs, values):
+        self._set("setBoolean", vrs, values, Boolean)
+
+    def set_string(self, vrs, values):
+        self._set("setString", vrs, values, String)
+
+    def _get(self, call, vrs, kind, convert, default):
+        if any(not isinstance(self.vars.get(vr), kind) for vr in vrs):
+            self._error(self._refused(call, vrs, kind))
+            return [default] * len(vrs)
+        return [convert(self.vars[vr].getter()) for vr in vrs]
+
+    def _set(self, call, vrs, values, kind):
+        variables = [self.vars.get(vr) for vr in vrs]
+        if any(not isinstance(v, kind) or (self._initialized and v.causality == Fmi2Causality.parameter)
+               for v in variables):
+            self._error(self._refused(call, vrs, kind))
+            return
+        for v, value in zip(variables, values):
+            v.setter(value)
+
+    def _refused(self, call, vrs, kind) -> str:
+        """Why a value access was refused: references that are not of ``kind``, or fixed parameters."""
+        wrong = [vr for vr in vrs if not isinstance(self.vars.get(vr) if vr >= 0 else None, kind)]
+        if wrong:
+            return f"{self.instance_name}: {call}: value references {wrong} are not {kind.__name__} variables"
+        fixed = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.parameter]
+        return (f"{self.instance_name}: {call}: parameters {', '.join(fixed)} are fixed after initialisation: "
+                "set them before fmi2ExitInitializationMode")
 
     # --- to implement -----------------------------------------------------------------
     def initialize(self) -> None:
@@ -241,6 +289,13 @@ class FmuShell(Fmi2Slave):
             self._error(f"{self.instance_name}: {self._failed}")
             return
         self._initialized = True
+        self._settable_real_names = tuple(
+            None if sv.causality == Fmi2Causality.parameter else name
+            for sv, name in zip(self.vars.values(), self._real_names))
+
+    def terminate(self):
+        self._initialized = False
+        self._failed = "the instance was terminated (fmi2Terminate)"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._initialized:
@@ -276,9 +331,21 @@ class FmuShell(Fmi2Slave):
             state["_internal"] = _plain(self.get_internal_state()) if self._initialized else None
         except Exception as exc:
             state["_internal"] = None
-            state["_failed"] = f"fmi2GetFMUstate failed: {exc}"
-            self._error(f"{self.instance_name}: {state['_failed']}")
+            state["_failed"] = f"the state was saved from a failed fmi2GetFMUstate ({exc})"
+            self._error(f"{self.instance_name}: fmi2GetFMUstate failed: {exc}")
         return state
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        # fmi2DeSerializeFMUstate: bytes that are not a serialised state become a state that
+        # fmi2SetFMUstate refuses with this message (raising here would be fmi2Fatal)
+        try:
+            decoded = json.loads(state.decode("utf-8"))
+            if not isinstance(decoded, dict):
+                raise ValueError(f"a JSON {type(decoded).__name__}, not an object")
+            return decoded
+        except Exception as exc:
+            return {"_failed": f"the bytes given to fmi2DeSerializeFMUstate are not a serialised FMU state ({exc})"}
 
     def _set_fmu_state(self, state):
         # never raises into pythonfmu (see exit_initialization_mode): a bad state is logged and
@@ -289,7 +356,7 @@ class FmuShell(Fmi2Slave):
             initialized = bool(state.pop("_initialized", self._initialized))
             failed = state.pop("_failed", "")
             if failed:
-                raise ValueError(f"the state was saved from a failed fmi2GetFMUstate ({failed})")
+                raise ValueError(failed)
             self._t0 = float(state.pop("_t0", self._t0))
             super()._set_fmu_state(state)
             if initialized:

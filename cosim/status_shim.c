@@ -1,14 +1,17 @@
 /* FMI 2.0 co-simulation shim in front of pythonfmu's export library.
  *
- * Forwards every call to the export library (pythonfmu-export.so beside this file) and
- * adds three things pythonfmu 0.7 lacks:
+ * Forwards every call to the export library (pythonfmu-export.so beside this file); the
+ * host's fmi2Component is the shim's record of the instance, which holds the export
+ * library's. It adds what pythonfmu 0.7 lacks:
  *
- * 1. Status at initialisation. pythonfmu ignores the status Python returns there, so an
- *    FMU that refuses its parameters can only log the error. The shim watches the statuses
- *    the FMU logs: fmi2ExitInitializationMode that logged fmi2Error (or worse) returns
- *    fmi2Error.
+ * 1. Statuses. pythonfmu cannot return an error from the value access, initialisation and
+ *    FMU state calls: the FMUs log it (and never raise, which would be fmi2Fatal). The shim
+ *    watches the statuses logged during such a call and returns fmi2Error if one was an
+ *    error; fmi2DoStep keeps the export library's status (fmi2Discard when refused). Null
+ *    pointer arguments are refused with fmi2Error and a message, and fmi2FreeInstance of a
+ *    handle that is not (or no longer) an instance does nothing.
  *
- * 2. Instance reuse. Every fmi2Instantiate of the export library keeps about 1 KB it never
+ * 2. Instance reuse. Every fmi2Instantiate of the export library keeps about 2 KB it never
  *    frees (it re-executes the FMU's entry module and keeps what it inspects; see
  *    cosim/pythonfmu_entry.py). So once an instance key (GUID, resource location, instance
  *    name, visible, loggingOn) has been instantiated before, fmi2FreeInstance parks its
@@ -78,6 +81,7 @@ typedef struct Instance {
     int reusable;        /* its key was instantiated before: park it when freed */
     int debug_changed;   /* the host called fmi2SetDebugLogging: not parked */
     char *key;
+    char name[256];      /* the instance name, for the shim's own messages */
     struct Instance *next;
 } Instance;
 
@@ -190,19 +194,10 @@ static void *symbol(const char *name) {
     return dlsym(library, name);
 }
 
-static Instance *find(fmi2Component c) {
-    pthread_mutex_lock(&lock);
-    Instance *found = NULL;
-    for (Instance *i = instances; i && !found; i = i->next)
-        if (i->real == c) found = i;
-    pthread_mutex_unlock(&lock);
-    return found;
-}
-
-/* Remove and return the record of c from a list (caller holds the lock). */
-static Instance *unlink_from(Instance **list, fmi2Component c, const char *key) {
+/* Remove and return the record inst, or the first with key, from a list (caller holds the lock). */
+static Instance *unlink_from(Instance **list, const Instance *inst, const char *key) {
     for (Instance **p = list; *p; p = &(*p)->next) {
-        if ((c && (*p)->real == c) || (key && strcmp((*p)->key, key) == 0)) {
+        if ((inst && *p == inst) || (key && (*p)->key && strcmp((*p)->key, key) == 0)) {
             Instance *found = *p;
             *p = found->next;
             found->next = NULL;
@@ -344,6 +339,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
             return NULL;
         }
         inst->key = key;
+        snprintf(inst->name, sizeof inst->name, "%s", name ? name : "");
         inst->host = *callbacks;
         inst->mine = *callbacks;
         inst->mine.logger = logger;
@@ -360,13 +356,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     inst->next = instances;
     instances = inst;
     pthread_mutex_unlock(&lock);
-    return inst->real;
+    return inst;   /* the host's handle is our record; every call below finds the real one in it */
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     Instance *evicted = NULL;
     pthread_mutex_lock(&lock);
-    Instance *inst = unlink_from(&instances, c, NULL);
+    Instance *inst = unlink_from(&instances, c, NULL);   /* NULL: not ours, or freed already */
     int park = inst && inst->reusable && !inst->debug_changed;
     if (park) {
         memset(&inst->host, 0, sizeof inst->host);   /* nothing reaches the old host from here on */
@@ -382,12 +378,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
         }
     }
     pthread_mutex_unlock(&lock);
-    if (!park) {
-        if (inst)
-            free_for_real(inst);
-        else if (c && fmi2FreeInstance_real())   /* not made through this shim */
-            fmi2FreeInstance_real()(c);
-    }
+    if (inst && !park) free_for_real(inst);
     while (evicted) {
         Instance *next = evicted->next;
         free_for_real(evicted);
@@ -395,60 +386,83 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     }
 }
 
+/* Log an error of the shim itself to the instance's host. */
+static fmi2Status refuse(Instance *inst, const char *call, const char *what) {
+    char text[512];
+    snprintf(text, sizeof text, "%s: %s", call, what);
+    if (inst && inst->host.logger)
+        inst->host.logger(inst->host.componentEnvironment, inst->name, fmi2Error, "logStatusError", "%s", text);
+    return fmi2Error;
+}
+
+/* One FMI call on the export library's instance. Null arguments the standard requires are
+ * refused before the call. A checked call is one whose errors the export library cannot return
+ * as a status (the value access, the initialisation and the FMU state calls): an error the FMU
+ * logged during it makes it return fmi2Error. The others keep the export library's status. */
+#define CALL(fn, params, args, nulls, checked) EXPORT fmi2Status fn params { \
+    Instance *inst = (Instance *)c; \
+    fn##_t f = fn##_real(); \
+    if (!inst) return fmi2Error; \
+    if (!f) return MISSING; \
+    if (nulls) return refuse(inst, #fn, "a required pointer argument is NULL"); \
+    inst->worst = fmi2OK; \
+    fmi2Status status = f args; \
+    return (checked) && status < fmi2Error && inst->worst >= fmi2Error ? fmi2Error : status; }
+#define CHECKED(fn, params, args, nulls) CALL(fn, params, args, nulls, 1)
+#define FORWARD(fn, params, args, nulls) CALL(fn, params, args, nulls, 0)
+
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    Instance *inst = (Instance *)c;
     fmi2SetDebugLogging_t f = fmi2SetDebugLogging_real();
+    if (!inst) return fmi2Error;
     if (!f) return MISSING;
-    Instance *inst = find(c);
-    if (inst) inst->debug_changed = 1;
-    return f(c, on, n, cat);
+    if (n && !cat) return refuse(inst, "fmi2SetDebugLogging", "a required pointer argument is NULL");
+    inst->debug_changed = 1;
+    return f(inst->real, on, n, cat);
 }
 
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    fmi2ExitInitializationMode_t f = fmi2ExitInitializationMode_real();
-    if (!f) return MISSING;
-    Instance *inst = find(c);
-    if (inst) inst->worst = fmi2OK;
-    fmi2Status status = f(c);
-    if (inst && status < fmi2Error && inst->worst >= fmi2Error) return fmi2Error;
-    return status;
-}
-
-#define FORWARD(fn, params, args) EXPORT fmi2Status fn params { \
-    fn##_t f = fn##_real(); return f ? f args : MISSING; }
-
-FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
-        (c, td, tol, t0, sd, t1))
-FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2Terminate, (fmi2Component c), (c))
-FORWARD(fmi2Reset, (fmi2Component c), (c))
-FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
-        (c, vr, n, v))
-FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
-        (c, vr, n, v))
-FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
-        (c, vr, n, v))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
+#define R inst->real
+CHECKED(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
+                              fmi2Real t1), (R, td, tol, t0, sd, t1), 0)
+CHECKED(fmi2EnterInitializationMode, (fmi2Component c), (R), 0)
+CHECKED(fmi2ExitInitializationMode, (fmi2Component c), (R), 0)
+CHECKED(fmi2Terminate, (fmi2Component c), (R), 0)
+CHECKED(fmi2Reset, (fmi2Component c), (R), 0)
+CHECKED(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (R, vr, n, v),
+        n && (!vr || !v))
+CHECKED(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (R, vr, n, v),
+        n && (!vr || !v))
+CHECKED(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (R, vr, n, v),
+        n && (!vr || !v))
+CHECKED(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (R, vr, n, v),
+        n && (!vr || !v))
+CHECKED(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (R, vr, n, v),
+        n && (!vr || !v))
+CHECKED(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+        (R, vr, n, v), n && (!vr || !v))
+CHECKED(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+        (R, vr, n, v), n && (!vr || !v))
+CHECKED(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+        (R, vr, n, v), n && (!vr || !v))
+CHECKED(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (R, s), !s)
+CHECKED(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (R, s), !s)
+FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (R, s), !s)
+CHECKED(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (R, s, n), !s || !n)
+CHECKED(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (R, s, b, n),
+        !s || (n && !b))
+CHECKED(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (R, b, n, s),
+        !s || (n && !b))
 FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dz[], fmi2Real dv[]),
-        (c, u, nu, z, nz, dz, dv))
+        (R, u, nu, z, nz, dz, dv), 0)
 FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                      const fmi2Integer order[], const fmi2Real v[]), (c, vr, n, order, v))
+                                      const fmi2Integer order[], const fmi2Real v[]), (R, vr, n, order, v), 0)
 FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                       const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (c, t, h, noSetPrior))
-FORWARD(fmi2CancelStep, (fmi2Component c), (c))
-FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
-FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
-FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+                                       const fmi2Integer order[], fmi2Real v[]), (R, vr, n, order, v), 0)
+FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (R, t, h, noSetPrior), 0)
+FORWARD(fmi2CancelStep, (fmi2Component c), (R), 0)
+FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (R, k, v), !v)
+FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (R, k, v), !v)
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (R, k, v), !v)
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (R, k, v), !v)
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (R, k, v), !v)

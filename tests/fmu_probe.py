@@ -1,11 +1,17 @@
 """Drive one FMU through a scenario in a fresh process and print what happened, as JSON.
 
     echo '{"parameters": {...}, "init": true,
-           "steps": [{"h": 1e-4, "inputs": {...}, "repeat": 1}]}' | python -m tests.fmu_probe FMU.fmu
+           "steps": [{"h": 1e-4, "inputs": {...}, "repeat": 1}],
+           "calls": [["getInteger", [999]], ["setReal", [0], [1.0]], ["terminate"], ...]}' \
+        | python -m tests.fmu_probe FMU.fmu
 
-Steps run back to back from t = 0 (t advances by h); ``repeat`` repeats a step.
+Steps run back to back from t = 0 (t advances by h); ``repeat`` repeats a step. Then
+``calls`` run in order: get/set of any type with value references (and values),
+``terminate``, ``doStep`` (at the current t), ``setFMUstateNULL``, ``getRealStatusNULL``,
+``deSerializeFMUstate`` (bytes given as text, then set as the state) and ``freeInstance``.
 
-Prints ``{"init": STATUS, "steps": [STATUS, ...], "log": [[STATUS, MESSAGE], ...]}`` with
+Prints ``{"init": STATUS, "steps": [STATUS, ...], "calls": [STATUS, ...],
+"log": [[STATUS, MESSAGE], ...]}`` with
 STATUS one of ok, warning, discard, error, fatal or "exception: ...". Run in a
 subprocess, a crash of the FMU fails the calling test instead of the test suite.
 """
@@ -84,6 +90,18 @@ def main(path: str, scenario: dict) -> dict:
             t += step["h"]
     out["outputs"] = {v.name: fmu.getReal([v.valueReference])[0] for v in md.modelVariables
                       if v.causality == "output" and v.type == "Real"} if out["init"] == "ok" else {}
+    calls = {
+        "terminate": fmu.terminate,
+        "doStep": lambda: fmu.doStep(t, 1e-4),
+        "setFMUstateNULL": lambda: fmu.fmi2SetFMUstate(fmu.component, None),
+        "getRealStatusNULL": lambda: fmu.fmi2GetRealStatus(fmu.component, 2, None),
+        "deSerializeFMUstate": lambda text: fmu.setFMUstate(fmu.deSerializeFMUstate(text.encode())),
+        "freeInstance": lambda: fmu.fmi2FreeInstance(fmu.component),
+    }
+    out["calls"] = []
+    for name, *args in scenario.get("calls", []):
+        call = calls.get(name) or getattr(fmu, name)
+        out["calls"].append(attempt(lambda: call(*args)))
     fmu.fmi2FreeInstance(fmu.component)
     return out
 

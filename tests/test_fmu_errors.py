@@ -14,8 +14,9 @@ import subprocess
 import sys
 
 import pytest
+from fmpy import read_model_description
 
-from cosim.build import ROOT
+from cosim.build import FMU_SOURCES, ROOT
 
 
 def probe(path, scenario):
@@ -95,3 +96,30 @@ def test_carriage_past_its_stroke_is_reported_not_integrated(fmus):
     assert out["steps"][-1] == "discard" and set(out["steps"][:-1]) == {"ok"}
     assert "has left its stroke" in out["log"][-1][1]
     assert out["outputs"]["x_load"] == pytest.approx(1.4, abs=0.01)   # stopped at the stroke end
+
+
+@pytest.mark.parametrize("fmu", sorted(FMU_SOURCES))
+def test_calls_a_host_gets_wrong_give_an_error_status_and_a_message_never_a_crash(fmus, fmu):
+    """Unknown or wrongly typed value references, a parameter set after initialisation, NULL
+    pointers, bytes that are no FMU state, doStep after fmi2Terminate, a second fmi2FreeInstance."""
+    md = read_model_description(str(fmus[fmu]))
+    real_parameter = next(v for v in md.modelVariables if v.causality == "parameter" and v.type == "Real")
+    calls = [["getInteger", [999]], ["setBoolean", [999], [True]], ["getString", [real_parameter.valueReference]],
+             ["setReal", [real_parameter.valueReference], [1.0]], ["getRealStatusNULL"], ["setFMUstateNULL"],
+             ["deSerializeFMUstate", "{not json"], ["doStep"], ["terminate"], ["doStep"], ["freeInstance"]]
+    out = probe(fmus[fmu], {"calls": calls})       # the probe frees the instance once more at the end
+    assert out["init"] == "ok"
+    assert out["calls"] == ["error"] * 7 + ["discard", "ok", "discard", "ok"]
+    messages = [m for _, m in out["log"]]
+    expected = ["getInteger: value references [999] are not Integer variables",
+                "setBoolean: value references [999] are not Boolean variables",
+                f"getString: value references [{real_parameter.valueReference}] are not String variables",
+                f"setReal: parameters {real_parameter.name} are fixed after initialisation",
+                "fmi2GetRealStatus: a required pointer argument is NULL",
+                "fmi2SetFMUstate: a required pointer argument is NULL",
+                "the bytes given to fmi2DeSerializeFMUstate are not a serialised FMU state",
+                "doStep refused: fmi2SetFMUstate failed",
+                "doStep refused: the instance was terminated (fmi2Terminate)"]
+    assert len(messages) == len(expected), messages
+    for message, part in zip(messages, expected):
+        assert part in message
