@@ -14,20 +14,26 @@
  * 2. Instance reuse. Every fmi2Instantiate of the export library keeps about 2 KB it never
  *    frees (it re-executes the FMU's entry module and keeps what it inspects; see
  *    cosim/pythonfmu_entry.py). So once an instance key (GUID, resource location, instance
- *    name, visible, loggingOn) has been instantiated before, fmi2FreeInstance parks its
+ *    name, visible) has been instantiated before, fmi2FreeInstance parks its
  *    instance instead of freeing it, and the next fmi2Instantiate with that key takes it
  *    back after fmi2Reset, which makes a new Python instance: the host sees exactly a fresh
  *    instance, and a host that frees and re-instantiates FMUs in a loop keeps constant
  *    memory. A host that instantiates each key once (a new unzip folder per run) never
  *    gets an instance parked, so unloading the library loses nothing. At most MAX_PARKED
- *    instances are parked (the oldest is freed for real beyond that); one whose debug
- *    logging the host changed, or whose reset fails, is freed for real.
+ *    instances are parked (the oldest is freed for real beyond that); one whose reset fails
+ *    is freed for real.
  *
  * 3. One export library per process. The export library cannot be unloaded while Python
  *    objects it made live, so a host that unzips the FMU anew for every run (libcosim, for
  *    each execution; fmpy's simulate_fmu) would load and keep one more copy each time. The
  *    shim uses a loaded export library with the same GNU build ID when there is one, and
  *    loads the one beside it otherwise.
+ *
+ * 4. Errors logged whatever the debug logging. The export library drops every message,
+ *    errors too, of an instance instantiated with loggingOn = fmi2False, and the shim
+ *    could not see them. So the export library always logs, and the shim forwards to the
+ *    host the warnings and errors, and the other messages only while debug logging is on
+ *    (loggingOn, or fmi2SetDebugLogging, with its categories if it names any).
  *
  * Everything else is passed through unchanged. Built by cosim/build.py with the system C
  * compiler; binaries/linux64 only.
@@ -55,6 +61,8 @@ typedef int fmi2Boolean;
 typedef char fmi2Char;
 typedef const fmi2Char *fmi2String;
 typedef char fmi2Byte;
+#define fmi2True 1
+#define fmi2False 0
 typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
 typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
 typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
@@ -79,7 +87,9 @@ typedef struct Instance {
     fmi2Component real;
     int worst;
     int reusable;        /* its key was instantiated before: park it when freed */
-    int debug_changed;   /* the host called fmi2SetDebugLogging: not parked */
+    int logging_on;      /* the host's debug logging: messages below fmi2Warning are forwarded */
+    char **categories;   /* ... only in these categories, if the host named any */
+    size_t n_categories;
     char *key;
     char name[256];      /* the instance name, for the shim's own messages */
     struct Instance *next;
@@ -207,12 +217,11 @@ static Instance *unlink_from(Instance **list, const Instance *inst, const char *
     return NULL;
 }
 
-static char *make_key(fmi2String guid, fmi2String resources, fmi2String name, fmi2Boolean visible,
-                      fmi2Boolean loggingOn) {
+static char *make_key(fmi2String guid, fmi2String resources, fmi2String name, fmi2Boolean visible) {
     const char *g = guid ? guid : "", *r = resources ? resources : "", *n = name ? name : "";
     size_t size = strlen(g) + strlen(r) + strlen(n) + 8;
     char *key = malloc(size);
-    if (key) snprintf(key, size, "%s\n%s\n%s\n%d%d", g, r, n, visible ? 1 : 0, loggingOn ? 1 : 0);
+    if (key) snprintf(key, size, "%s\n%s\n%s\n%d", g, r, n, visible ? 1 : 0);
     return key;
 }
 
@@ -223,6 +232,29 @@ static int seen_before(const char *key) {
     free(seen[seen_next]);
     seen[seen_next] = strdup(key);
     seen_next = (seen_next + 1) % SEEN_KEYS;
+    return 0;
+}
+
+/* Replace the debug logging categories of inst by a copy of cat[0..n); 0 if out of memory. */
+static int set_categories(Instance *inst, size_t n, const fmi2String cat[]) {
+    for (size_t i = 0; i < inst->n_categories; i++) free(inst->categories[i]);
+    free(inst->categories);
+    inst->categories = NULL;
+    inst->n_categories = 0;
+    if (!n) return 1;
+    inst->categories = calloc(n, sizeof *inst->categories);
+    if (!inst->categories) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (cat[i] && (inst->categories[inst->n_categories] = strdup(cat[i]))) inst->n_categories++;
+    return 1;
+}
+
+/* True if a message below fmi2Warning in this category goes to the host. */
+static int debug_logged(const Instance *inst, fmi2String category) {
+    if (!inst->logging_on) return 0;
+    if (!inst->n_categories) return 1;
+    for (size_t i = 0; i < inst->n_categories; i++)
+        if (category && strcmp(inst->categories[i], category) == 0) return 1;
     return 0;
 }
 
@@ -240,7 +272,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     }
     text[n] = '\0';
     if ((int)status > inst->worst) inst->worst = (int)status;
-    if (inst->host.logger)
+    if (inst->host.logger && (status >= fmi2Warning || debug_logged(inst, category)))
         inst->host.logger(inst->host.componentEnvironment, name, status, category, "%s", text);
 }
 
@@ -249,7 +281,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 
 REAL(const char *, fmi2GetTypesPlatform, (void))
 REAL(const char *, fmi2GetVersion, (void))
-REAL(fmi2Status, fmi2SetDebugLogging, (fmi2Component, fmi2Boolean, size_t, const fmi2String[]))
 REAL(fmi2Component, fmi2Instantiate, (fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
                                       fmi2Boolean, fmi2Boolean))
 REAL(void, fmi2FreeInstance, (fmi2Component))
@@ -294,17 +325,20 @@ EXPORT const char *fmi2GetVersion(void) { return fmi2GetVersion_real() ? fmi2Get
 
 static void free_for_real(Instance *inst) {
     if (fmi2FreeInstance_real()) fmi2FreeInstance_real()(inst->real);
+    set_categories(inst, 0, NULL);
     free(inst->key);
     free(inst);
 }
 
 /* A parked instance for this key, reset to a fresh state for the new host; NULL if none. */
-static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks) {
+static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks, fmi2Boolean loggingOn) {
     pthread_mutex_lock(&lock);
     Instance *inst = key ? unlink_from(&parked, NULL, key) : NULL;
     pthread_mutex_unlock(&lock);
     if (!inst) return NULL;
     inst->host = *callbacks;
+    set_categories(inst, 0, NULL);
+    inst->logging_on = loggingOn != fmi2False;
     inst->mine.allocateMemory = callbacks->allocateMemory;
     inst->mine.freeMemory = callbacks->freeMemory;
     inst->mine.stepFinished = callbacks->stepFinished;
@@ -328,8 +362,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
                               load_error[0] ? load_error : "pythonfmu-export.so has no fmi2Instantiate");
         return NULL;
     }
-    char *key = make_key(guid, resources, name, visible, loggingOn);
-    Instance *inst = reuse(key, callbacks);
+    char *key = make_key(guid, resources, name, visible);
+    Instance *inst = reuse(key, callbacks, loggingOn);
     if (inst) {
         free(key);
     } else {
@@ -340,11 +374,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         }
         inst->key = key;
         snprintf(inst->name, sizeof inst->name, "%s", name ? name : "");
+        inst->logging_on = loggingOn != fmi2False;
         inst->host = *callbacks;
         inst->mine = *callbacks;
         inst->mine.logger = logger;
         inst->mine.componentEnvironment = inst;
-        inst->real = f(name, type, guid, resources, &inst->mine, visible, loggingOn);
+        inst->real = f(name, type, guid, resources, &inst->mine, visible, fmi2True);   /* see 4. above */
         if (!inst->real) {
             free(inst->key);
             free(inst);
@@ -363,7 +398,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     Instance *evicted = NULL;
     pthread_mutex_lock(&lock);
     Instance *inst = unlink_from(&instances, c, NULL);   /* NULL: not ours, or freed already */
-    int park = inst && inst->reusable && !inst->debug_changed;
+    int park = inst && inst->reusable;
     if (park) {
         memset(&inst->host, 0, sizeof inst->host);   /* nothing reaches the old host from here on */
         inst->next = parked;
@@ -411,14 +446,13 @@ static fmi2Status refuse(Instance *inst, const char *call, const char *what) {
 #define CHECKED(fn, params, args, nulls) CALL(fn, params, args, nulls, 1)
 #define FORWARD(fn, params, args, nulls) CALL(fn, params, args, nulls, 0)
 
+/* Debug logging is the shim's filter (4. above): the export library always logs. */
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     Instance *inst = (Instance *)c;
-    fmi2SetDebugLogging_t f = fmi2SetDebugLogging_real();
     if (!inst) return fmi2Error;
-    if (!f) return MISSING;
     if (n && !cat) return refuse(inst, "fmi2SetDebugLogging", "a required pointer argument is NULL");
-    inst->debug_changed = 1;
-    return f(inst->real, on, n, cat);
+    inst->logging_on = on != fmi2False;
+    return set_categories(inst, n, cat) ? fmi2OK : refuse(inst, "fmi2SetDebugLogging", "out of memory");
 }
 
 #define R inst->real

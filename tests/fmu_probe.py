@@ -1,6 +1,6 @@
 """Drive one FMU through a scenario in a fresh process and print what happened, as JSON.
 
-    echo '{"parameters": {...}, "init": true,
+    echo '{"parameters": {...}, "init": true, "logging_on": true,
            "steps": [{"h": 1e-4, "inputs": {...}, "repeat": 1}],
            "calls": [["getInteger", [999]], ["setReal", [0], [1.0]], ["terminate"], ...]}' \
         | python -m tests.fmu_probe FMU.fmu
@@ -57,7 +57,7 @@ def main(path: str, scenario: dict) -> dict:
     types = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, tempfile.mkdtemp()),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
-    fmu.instantiate(callbacks=cb, loggingOn=True)
+    fmu.instantiate(callbacks=cb, loggingOn=scenario.get("logging_on", True))
 
     def attempt(fn):
         try:

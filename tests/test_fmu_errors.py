@@ -123,3 +123,10 @@ def test_calls_a_host_gets_wrong_give_an_error_status_and_a_message_never_a_cras
     assert len(messages) == len(expected), messages
     for message, part in zip(messages, expected):
         assert part in message
+
+
+@pytest.mark.parametrize("logging_on", [False, True])
+def test_a_refused_parameter_is_an_error_with_its_message_whatever_the_debug_logging(fmus, logging_on):
+    out = probe(fmus["BeltDrive"], {"logging_on": logging_on, "parameters": {"m_load": -1.0}, "steps": STEP})
+    assert out["init"] == "error" and out["steps"] == ["discard"]
+    assert "m_load = -1.0 kg is out of range" in out["log"][0][1]

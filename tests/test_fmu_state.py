@@ -170,7 +170,11 @@ state = s.getFMUstate()
 decoded = json.loads(bytes(s.serializeFMUstate(state)).decode("utf-8"))
 decoded["_internal"] = decoded["_internal"][:2]           # a model state of the wrong length
 bad = s.deSerializeFMUstate(json.dumps(decoded).encode("utf-8"))
-s.setFMUstate(bad)                                         # logged, not raised into pythonfmu
+try:
+    s.setFMUstate(bad)                                     # logged, not raised into pythonfmu
+    print("set")
+except FMICallException as exc:
+    print("refused", exc.status)
 try:
     s.doStep(currentCommunicationPoint=5 * H, communicationStepSize=H)
     print("stepped")
@@ -183,7 +187,9 @@ print("recovered")
 
 
 def test_a_corrupt_state_makes_the_instance_refuse_to_step(tmp_path):
-    """In a subprocess: an exception raised into the export library crashes the interpreter."""
+    """fmi2SetFMUstate returns fmi2Error, doStep fmi2Discard, until a good state is set.
+
+    In a subprocess: an exception raised into the export library crashes the interpreter."""
     import subprocess
     import sys
     from pathlib import Path
@@ -193,4 +199,7 @@ def test_a_corrupt_state_makes_the_instance_refuse_to_step(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                           cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.split() == ["refused", "2", "recovered"], done.stdout
+    lines = done.stdout.splitlines()
+    assert [line for line in lines if not line.startswith("[")] == ["refused 3", "refused 2", "recovered"], lines
+    # the host's logger got the reason, though the instance was made with loggingOn = false
+    assert "[ERROR] a: fmi2SetFMUstate failed: not enough values to unpack" in lines[0], lines
