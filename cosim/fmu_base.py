@@ -178,6 +178,7 @@ class FmuShell(Fmi2Slave):
         # settable ones lose the parameters at initialisation
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
         self._settable_real_names = self._real_names
+        self._parameters_fixed = False
 
     # --- value access (the export library calls get_real/set_real every step) -------------
     # Nothing here raises into pythonfmu (that is fmi2Fatal): a value reference that is not a
@@ -225,7 +226,7 @@ class FmuShell(Fmi2Slave):
 
     def _set(self, call, vrs, values, kind):
         variables = [self.vars.get(vr) for vr in vrs]
-        if any(not isinstance(v, kind) or (self._initialized and v.causality == Fmi2Causality.parameter)
+        if any(not isinstance(v, kind) or (self._parameters_fixed and v.causality == Fmi2Causality.parameter)
                for v in variables):
             self._error(self._refused(call, vrs, kind))
             return
@@ -288,8 +289,12 @@ class FmuShell(Fmi2Slave):
             self._failed = f"initialisation failed: {exc}"
             self._error(f"{self.instance_name}: {self._failed}")
             return
-        self._initialized = True
-        self._settable_real_names = tuple(
+        self._set_initialized(True)
+
+    def _set_initialized(self, initialized: bool) -> None:
+        """Mark the instance (un)initialised; parameters are settable only before initialisation."""
+        self._initialized = self._parameters_fixed = initialized
+        self._settable_real_names = self._real_names if not initialized else tuple(
             None if sv.causality == Fmi2Causality.parameter else name
             for sv, name in zip(self.vars.values(), self._real_names))
 
@@ -366,7 +371,7 @@ class FmuShell(Fmi2Slave):
                 # initialize() may have written outputs (start values, published initial state):
                 # the registered variables are put back exactly as they were saved
                 super()._set_fmu_state(state)
-            self._initialized = initialized
+            self._set_initialized(initialized)
             self._failed = ""
         except Exception as exc:
             self._initialized = False

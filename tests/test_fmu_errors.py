@@ -130,3 +130,15 @@ def test_a_refused_parameter_is_an_error_with_its_message_whatever_the_debug_log
     out = probe(fmus["BeltDrive"], {"logging_on": logging_on, "parameters": {"m_load": -1.0}, "steps": STEP})
     assert out["init"] == "error" and out["steps"] == ["discard"]
     assert "m_load = -1.0 kg is out of range" in out["log"][0][1]
+
+
+def test_parameters_of_every_type_are_fixed_after_initialisation_and_settable_before(fmus):
+    md = read_model_description(str(fmus["AdalineSmc"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    out = probe(fmus["AdalineSmc"], {"parameters": {"eta": 2e-5, "activation": 1, "adapt_e_weights": False},
+                                     "calls": [["setInteger", [vr["activation"]], [0]],
+                                               ["setBoolean", [vr["adapt_e_weights"]], [True]],
+                                               ["getInteger", [vr["activation"]]]]})
+    assert out["init"] == "ok" and out["calls"] == ["error", "error", "ok"]
+    assert "parameters activation are fixed after initialisation" in out["log"][0][1]
+    assert "parameters adapt_e_weights are fixed after initialisation" in out["log"][1][1]
