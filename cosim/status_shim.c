@@ -362,6 +362,15 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
                               load_error[0] ? load_error : "pythonfmu-export.so has no fmi2Instantiate");
         return NULL;
     }
+    const char *wrong = type != fmi2CoSimulation ? "this FMU has only the co-simulation interface (fmuType 1)"
+                        : !name ? "instanceName is NULL" : !guid ? "fmuGUID is NULL"
+                        : !resources ? "fmuResourceLocation is NULL" : NULL;
+    if (wrong) {
+        if (callbacks->logger)
+            callbacks->logger(callbacks->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",
+                              "fmi2Instantiate: %s", wrong);
+        return NULL;
+    }
     char *key = make_key(guid, resources, name, visible);
     Instance *inst = reuse(key, callbacks, loggingOn);
     if (inst) {
