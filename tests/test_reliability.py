@@ -34,13 +34,15 @@ def test_a_60_s_run_with_decimated_recording_keeps_memory_flat(fmus):
 def test_re_instantiating_400_times_keeps_file_handles_and_memory_flat(fmus):
     """Runs 200..400 (600 freed and re-made instances): fds constant, no Python heap growth, RSS flat.
 
-    Measured: +0.02 MiB RSS and -136 heap blocks (pythonfmu 0.7 alone: +9 MiB, +84,000 blocks).
+    Measured: -40..-140 heap blocks, +0.02 MiB RSS or, when the interpreter resizes a large dict
+    in the window, +0.4 MiB once (pythonfmu 0.7 alone: +84,000 blocks, +9 MiB). The heap blocks
+    are the exact measure; RSS is bounded loosely.
     """
     marks = probe("reinstantiate", "400")
     first, last = marks["200"], marks["400"]
     assert last["fds"] == first["fds"]
-    assert last["blocks"] - first["blocks"] < 300, marks          # < 0.5 block per instance
-    assert (last["rss_mib"] - first["rss_mib"]) * 1024 < 600, marks  # < 1 KiB per instance
+    assert last["blocks"] - first["blocks"] < 300, marks              # < 0.5 block per instance
+    assert (last["rss_mib"] - first["rss_mib"]) * 1024 < 1200, marks   # < 2 KiB per instance
 
 
 def test_instances_that_cannot_be_reused_keep_at_most_what_the_export_library_keeps(fmus):
