@@ -154,6 +154,7 @@ class FmuShell(Fmi2Slave):
         self._initialized = False
         self._failed = ""
         self._t0 = 0.0
+        self._t = 0.0          # where the next communication step starts [s]
         for v in self.variables:
             setattr(self, v.name, v.start)
             cls = _TYPES[type(v.start)]
@@ -289,6 +290,7 @@ class FmuShell(Fmi2Slave):
             self._failed = f"initialisation failed: {exc}"
             self._error(f"{self.instance_name}: {self._failed}")
             return
+        self._t = self._t0
         self._set_initialized(True)
 
     def _set_initialized(self, initialized: bool) -> None:
@@ -311,6 +313,10 @@ class FmuShell(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0.0):
             self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
             return False
+        if not abs(current_time - self._t) <= 1e-9 * max(1.0, abs(self._t)):
+            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
+                        f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
+            return False
         for name in self._inputs:
             value = getattr(self, name)
             if not math.isfinite(value):
@@ -322,6 +328,7 @@ class FmuShell(Fmi2Slave):
         except Exception as exc:
             self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
             return False
+        self._t = current_time + step_size
         return True
 
     def _get_fmu_state(self):
@@ -332,6 +339,7 @@ class FmuShell(Fmi2Slave):
         state = super()._get_fmu_state()
         state["_initialized"] = self._initialized
         state["_t0"] = self._t0
+        state["_t"] = self._t
         try:
             state["_internal"] = _plain(self.get_internal_state()) if self._initialized else None
         except Exception as exc:
@@ -363,6 +371,7 @@ class FmuShell(Fmi2Slave):
             if failed:
                 raise ValueError(failed)
             self._t0 = float(state.pop("_t0", self._t0))
+            t = float(state.pop("_t", self._t0))
             super()._set_fmu_state(state)
             if initialized:
                 self.initialize()          # the model as the restored parameters define it
@@ -372,6 +381,7 @@ class FmuShell(Fmi2Slave):
                 # the registered variables are put back exactly as they were saved
                 super()._set_fmu_state(state)
             self._set_initialized(initialized)
+            self._t = t
             self._failed = ""
         except Exception as exc:
             self._initialized = False

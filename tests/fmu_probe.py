@@ -7,7 +7,7 @@
 
 Steps run back to back from t = 0 (t advances by h); ``repeat`` repeats a step. Then
 ``calls`` run in order: get/set of any type with value references (and values),
-``terminate``, ``doStep`` (at the current t), ``setFMUstateNULL``, ``getRealStatusNULL``,
+``terminate``, ``doStep`` (at the current t), ``doStepAt`` (t, h), ``setFMUstateNULL``, ``getRealStatusNULL``,
 ``deSerializeFMUstate`` (bytes given as text, then set as the state) and ``freeInstance``.
 
 Prints ``{"init": STATUS, "steps": [STATUS, ...], "calls": [STATUS, ...],
@@ -93,6 +93,7 @@ def main(path: str, scenario: dict) -> dict:
     calls = {
         "terminate": fmu.terminate,
         "doStep": lambda: fmu.doStep(t, 1e-4),
+        "doStepAt": lambda at, h: fmu.doStep(at, h),
         "setFMUstateNULL": lambda: fmu.fmi2SetFMUstate(fmu.component, None),
         "getRealStatusNULL": lambda: fmu.fmi2GetRealStatus(fmu.component, 2, None),
         "deSerializeFMUstate": lambda text: fmu.setFMUstate(fmu.deSerializeFMUstate(text.encode())),

@@ -173,3 +173,11 @@ def test_instantiate_refuses_model_exchange_and_null_arguments_with_a_message(fm
     assert [m for _, m in out] == ["fmi2Instantiate: this FMU has only the co-simulation interface (fmuType 1)",
                                    "fmi2Instantiate: instanceName is NULL", "fmi2Instantiate: fmuGUID is NULL",
                                    "fmi2Instantiate: fmuResourceLocation is NULL"]
+
+
+@pytest.mark.parametrize("fmu", ["AdalineSmc", "BeltDrive", "PiezoPair", "Trajectory"])
+def test_a_step_that_does_not_start_where_the_last_one_ended_is_discarded(fmus, fmu):
+    out = probe(fmus[fmu], {"steps": [{"h": 1e-4, "repeat": 3}],
+                            "calls": [["doStepAt", 5e-4, 1e-4], ["doStepAt", 2e-4, 1e-4], ["doStepAt", 3e-4, 1e-4]]})
+    assert out["steps"] == ["ok"] * 3 and out["calls"] == ["discard", "discard", "ok"]
+    assert "doStep at t = 0.0005 s, but the instance is at t = 0.0003" in out["log"][0][1]
