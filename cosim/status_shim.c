@@ -9,7 +9,8 @@
  *    watches the statuses logged during such a call and returns fmi2Error if one was an
  *    error; fmi2DoStep keeps the export library's status (fmi2Discard when refused). Null
  *    pointer arguments are refused with fmi2Error and a message, and fmi2FreeInstance of a
- *    handle that is not (or no longer) an instance does nothing.
+ *    handle that is not (or no longer) an instance does nothing. fmi2Instantiate refuses
+ *    model exchange, NULL arguments and a GUID that is not the one in modelDescription.xml.
  *
  * 2. Instance reuse. Every fmi2Instantiate of the export library keeps about 2 KB it never
  *    frees (it re-executes the FMU's entry module and keeps what it inspects; see
@@ -217,6 +218,56 @@ static Instance *unlink_from(Instance **list, const Instance *inst, const char *
     return NULL;
 }
 
+/* The file path of a file: URI (file:///p, file://localhost/p, file:/p; %XX decoded); 0 if not one. */
+static int uri_path(const char *uri, char *path, size_t cap) {
+    const char *p;
+    if (strncmp(uri, "file://", 7) == 0) {
+        p = strchr(uri + 7, '/');          /* skips an authority such as localhost */
+        if (!p) return 0;
+    } else if (strncmp(uri, "file:", 5) == 0) {
+        p = uri + 5;
+    } else {
+        return 0;
+    }
+    size_t n = 0;
+    for (; *p && n < cap - 1; p++) {
+        unsigned int c;
+        if (p[0] == '%' && p[1] && p[2] && sscanf(p + 1, "%2x", &c) == 1) {
+            path[n++] = (char)c;
+            p += 2;
+        } else {
+            path[n++] = *p;
+        }
+    }
+    path[n] = '\0';
+    return 1;
+}
+
+/* The guid attribute in the modelDescription.xml beside the resources folder into out; 0 if
+ * that file cannot be read (the check is then left out). */
+static int model_guid(const char *resources, char *out, size_t cap) {
+    char path[PATH_MAX];
+    if (!uri_path(resources, path, sizeof path - 32)) return 0;
+    size_t len = strlen(path);
+    while (len && path[len - 1] == '/') path[--len] = '\0';
+    char *slash = strrchr(path, '/');
+    if (!slash) return 0;
+    strcpy(slash + 1, "modelDescription.xml");
+    FILE *f = fopen(path, "rb");
+    if (!f) return 0;
+    char head[8192];
+    size_t got = fread(head, 1, sizeof head - 1, f);
+    fclose(f);
+    head[got] = '\0';
+    const char *root = strstr(head, "<fmiModelDescription");
+    const char *g = root ? strstr(root, " guid=\"") : NULL;
+    const char *end = g ? strchr(g + 7, '"') : NULL;
+    if (!end || (size_t)(end - (g + 7)) >= cap) return 0;
+    memcpy(out, g + 7, (size_t)(end - (g + 7)));
+    out[end - (g + 7)] = '\0';
+    return 1;
+}
+
 static char *make_key(fmi2String guid, fmi2String resources, fmi2String name, fmi2Boolean visible) {
     const char *g = guid ? guid : "", *r = resources ? resources : "", *n = name ? name : "";
     size_t size = strlen(g) + strlen(r) + strlen(n) + 8;
@@ -365,6 +416,11 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     const char *wrong = type != fmi2CoSimulation ? "this FMU has only the co-simulation interface (fmuType 1)"
                         : !name ? "instanceName is NULL" : !guid ? "fmuGUID is NULL"
                         : !resources ? "fmuResourceLocation is NULL" : NULL;
+    char guid_here[128], mismatch[400];
+    if (!wrong && model_guid(resources, guid_here, sizeof guid_here) && strcmp(guid_here, guid) != 0) {
+        snprintf(mismatch, sizeof mismatch, "fmuGUID %.100s is not the GUID of this FMU, %s", guid, guid_here);
+        wrong = mismatch;
+    }
     if (wrong) {
         if (callbacks->logger)
             callbacks->logger(callbacks->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",

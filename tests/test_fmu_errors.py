@@ -145,34 +145,37 @@ def test_parameters_of_every_type_are_fixed_after_initialisation_and_settable_be
 
 
 _INSTANTIATE = """
-import ctypes, json, sys, tempfile
+import ctypes, json, pathlib, sys, tempfile
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from tests.fmu_probe import host_callbacks
 md = read_model_description(sys.argv[1])
 log = []
 cb = host_callbacks(log)
-fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1], tempfile.mkdtemp()),
-                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
-guid, resources = md.guid.encode(), b"file:///nowhere"
+unzip = extract(sys.argv[1], tempfile.mkdtemp())
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="x")
+guid, resources = md.guid.encode(), (pathlib.Path(unzip) / "resources").as_uri().encode()
 out = []
 for name, kind, g, r in [(b"x", 0, guid, resources), (None, 1, guid, resources), (b"x", 1, None, resources),
-                         (b"x", 1, guid, None)]:
+                         (b"x", 1, guid, None), (b"x", 1, b"{not-this-one}", resources)]:
     c = fmu.fmi2Instantiate(name, kind, g, r, ctypes.byref(cb), 0, 0)
     out.append([c is None, log[-1][1] if log else ""])
 print(json.dumps(out))
 """
 
 
-def test_instantiate_refuses_model_exchange_and_null_arguments_with_a_message(fmus):
+def test_instantiate_refuses_model_exchange_null_arguments_and_a_wrong_guid_with_a_message(fmus):
     proc = subprocess.run([sys.executable, "-c", _INSTANTIATE, str(fmus["Trajectory"])], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert [refused for refused, _ in out] == [True] * 4
+    guid = read_model_description(str(fmus["Trajectory"])).guid
+    assert [refused for refused, _ in out] == [True] * 5
     assert [m for _, m in out] == ["fmi2Instantiate: this FMU has only the co-simulation interface (fmuType 1)",
                                    "fmi2Instantiate: instanceName is NULL", "fmi2Instantiate: fmuGUID is NULL",
-                                   "fmi2Instantiate: fmuResourceLocation is NULL"]
+                                   "fmi2Instantiate: fmuResourceLocation is NULL",
+                                   f"fmi2Instantiate: fmuGUID {{not-this-one}} is not the GUID of this FMU, {guid}"]
 
 
 @pytest.mark.parametrize("fmu", ["AdalineSmc", "BeltDrive", "PiezoPair", "Trajectory"])
