@@ -104,29 +104,43 @@ def test_every_fmu_reused_gives_what_a_new_one_gives(fmus, name):
     assert all(r["init"] == "ok" and r["outputs"] == runs[0]["outputs"] for r in runs), runs
 
 
-def test_fifty_instances_of_each_fmu_in_one_process_stay_independent(fmus):
-    """50 belt loops in one master: equal parameters give equal results, different ones differ."""
-    exp = get_experiment("belt-sigmoid")
-    components, connections, parameters = {}, [], {}
-    loads = [2.0 if k % 2 == 0 else 10.0 for k in range(50)]
-    for k, load in enumerate(loads):
+FIFTY = [
+    # experiment, the parameter that differs between loops, its two values, compared outputs
+    ("belt-sigmoid", "BeltDrive.m_load", (2.0, 10.0), ("BeltDrive.y_true", "AdalineSmc.u")),
+    ("piezo-sine", "PiezoPair.k_L", (3e7, 4.5e7), ("PiezoPair.x1_true", "PiezoPair.F_true", "MadalineSmc.V1",
+                                                  "MadalineSmc.V2")),
+]
+
+
+@pytest.mark.parametrize("name, varied, values, outputs", FIFTY)
+def test_fifty_instances_of_each_fmu_in_one_process_stay_independent(fmus, name, varied, values, outputs):
+    """50 copies of an experiment's loop in one master, every other one with another parameter value:
+    each gives exactly what the experiment alone gives with its value, so nothing crosses over."""
+    exp = get_experiment(name)
+    components, connections, parameters, order = {}, [], {}, []
+    values_of = [values[k % 2] for k in range(50)]
+    for k, value in enumerate(values_of):
         for comp, fmu in exp.fmus.items():
             components[f"{comp}{k}"] = fmus[fmu]
         for src, dst in exp.connections:
             (sc, sv), (dc, dv) = src.split("."), dst.split(".")
             connections.append((f"{sc}{k}.{sv}", f"{dc}{k}.{dv}"))
-        for name, value in exp.parameters.items():
-            comp, var = name.split(".")
-            parameters[f"{comp}{k}.{var}"] = value
-        parameters[f"BeltDrive{k}.m_load"] = load
-    order = [f"{c}{k}" for k in range(50) for c in exp.order]
-    record = [f"BeltDrive{k}.y_true" for k in range(50)] + [f"AdalineSmc{k}.u" for k in range(50)]
+        for qname, v in {**exp.parameters, varied: value}.items():
+            comp, var = qname.split(".")
+            parameters[f"{comp}{k}.{var}"] = v
+        order += [f"{c}{k}" for c in exp.order]
+
+    def copy(qname, k):
+        comp, var = qname.split(".")
+        return f"{comp}{k}.{var}"
+
+    record = [copy(o, k) for k in range(50) for o in outputs]
     r = Master(components, connections, parameters=parameters, order=order, record=record).run(0.1)
-    single = {load: run_experiment(exp, {"BeltDrive.m_load": load}, stop_time=0.1).result for load in (2.0, 10.0)}
-    for k, load in enumerate(loads):
-        np.testing.assert_array_equal(r[f"BeltDrive{k}.y_true"], single[load]["BeltDrive.y_true"])
-        np.testing.assert_array_equal(r[f"AdalineSmc{k}.u"], single[load]["AdalineSmc.u"])
-    assert not np.array_equal(r["BeltDrive0.y_true"], r["BeltDrive1.y_true"])
+    single = {v: run_experiment(exp, {varied: v}, stop_time=0.1).result for v in values}
+    for k, value in enumerate(values_of):
+        for o in outputs:
+            np.testing.assert_array_equal(r[copy(o, k)], single[value][o])
+    assert not np.array_equal(r[copy(outputs[0], 0)], r[copy(outputs[0], 1)])
 
 
 @pytest.mark.parametrize("name", sorted(EXPERIMENTS))
