@@ -14,8 +14,11 @@ For each experiment (default belt-sigmoid and piezo-sine) it times, per macro st
 It prints medians with min and max over the repetitions, ratios to (b), the
 real-time factor, and a breakdown of (a): FMI calls per component, the time the
 model code takes inside each FMU (from (b)), recording and the master's own
-overhead. Then the peak memory of a 60 s belt run with decimated recording
-against a 3 s run recorded every step (fresh processes).
+overhead. Then the time to make, initialise, step once and free the belt loop's
+three FMUs, with the same instance names every time (the status shim hands back
+parked instances) and with new names (real fmi2Instantiate calls), and the peak
+memory of a 60 s belt run with decimated recording against a 3 s run recorded
+every step (fresh processes).
 """
 
 from __future__ import annotations
@@ -165,6 +168,23 @@ def memory_probe():
     return probe("long", "3", "1"), probe("long", "60", "100")
 
 
+def instantiation(rounds=4, per_round=50):
+    """Median ms to make, step once and free the belt loop: (same names, new names)."""
+    from tests.memory_probe import master
+
+    times = {"same": [], "new": []}
+    count = 0
+    for _ in range(rounds):                            # interleaved blocks
+        for kind in times:
+            for _ in range(per_round):
+                count += 1
+                suffix = f"_{count}" if kind == "new" else ""
+                t0 = time.perf_counter()
+                master(suffix, record=[f"BeltDrive{suffix}.y"]).run(1e-4)
+                times[kind].append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times["same"]), statistics.median(times["new"])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiments", nargs="*", default=["belt-sigmoid", "piezo-sine"])
@@ -222,6 +242,9 @@ def main(argv=None):
         overhead = loop - fmi / k * 1e6 - prof["recording"] / k * 1e6
         print(f"    FMI calls {fmi / k * 1e6:.2f}, recording {prof['recording'] / k * 1e6:.2f}, "
               f"master overhead {overhead:.2f} ({100 * overhead / loop:.1f} % of the loop {loop:.2f})")
+    same, new = instantiation()
+    print(f"\ninstantiation: belt loop (3 FMUs) made, initialised, stepped once and freed, median of 200: "
+          f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
     if not args.no_memory:
         short, long = memory_probe()
         print(f"\nmemory: 3 s belt run recorded every step: peak RSS {short['peak_rss_mib']:.1f} MiB; "
