@@ -522,8 +522,11 @@ _LIBRARIES: dict[str, Path] = {}
 def _share_library(unzip: Path, model_identifier: str) -> None:
     """Make byte-identical FMU binaries one file, so the process loads one library.
 
-    Every pythonfmu FMU carries the same export library. Loaded once per FMU file,
-    each copy runs pythonfmu's exit-time finaliser, which reads memory the C++
+    Our FMUs' ``binaries/linux64/ID.so`` is the shim (``cosim/status_shim.c``), the
+    same for all of them: one loaded copy holds one pool of parked instances. (The
+    shim itself loads pythonfmu's export library once per process.) In an FMU built
+    without a C compiler, ``ID.so`` is the export library itself: loaded once per FMU
+    file, each copy runs pythonfmu's exit-time finaliser, which reads memory the C++
     runtime has already freed; with several copies that corrupts the heap at exit.
     dlopen of a hard link to an already loaded file returns the loaded library.
     """

@@ -66,3 +66,25 @@ def drive(path, inputs: dict, outputs, parameters=None, step=1e-4):
             s.fmu.doStep(k * step, step)
             rec[k] = s.fmu.getReal(out_vr)
     return {name: rec[:, i] for i, name in enumerate(outputs)}
+
+
+def renamed(qname: str, suffix: str) -> str:
+    """``Component.variable`` of the copy of a loop whose components are ``<Component><suffix>``."""
+    comp, _, var = qname.partition(".")
+    return f"{comp}{suffix}.{var}"
+
+
+def loop_copies(exp, paths, suffixes, overrides=None) -> dict:
+    """Master arguments for one copy of ``exp``'s loop per suffix, components ``<component><suffix>``.
+
+    ``paths`` maps FMU names to files; ``overrides(suffix)`` gives that copy's extra parameters
+    (qualified names of the experiment, e.g. ``BeltDrive.m_load``).
+    """
+    components, connections, parameters, order = {}, [], {}, []
+    for s in suffixes:
+        components.update({c + s: paths[f] for c, f in exp.fmus.items()})
+        connections += [(renamed(a, s), renamed(b, s)) for a, b in exp.connections]
+        extra = overrides(s) if overrides else {}
+        parameters.update({renamed(k, s): v for k, v in {**exp.parameters, **extra}.items()})
+        order += [c + s for c in exp.order]
+    return {"fmus": components, "connections": connections, "parameters": parameters, "order": order}

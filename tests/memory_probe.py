@@ -22,6 +22,7 @@ import sys
 from cosim.build import ensure_built
 from cosim.experiments import get_experiment
 from cosim.master import Master
+from tests.fmu_helpers import loop_copies
 
 
 def rss_mib(field: str = "VmRSS") -> float:
@@ -47,15 +48,7 @@ def master(suffix: str = "", **kw) -> Master:
     """The belt-sigmoid loop, its components named ``<component><suffix>``."""
     exp = get_experiment("belt-sigmoid")
     paths = ensure_built(sorted(set(exp.fmus.values())))
-
-    def rename(qname: str) -> str:
-        comp, _, var = qname.partition(".")
-        return f"{comp}{suffix}.{var}"
-
-    return Master({c + suffix: paths[f] for c, f in exp.fmus.items()},
-                  [(rename(a), rename(b)) for a, b in exp.connections],
-                  parameters={rename(k): v for k, v in exp.parameters.items()},
-                  order=[c + suffix for c in exp.order], **kw)
+    return Master(**loop_copies(exp, paths, [suffix]), **kw)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from cosim.build import FMU_SOURCES, ROOT
 from cosim.experiments import EXPERIMENTS, get_experiment
 from cosim.master import Master
 from cosim.runner import run_experiment
-from tests.fmu_helpers import drive
+from tests.fmu_helpers import drive, loop_copies, renamed
 
 
 def probe(*args):
@@ -117,30 +117,15 @@ def test_fifty_instances_of_each_fmu_in_one_process_stay_independent(fmus, name,
     """50 copies of an experiment's loop in one master, every other one with another parameter value:
     each gives exactly what the experiment alone gives with its value, so nothing crosses over."""
     exp = get_experiment(name)
-    components, connections, parameters, order = {}, [], {}, []
     values_of = [values[k % 2] for k in range(50)]
-    for k, value in enumerate(values_of):
-        for comp, fmu in exp.fmus.items():
-            components[f"{comp}{k}"] = fmus[fmu]
-        for src, dst in exp.connections:
-            (sc, sv), (dc, dv) = src.split("."), dst.split(".")
-            connections.append((f"{sc}{k}.{sv}", f"{dc}{k}.{dv}"))
-        for qname, v in {**exp.parameters, varied: value}.items():
-            comp, var = qname.split(".")
-            parameters[f"{comp}{k}.{var}"] = v
-        order += [f"{c}{k}" for c in exp.order]
-
-    def copy(qname, k):
-        comp, var = qname.split(".")
-        return f"{comp}{k}.{var}"
-
-    record = [copy(o, k) for k in range(50) for o in outputs]
-    r = Master(components, connections, parameters=parameters, order=order, record=record).run(0.1)
+    loops = loop_copies(exp, fmus, [str(k) for k in range(50)], lambda s: {varied: values_of[int(s)]})
+    record = [renamed(o, str(k)) for k in range(50) for o in outputs]
+    r = Master(**loops, record=record).run(0.1)
     single = {v: run_experiment(exp, {varied: v}, stop_time=0.1).result for v in values}
     for k, value in enumerate(values_of):
         for o in outputs:
-            np.testing.assert_array_equal(r[copy(o, k)], single[value][o])
-    assert not np.array_equal(r[copy(outputs[0], 0)], r[copy(outputs[0], 1)])
+            np.testing.assert_array_equal(r[renamed(o, str(k))], single[value][o])
+    assert not np.array_equal(r[renamed(outputs[0], "0")], r[renamed(outputs[0], "1")])
 
 
 @pytest.mark.parametrize("name", sorted(EXPERIMENTS))
