@@ -1,6 +1,7 @@
 """Mutation testing on demand (not in CI: it is slow): does the suite fail when the answer is wrong?
 
-    python scripts/mutation.py [TARGET ...] [--keep DIR]
+    python scripts/mutation.py [TARGET ...] [--fast] [--timeout S] [--keep DIR] [--sample N [--seed S]]
+                               [--exclude-operators REGEX] [--recheck]
 
 TARGET is one of the names below (default: all). For each, cosmic-ray (the ``mutation`` extra:
 ``pip install -e ".[mutation]"``) makes every mutant of the module (an operator swapped, a constant
@@ -9,12 +10,21 @@ do not catch "survives". Everything happens in a copy of the tracked files in a 
 (cosmic-ray edits the files in place), so the checkout and its FMUs are never touched. The FMUs of
 the copy are rebuilt by the tests' fixture whenever a mutant changes FMU code (its content stamp
 changes). Prints cosmic-ray's report per target: the score and every surviving mutant.
+
+``--fast`` runs only each target's unit tests (:data:`FAST_TESTS`: no closed loop, no FMU rebuilt per
+mutant; minutes instead of hours), e.g. ``python scripts/mutation.py belt --fast --timeout 60``. A
+module makes one to three thousand mutants at about 3 s each: ``--sample N`` runs a seeded uniform
+sample, ``--exclude-operators`` leaves out operators by name, and ``--recheck`` (with ``--keep DIR``)
+runs only the survivors of an earlier session again, after the tests were strengthened.
 """
 
 from __future__ import annotations
 
 import argparse
+import random
+import re
 import shutil
+import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -29,6 +39,15 @@ TARGETS = {
     "belt": ("plant_models/belt_drive.py", ["tests/test_belt_drive.py", "tests/test_belt_closed_loop.py"]),
     "piezo": ("plant_models/piezo_pair.py", ["tests/test_piezo_pair.py", "tests/test_piezo_closed_loop.py"]),
     "master": ("cosim/master.py", ["tests/test_master.py"]),
+}
+
+#: target -> its fast unit tests (``--fast``): no closed-loop test, so no FMU is rebuilt per mutant
+FAST_TESTS = {
+    "metrics": ["tests/test_metrics.py"],
+    "law": ["tests/test_smc.py"],
+    "belt": ["tests/test_belt_drive.py"],
+    "piezo": ["tests/test_piezo_pair.py"],
+    "master": ["tests/test_master.py"],
 }
 
 
@@ -46,16 +65,52 @@ def _config(module: str, tests: list[str], timeout: float) -> str:
             f'test-command = "{command}"\n\n[cosmic-ray.distributor]\nname = "local"\n')
 
 
-def run(target: str, work: Path, timeout: float) -> int:
+def _select(session: Path, sample: int | None, seed: int, exclude: str | None) -> tuple[int, int]:
+    """Drop from a fresh session the mutants whose operator matches ``exclude`` (a regex), then keep a
+    seeded uniform sample of ``sample`` of the rest. Dropped mutants are deleted, not marked skipped, so
+    the survival rate is that of the mutants run. Returns (mutants made, mutants kept)."""
+    with sqlite3.connect(session) as db:
+        # job ids are random: order by what the mutant is, so the same seed picks the same mutants
+        rows = db.execute("SELECT job_id, operator_name FROM mutation_specs ORDER BY operator_name, "
+                          "occurrence, start_pos_row, start_pos_col").fetchall()
+        keep = [job for job, op in rows if not (exclude and re.search(exclude, op))]
+        if sample is not None and sample < len(keep):
+            keep = random.Random(seed).sample(keep, sample)
+        drop = sorted(set(job for job, _ in rows) - set(keep))
+        for table in ("mutation_specs", "work_items"):
+            db.executemany(f"DELETE FROM {table} WHERE job_id = ?", [(job,) for job in drop])
+    return len(rows), len(keep)
+
+
+def _forget_survivors(session: Path) -> int:
+    """Remove the results of the surviving mutants of a kept session, so that exec runs them again."""
+    with sqlite3.connect(session) as db:
+        return db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'").rowcount
+
+
+def run(target: str, work: Path, timeout: float, fast: bool = False, sample: int | None = None, seed: int = 0,
+        exclude: str | None = None, recheck: bool = False) -> int:
     module, tests = TARGETS[target]
+    if fast:
+        tests = FAST_TESTS[target]
     config, session = work / f"mutation-{target}.toml", work / f"mutation-{target}.sqlite"
     config.write_text(_config(module, tests, timeout))
     cr = [sys.executable, "-m", "cosmic_ray.cli"]
-    for step in (["baseline", str(config)], ["init", str(config), str(session)], ["exec", str(config), str(session)]):
+    steps = [["baseline", str(config)]]
+    if recheck and session.is_file():
+        print(f"{target}: running the {_forget_survivors(session)} survivors of {session} again")
+    else:
+        session.unlink(missing_ok=True)
+        steps.append(["init", str(config), str(session)])
+    steps.append(["exec", str(config), str(session)])
+    for step in steps:
         done = subprocess.run(cr + step, cwd=work)
         if done.returncode != 0:
             print(f"{target}: cosmic-ray {step[0]} failed (exit {done.returncode})", file=sys.stderr)
             return done.returncode
+        if step[0] == "init" and (sample is not None or exclude):
+            made, kept = _select(session, sample, seed, exclude)
+            print(f"{target}: {made} mutants, running {kept} (sample {sample}, seed {seed}, exclude {exclude!r})")
     report = subprocess.run([sys.executable, "-m", "cosmic_ray.tools.survival_rate", str(session)], cwd=work,
                             capture_output=True, text=True)
     print(f"== {target} ({module}; {', '.join(tests)}): survival rate {report.stdout.strip()} %")
@@ -69,6 +124,16 @@ def main(argv=None) -> int:
                         help=f"one of {', '.join(TARGETS)} (default: all)")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant's test run (300)")
     parser.add_argument("--keep", type=Path, default=None, help="work in this folder and keep it")
+    parser.add_argument("--sample", type=int, default=None, metavar="N",
+                        help="run a seeded uniform sample of N mutants per target (default: all)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --sample (0)")
+    parser.add_argument("--exclude-operators", default=None, metavar="REGEX",
+                        help="leave out the mutants whose cosmic-ray operator name matches REGEX, e.g. "
+                             "'_(BitAnd|BitOr|BitXor|LShift|RShift)$' (TypeErrors on floats)")
+    parser.add_argument("--recheck", action="store_true",
+                        help="with --keep DIR of an earlier run: run only its surviving mutants again")
+    parser.add_argument("--fast", action="store_true",
+                        help="only each target's unit tests (FAST_TESTS), not the slow closed-loop tests")
     args = parser.parse_args(argv)
     try:
         import cosmic_ray  # noqa: F401
@@ -80,7 +145,8 @@ def main(argv=None) -> int:
     try:
         _copy_tree(work)
         subprocess.run([sys.executable, "-m", "cosim.cli", "build"], cwd=work, check=True, capture_output=True)
-        return max([run(t, work, args.timeout) for t in (args.targets or list(TARGETS))] or [0])
+        return max([run(t, work, args.timeout, args.fast, args.sample, args.seed, args.exclude_operators,
+                        args.recheck) for t in (args.targets or list(TARGETS))] or [0])
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)

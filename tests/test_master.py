@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -153,3 +154,398 @@ def test_decimated_recording_still_runs_to_the_stop_time(fmus):
     r = m.run(0.001)                                   # 10 steps: rows after 0, 3, 6, 9 and 10 steps
     np.testing.assert_allclose(r.time, [0.0, 3e-4, 6e-4, 9e-4, 1e-3])
     assert r["Trajectory.y"][-1] == pytest.approx(0.2 * np.sin(2 * np.pi * 1e-3), rel=1e-12)
+
+
+# ---------------------------------------------------------------- the right values (issue 16: mutation testing)
+def _sine(fmus, **kw):
+    return Master({"Trajectory": fmus["Trajectory"]},
+                  parameters={"Trajectory.shape": "sine", "Trajectory.t_ramp": 0.0}, **kw)
+
+
+def test_a_run_from_a_later_start_time_keeps_the_grid_t0_plus_k_h(fmus):
+    """Row 0 holds the outputs after initialisation at the start time, row k those at t0 + k h."""
+    t0 = time.perf_counter()
+    r = _sine(fmus).run(0.56, start_time=0.55)
+    elapsed = time.perf_counter() - t0
+    assert len(r) == 101
+    np.testing.assert_array_equal(r.time, 0.55 + np.arange(101) * 1e-4)
+    np.testing.assert_allclose(r["Trajectory.y"], 0.2 * np.sin(2 * np.pi * r.time), atol=1e-12)
+    assert r["Trajectory.y"][0] == pytest.approx(0.2 * math.sin(1.1 * math.pi), rel=1e-12)   # -0.0618
+    assert 0.0 < r.wall_time <= elapsed
+
+
+@pytest.mark.parametrize("every, n_steps, rows", [(1, 7, 8), (7, 7, 2), (2, 7, 5), (5, 12, 4), (20, 12, 2)])
+def test_rows_are_at_the_start_every_k_steps_and_at_the_end(fmus, every, n_steps, rows):
+    r = _sine(fmus, record_every=every).run(n_steps * 1e-4)
+    steps = sorted(set(list(range(0, n_steps + 1, every)) + [n_steps]))
+    assert len(steps) == rows == len(r)
+    np.testing.assert_allclose(r.time, np.array(steps) * 1e-4, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(r["Trajectory.y"], 0.2 * np.sin(2 * np.pi * r.time), atol=1e-12)
+
+
+def test_a_recorded_subset_keeps_the_order_asked_and_the_values(fmus):
+    full = _sine(fmus).run(0.002)
+    part = _sine(fmus, record=["Trajectory.ddy", "Trajectory.y"]).run(0.002)
+    assert full.names == ["Trajectory.y", "Trajectory.dy", "Trajectory.ddy"]
+    assert part.names == ["Trajectory.ddy", "Trajectory.y"]
+    np.testing.assert_array_equal(part.data, full.data[:, [2, 0]])
+    w = 2 * np.pi
+    np.testing.assert_allclose(full["Trajectory.dy"], 0.2 * w * np.cos(w * full.time), atol=1e-12)
+    np.testing.assert_allclose(full["Trajectory.ddy"], -0.2 * w * w * np.sin(w * full.time), atol=1e-11)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_profiling_changes_nothing_but_times_every_call(fmus, algorithm):
+    plain = belt(fmus, algorithm=algorithm).run(0.02)
+    timed = belt(fmus, algorithm=algorithm).run(0.02, profile=True)
+    np.testing.assert_array_equal(timed.data, plain.data)
+    np.testing.assert_array_equal(timed.time, plain.time)
+    assert plain.profile is None and timed.profile["steps"] == 200
+    for comp in ("AdalineSmc", "BeltDrive", "Trajectory"):
+        for call in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"):
+            assert timed.profile[f"{comp}.{call}"] >= 0.0
+    assert timed.profile["BeltDrive.fmi2DoStep"] > 0.0 and timed.profile["loop"] > 0.0
+    calls = sum(v for k, v in timed.profile.items() if k.startswith(("AdalineSmc.", "BeltDrive.", "Trajectory.")))
+    assert 0.0 < calls + timed.profile["recording"] < timed.profile["loop"]   # parts of the loop's time
+
+
+def test_progress_reports_the_time_reached_and_can_stop_the_run(fmus):
+    seen = []
+    r = _sine(fmus).run(0.01, progress=lambda t, stop: seen.append((t, stop)))
+    assert r.ok and seen and seen[-1] == (pytest.approx(0.01, rel=1e-12), 0.01)
+    assert all(0 < t <= 0.01 + 1e-15 and stop == 0.01 for t, stop in seen)
+
+    def stop_at_the_end(t, stop):
+        if t >= stop - 1e-12:
+            raise CoSimulationError("progress", "interrupt", t, "interrupted", ["stopped"])
+
+    with pytest.raises(CoSimulationError) as err:
+        _sine(fmus).run(0.01, progress=stop_at_the_end)
+    assert len(err.value.result) == 101 and not err.value.result.ok
+
+
+def test_record_every_for_an_output_interval():
+    from cosim.master import record_every_for
+    assert record_every_for(1e-3, 1e-4) == 10
+    assert record_every_for(1e-4, 1e-4) == 1
+    assert record_every_for(0.3, 1e-4) == 3000
+    with pytest.raises(ConfigurationError, match=r"not a whole multiple of the step 0.0001 s: give e.g. "
+                                                 r"0.0002 or 0.0003 s"):
+        record_every_for(2.5e-4, 1e-4)
+    with pytest.raises(ConfigurationError, match="give e.g. 0.0001 or 0.0002 s"):
+        record_every_for(0.4e-4, 1e-4)
+    for bad in (0.0, -1e-3, math.inf, math.nan, True, "1e-3"):
+        with pytest.raises(ConfigurationError, match="must be a finite number > 0"):
+            record_every_for(bad, 1e-4)
+
+
+def _var(t, name="v"):
+    """A model variable as fmpy makes it: its type a str read from the XML (not an interned literal)."""
+    from types import SimpleNamespace
+    return SimpleNamespace(type="".join(list(t)), name=name)
+
+
+@pytest.mark.parametrize("t, value, expected", [
+    ("Real", "1.5", 1.5), ("Real", 2, 2.0), ("Real", -0.25, -0.25),
+    ("Integer", "7", 7), ("Integer", 3.0, 3), ("Integer", -2**31, -2**31), ("Integer", 2**31 - 1, 2**31 - 1),
+    ("Boolean", "Yes", True), ("Boolean", " on ", True), ("Boolean", "1", True), ("Boolean", "true", True),
+    ("Boolean", "off", False), ("Boolean", "No", False), ("Boolean", "0", False), ("Boolean", "FALSE", False),
+    ("Boolean", 1, True), ("Boolean", 0, False), ("Boolean", False, False), ("String", 5, "5")])
+def test_parameter_values_are_converted_to_the_fmi_type(t, value, expected):
+    from cosim.master import _convert
+    got = _convert("C.v", _var(t), value)
+    assert got == expected and type(got) is type(expected)
+
+
+@pytest.mark.parametrize("t, value", [("Real", True), ("Real", math.inf), ("Real", math.nan), ("Real", "x"),
+                                      ("Integer", 1.5), ("Integer", True), ("Integer", 2**31),
+                                      ("Integer", -2**31 - 1), ("Integer", "0x10"), ("Boolean", 2),
+                                      ("Boolean", "maybe"), ("Boolean", 0.5), ("Boolean", -1)])
+def test_values_that_are_not_of_the_fmi_type_are_refused(t, value):
+    from cosim.master import _convert
+    accepted = {"Real": "a finite number", "Integer": "a whole number from -2147483648 to 2147483647",
+                "Boolean": "true or false"}[t]
+    with pytest.raises(ConfigurationError, match=rf"C.v = .*: C.v is {t}, give {accepted}$"):
+        _convert("C.v", _var(t), value)
+
+
+@pytest.mark.parametrize("value, code", [("sigmoid", 0), (" pulse ", 1), ("sine", 2), (0, 0), (2, 2), ("1", 1),
+                                         (2.0, 2)])
+def test_a_named_integer_takes_its_name_or_its_code(value, code):
+    from cosim.master import _convert
+    assert _convert("Trajectory.shape", _var("Integer", "shape"), value, "Trajectory") == code
+
+
+@pytest.mark.parametrize("value", ["cosine", 3, -1, True, 1.5, "3"])
+def test_a_named_integer_refuses_anything_else_listing_the_names(value):
+    from cosim.master import _convert
+    with pytest.raises(ConfigurationError, match=r"not a known value: give one of sigmoid \(0\), pulse \(1\), "
+                                                 r"sine \(2\)"):
+        _convert("Trajectory.shape", _var("Integer", "shape"), value, "Trajectory")
+
+
+def test_warning_passes_discard_and_error_stop_the_run_and_error_forbids_terminate(fmus):
+    from types import SimpleNamespace
+    m = _sine(fmus)
+    comp = SimpleNamespace(name="Trajectory", terminable=True)
+    m._check(comp, "fmi2DoStep", 0.1, 0)
+    m._check(comp, "fmi2DoStep", 0.1, 1)                     # fmi2Warning: go on
+    assert comp.terminable
+    with pytest.raises(CoSimulationError, match="returned discard") as err:
+        m._check(comp, "fmi2DoStep", 0.1, 2)
+    assert comp.terminable and err.value.status == "discard" and err.value.time == 0.1
+    for status, name in ((3, "error"), (4, "fatal"), (5, "pending"), (7, "7")):
+        comp.terminable = True
+        with pytest.raises(CoSimulationError) as err:
+            m._check(comp, "fmi2GetReal", 0.2, status)
+        assert err.value.status == name and not comp.terminable
+
+
+def test_the_logger_labels_and_keeps_the_last_messages(capsys):
+    from cosim.master import _Logger
+    log = _Logger(echo=True)
+    for status in range(7):
+        log(None, b"C", status, b"cat", f"m{status}".encode())
+    log(None, None, 0, b"cat", None)
+    assert log.messages["C"] == ["[ok] m0", "[warning] m1", "[discard] m2", "[error] m3", "[fatal] m4",
+                                 "[pending] m5", "[6] m6"]
+    assert log.messages["?"] == ["[ok] "]
+    assert log.last("C") == log.messages["C"][-5:] and log.last("C", 2) == ["[pending] m5", "[6] m6"]
+    assert log.last("nobody") == []
+    err = capsys.readouterr().err
+    assert "[ok]" not in err and "[warning] C: m1" in err and "[6] C: m6" in err
+
+
+def test_the_recording_budget_is_the_bytes_of_every_row(fmus, monkeypatch):
+    """10 steps of 3 columns: 11 rows x (3 columns + time + grid) x 8 bytes = 440 bytes."""
+    import cosim.master as master
+    monkeypatch.setattr(master, "RECORDING_BUDGET", 440)
+    assert master.recording_budget() == (440, "the recording budget")
+    assert len(_sine(fmus).run(0.001)) == 11
+    monkeypatch.setattr(master, "RECORDING_BUDGET", 439)
+    with pytest.raises(ConfigurationError, match=r"recording 11 rows of 3 columns \(every step of 0.0001 s up to "
+                                                 r"t = 0.001 s\) needs 440 bytes, more than the recording budget "
+                                                 r"\(439 bytes\)"):
+        _sine(fmus).run(0.001)
+    monkeypatch.setattr(master, "RECORDING_BUDGET", 239)          # every 2 steps: 6 rows, 240 bytes
+    with pytest.raises(ConfigurationError, match=r"recording 6 rows of 3 columns \(every 2 steps of .* needs 240 bytes"):
+        _sine(fmus, record_every=2).run(0.001)
+
+
+@pytest.mark.parametrize("meminfo, expected", [
+    ("MemTotal:       16000000 kB\nMemFree:  100 kB\nMemAvailable:    1000 kB\n", (512000, "half of the available memory")),
+    ("MemAvailable:    1001 kB\n", (512512, "half of the available memory")),
+    ("MemTotal:       16000000 kB\n", (4 << 30, "the recording budget")),
+    ("MemAvailable:    lots kB\n", (4 << 30, "the recording budget")),
+    ("MemAvailable:\n", (4 << 30, "the recording budget")),
+    (None, (4 << 30, "the recording budget")),
+])
+def test_the_default_budget_is_half_of_memavailable_else_4_gib(monkeypatch, meminfo, expected):
+    import io
+    import cosim.master as master
+
+    def fake_open(path, *args, **kw):
+        assert path == "/proc/meminfo"
+        if meminfo is None:
+            raise FileNotFoundError(path)
+        return io.StringIO(meminfo)
+
+    monkeypatch.setattr(master, "RECORDING_BUDGET", None)
+    monkeypatch.setattr(master, "open", fake_open, raising=False)
+    assert master.recording_budget() == expected
+
+
+def test_byte_counts_are_written_in_binary_units():
+    from cosim.master import _bytes
+    assert [_bytes(n) for n in (0, 1023, 1024, 1536, 10 << 20, 5 << 30, 3 << 40, 2 << 50, 2 << 60)] == [
+        "0 bytes", "1023 bytes", "1 KiB", "1.5 KiB", "10 MiB", "5 GiB", "3 TiB", "2 PiB", "2.05e+03 PiB"]
+
+
+def test_progress_comes_after_each_row_once_the_interval_has_passed(fmus, monkeypatch):
+    """With an interval of 0 s every recorded row reports (then the end once more); with an interval
+    longer than the run only the end does."""
+    import cosim.master as master
+    for interval, expected in ((0.0, [k * 1e-3 for k in range(1, 11)] + [0.01]), (1e9, [0.01])):
+        monkeypatch.setattr(master, "_PROGRESS_EVERY", interval)
+        seen = []
+        _sine(fmus, record_every=10).run(0.01, progress=lambda t, stop: seen.append((t, stop)))
+        assert [t for t, _ in seen] == pytest.approx(expected, rel=1e-12)
+        assert {stop for _, stop in seen} == {0.01}
+
+
+def test_integer_and_boolean_parameters_of_a_real_fmu_are_converted(fmus):
+    m = Master({"BeltDrive": fmus["BeltDrive"]},
+               parameters={"BeltDrive.substeps": "3", "BeltDrive.quantize": "off", "BeltDrive.m_load": 4})
+    assert [(c, v.name, value) for c, v, value in m.parameters] == [
+        ("BeltDrive", "substeps", 3), ("BeltDrive", "quantize", False), ("BeltDrive", "m_load", 4.0)]
+    assert type(m.parameters[0][2]) is int and type(m.parameters[2][2]) is float
+    r = m.run(0.001)
+    assert r.ok and len(r) == 11
+
+
+# the stepping code on two fake components: A publishes y = t + h after its step, B publishes z = 2 u
+# with u connected to A.y; every FMI function returns the status asked for in `fail`
+def _fake_master(algorithm, fail=()):
+    import ctypes
+    from types import SimpleNamespace
+    from cosim.master import _Logger
+    fail = dict(fail)
+    m = Master.__new__(Master)
+    m.algorithm, m._logger = "".join(list(algorithm)), _Logger(False)   # a str as argv gives it, not interned
+    m._buffer = buf = (ctypes.c_double * 2)()
+    calls = []
+
+    def component(name, offset, copies, law):
+        state = {"u": 0.0, "y": 0.0}
+
+        def set_real(handle, vr, n, vals):
+            calls.append((name, "set"))
+            state["u"] = vals[0]
+            return fail.get((name, "set"), 0)
+
+        def do_step(handle, t, h, flag):
+            calls.append((name, "step"))
+            state["y"] = law(t + h, state["u"])
+            return fail.get((name, "step"), 0)
+
+        def get_real(handle, vr, n, out):
+            calls.append((name, "get"))
+            out[0] = state["y"]
+            return fail.get((name, "get"), 0)
+
+        return SimpleNamespace(name=name, handle=None, n_in=len(copies), in_vr=None, copies=copies,
+                               in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=None, terminable=True,
+                               out_val=(ctypes.c_double * 1).from_buffer(buf, offset * 8),
+                               set_real=set_real, do_step=do_step, get_real=get_real)
+
+    plan = [component("A", 0, [], lambda t, u: t), component("B", 1, [(0, 0)], lambda t, u: 2 * u)]
+    return m, plan, buf, calls
+
+
+def _stepper(m, profiled):
+    from collections import defaultdict
+    return (lambda plan, t, h: m._step_profiled(plan, t, h, defaultdict(float))) if profiled else m._step
+
+
+@pytest.mark.parametrize("profiled", [False, True])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_step_hands_outputs_on_in_the_algorithms_order(algorithm, profiled):
+    """Gauss-Seidel: B gets A's output of this step (z = 2 (t + h)); Jacobi: of the step before (z = 2 t).
+    Per step and component one SetReal (inputs only), one DoStep, one GetReal; Jacobi sets all, steps
+    all, then gets all."""
+    m, plan, buf, calls = _fake_master(algorithm)
+    step, h = _stepper(m, profiled), 0.25
+    for k in range(3):
+        calls.clear()
+        step(plan, k * h, h)
+        assert buf[0] == (k + 1) * h
+        assert buf[1] == 2 * ((k + 1) * h if algorithm == "gauss-seidel" else k * h)
+        assert calls == ([("A", "step"), ("A", "get"), ("B", "set"), ("B", "step"), ("B", "get")]
+                         if algorithm == "gauss-seidel" else
+                         [("B", "set"), ("A", "step"), ("B", "step"), ("A", "get"), ("B", "get")])
+
+
+@pytest.mark.parametrize("profiled", [False, True])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("where, status, name", [(("B", "set"), 3, "error"), (("A", "step"), 2, "discard"),
+                                                 (("B", "step"), 4, "fatal"), (("A", "get"), 2, "discard"),
+                                                 (("B", "get"), 3, "error")])
+def test_a_failing_call_stops_the_step_naming_component_call_and_time(algorithm, profiled, where, status, name):
+    """Discard, error and fatal stop the step (a warning does not); the time is the step's start for
+    SetReal and DoStep, its end for GetReal; after an error or fatal the instance may not be terminated."""
+    warned, plan_w, buf_w, _ = _fake_master(algorithm, {where: 1})
+    _stepper(warned, profiled)(plan_w, 0.5, 0.25)
+    assert buf_w[0] == 0.75
+    m, plan, _, _ = _fake_master(algorithm, {where: status})
+    with pytest.raises(CoSimulationError) as err:
+        _stepper(m, profiled)(plan, 0.5, 0.25)
+    call = {"set": "fmi2SetReal", "step": "fmi2DoStep", "get": "fmi2GetReal"}[where[1]]
+    assert (err.value.component, err.value.call, err.value.status) == (where[0], call, name)
+    assert err.value.time == (0.75 if where[1] == "get" else 0.5)
+    assert {c.name: c for c in plan}[where[0]].terminable == (status == 2)
+
+
+def test_free_terminates_only_what_may_be_terminated_and_frees_every_instance():
+    from types import SimpleNamespace
+    log = []
+
+    class Slave:
+        def __init__(self, name, component):
+            self.name, self.component = name, component
+
+        def terminate(self):
+            log.append(("terminate", self.name))
+
+        def fmi2FreeInstance(self, component):
+            log.append(("free", self.name))
+
+    m = Master.__new__(Master)
+    m.components = {"A": SimpleNamespace(slave=Slave("A", 1), terminable=True),
+                     "B": SimpleNamespace(slave=Slave("B", 2), terminable=False),
+                     "C": SimpleNamespace(slave=None, terminable=False),
+                     "D": SimpleNamespace(slave=Slave("D", None), terminable=True)}
+    m.close()
+    assert log == [("terminate", "A"), ("free", "A"), ("free", "B")]
+    assert all(c.slave is None for c in m.components.values())
+    assert not m.components["A"].terminable
+
+
+def test_a_failing_fmpy_call_is_a_cosimulation_error_with_the_log():
+    from types import SimpleNamespace
+    from fmpy.fmi1 import FMICallException
+    from cosim.master import _Logger
+    m = Master.__new__(Master)
+    m._logger = _Logger(False)
+    m._logger(None, b"C", 3, b"", b"it broke")
+    comp = SimpleNamespace(name="C", terminable=True)
+    assert m._call(comp, "fmi2Reset", 0.0, lambda: 42) == 42
+    for status, name, terminable in ((2, "discard", True), (3, "error", False), (4, "fatal", False),
+                                     (6, "6", False), (9, "9", False), (-1, "-1", True)):
+        comp.terminable = True
+
+        def fail(status=status):
+            raise FMICallException("fmi2Reset", status)
+
+        with pytest.raises(CoSimulationError) as err:
+            m._call(comp, "fmi2Reset", 0.5, fail)
+        assert (err.value.status, err.value.call, err.value.time) == (name, "fmi2Reset", 0.5)
+        assert err.value.messages == ["[error] it broke"] and comp.terminable == terminable
+
+    def boom():
+        raise RuntimeError("boom")
+
+    with pytest.raises(CoSimulationError) as err:
+        m._call(comp, "fmi2Instantiate", 0.0, boom)
+    assert err.value.status == "failure" and err.value.messages == ["[error] it broke", "boom"]
+
+
+@pytest.mark.parametrize("files, problem", [
+    ({}, None),                                                          # not a pythonfmu FMU
+    ({"binaries/linux64/pythonfmu-export.so": b""}, "without resources/slavemodule.txt"),
+    ({"resources/slavemodule.txt": b"pkg.model\nanything"}, "naming the module 'pkg.model', but no "
+                                                             "resources/pkg/model.py"),
+    ({"resources/slavemodule.txt": b"pkg.model", "resources/pkg/model.py": b""}, None),
+    ({"binaries/linux64/pythonfmu-export.so": b"", "resources/slavemodule.txt": b"model",
+      "resources/model.py": b""}, None),
+    ({"resources/slavemodule.txt": b"9lives"}, "naming '9lives', which is no Python module name"),
+    ({"resources/slavemodule.txt": b""}, "naming '', which is no Python module name"),
+    ({"resources/slavemodule.txt": b"\xff\xfe"}, "not UTF-8 text"),
+    ({"resources/slavemodule.txt/x": b""}, "without resources/slavemodule.txt"),     # a folder of that name
+])
+def test_what_keeps_a_pythonfmu_fmu_from_loading_is_named(tmp_path, files, problem):
+    from cosim.master import _pythonfmu_problem
+    for name, data in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_bytes(data)
+    got = _pythonfmu_problem(tmp_path)
+    assert got is None if problem is None else problem in got
+
+
+def test_an_unknown_name_says_what_kind_of_variable_was_wanted(fmus):
+    with pytest.raises(ConfigurationError, match=r"BeltDrive has no parameter or input 'i_reff': valid names "
+                                                 r"are .*i_ref"):
+        Master({"BeltDrive": fmus["BeltDrive"]}, parameters={"BeltDrive.i_reff": 1.0})
+    with pytest.raises(ConfigurationError, match=r"BeltDrive has no output 'yy': valid names are .*y_true"):
+        Master({"BeltDrive": fmus["BeltDrive"]}, [("BeltDrive.yy", "BeltDrive.i_ref")])
+    with pytest.raises(ConfigurationError, match=r"BeltDrive has no variable 'nothing'"):
+        Master({"BeltDrive": fmus["BeltDrive"]}, record=["BeltDrive.nothing"])

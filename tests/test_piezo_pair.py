@@ -403,3 +403,223 @@ def test_invariants_under_random_commands(segments):
                 assert plant.F == 0.0
             assert abs(plant.h1) <= P0.alpha * P0.d1 / (P0.beta - P0.gamma)
             assert all(math.isfinite(v) for v in _outputs(plant))
+
+
+# ---------------------------------------------------------------- the right values (issue 16: mutation testing)
+def test_defaults_are_the_values_of_plants_md():
+    """Every default is the plants.md section 2 table: a changed default is a different rig."""
+    table = dict(k_p=13.3e6, m_e=0.012, zeta=0.10, d1=0.46e-6, d2=0.44e-6, alpha=0.30, beta=0.020,
+                 gamma=0.010, C_p=5.4e-6, I_max=0.06, V_min=-30.0, V_max=150.0, k_L=3.0e7, c_L=30.0,
+                 g0=40e-6, sigma_x=10e-9, sigma_F=0.05, F_drift=0.1)
+    for name, value in table.items():
+        assert getattr(P0, name) == value, name
+    assert P0.tau_a == pytest.approx(1 / (2 * math.pi * 1000), rel=1e-15)
+    assert (P0.seed, P0.sensor_noise, P0.substeps) == (0, True, 4)
+
+
+def test_slew_then_exponential_inside_one_substep():
+    """From rest, a 1.9 V command: the error 1.9 V exceeds slew*tau_a = 1.77 V, so V ramps at the slew
+    limit S for t1 = (1.9 - S tau_a)/S = 12 us (inside the first 25 us substep), then approaches 1.9 V
+    exponentially: V(t) = 1.9 - S tau_a exp(-(t - t1)/tau_a) (closed form of the plants.md ODE)."""
+    plant = PiezoPair(PiezoPairParameters(sensor_noise=False))
+    St = SLEW * P0.tau_a
+    t1 = (1.9 - St) / SLEW
+    assert 0 < t1 < H / P0.substeps
+    for k in range(1, 4):
+        plant.step(1.9, 1.9, H)
+        assert plant.V1 == pytest.approx(1.9 - St * math.exp(-(k * H - t1) / P0.tau_a), rel=1e-12)
+        assert plant.V2 == plant.V1
+    for _ in range(200):                                        # settle at 1.9 V, then command 0 V
+        plant.step(1.9, 1.9, H)
+    assert plant.V1 == pytest.approx(1.9, abs=1e-12)
+    for k in range(1, 4):                                       # the mirror image: ramp down, then decay
+        plant.step(0.0, 0.0, H)
+        assert plant.V1 == pytest.approx(St * math.exp(-(k * H - t1) / P0.tau_a), rel=1e-9)
+        assert plant.V2 == plant.V1
+
+
+@pytest.mark.parametrize("h", [math.inf, math.nan, -1e-4])
+def test_a_step_that_is_not_finite_and_positive_is_refused(h):
+    plant = PiezoPair(PiezoPairParameters(sensor_noise=False))
+    with pytest.raises(ValueError, match="h = "):
+        plant.step(10.0, 10.0, h)
+    plant.step(10.0, 10.0, 0.0)                                 # h = 0 does nothing
+    assert plant.t == 0.0 and plant.V1 == 0.0
+
+
+def test_steady_contact_and_free_motion_take_the_fast_path(monkeypatch):
+    """The event search is for substeps whose contact mode changes; held in contact, or moving freely
+    far from the cell, the exact propagators alone advance the state: no substep takes the careful
+    path (a wrong fast propagator that the careful path silently repairs is caught here)."""
+    calls = []
+    original = PiezoPair._substep_with_events
+
+    def counted(self, *args):
+        calls.append(args)
+        return original(self, *args)
+
+    monkeypatch.setattr(PiezoPair, "_substep_with_events", counted)
+    plant = PiezoPair(PiezoPairParameters(sensor_noise=False))
+    for k in range(300):                                        # free: a slow sine, far from the cell
+        plant.step(20.0 + 10.0 * math.sin(2 * math.pi * k / 100), 10.0, H)
+    assert not plant.in_contact and calls == []
+    for _ in range(300):                                        # close the gap, load the cell
+        plant.step(120.0, 110.0, H)
+    assert plant.in_contact and 0 < len(calls) < 10
+    calls.clear()
+    for k in range(300):                                        # stay in contact, force varying
+        plant.step(110.0 + 20.0 * math.sin(2 * math.pi * k / 100), 110.0, H)
+        assert plant.in_contact
+    assert calls == []
+
+
+@pytest.mark.parametrize("changed", [dict(gamma=0.02), dict(gamma=-0.02), dict(beta=0.0, gamma=0.0),
+                                     dict(zeta=1.5), dict(c_L=2000.0)],
+                         ids=["gamma=beta", "gamma=-beta", "no-decay", "overdamped", "stiff-damped-cell"])
+def test_matches_direct_rk4_with_other_parameters(changed):
+    """The run of test_matches_direct_rk4_of_the_model_equations with the parameters that take the
+    other branches: a Bouc-Wen branch without decay (beta - gamma = 0, beta + gamma = 0, both), an
+    overdamped free stack mode (zeta = 1.5), and a load-cell damping that ends contact when
+    k_L Delta + c_L dDelta/dt reaches 0, well before Delta does (c_L = 2000 N s/m). Same bounds;
+    measured: 4e-12 V, 1e-15 m of h, 5e-10 m of x1, 6e-3 N."""
+    params = PiezoPairParameters(g0=10e-6, sensor_noise=False, **changed)
+    commands = ([(40.0, 36.0)] * 30 + [(0.0, 0.0)] * 20 + [(-30.0, 20.0)] * 10
+                + [(60.0, 60.0)] * 30)
+    ref = _rk4_reference(params, commands, H, 500)
+    out = run(params, commands)
+    assert np.count_nonzero(ref[:, 1] > 0) > 50
+    assert np.max(np.abs(out[:, U1] - ref[:, 2])) < 1e-6
+    assert np.max(np.abs(out[:, HY1] - ref[:, 3])) < 1e-13
+    assert np.max(np.abs(out[:, X1] - ref[:, 0])) < 3e-9
+    assert np.max(np.abs(out[:, FF] - ref[:, 1])) < 0.04
+
+
+def _state_with(plant, x1, v1, x2, v2):
+    state = list(plant.get_state())
+    state[1:5] = [x1, v1, x2, v2]
+    return state
+
+
+@pytest.mark.parametrize("gap, speed, force", [
+    (-1e-6, 1.0, 0.0),            # gap open (Delta = -1 um), closing at 2 m/s: k_L Delta + c_L dDelta > 0, still no force
+    (1e-6, 0.0, 30.0),            # pressed 1 um, at rest: k_L Delta = 30 N
+    (1e-6, -0.4, 6.0),            # pressed 1 um, opening at 0.8 m/s: 30 - 24 = 6 N
+    (1e-6, -0.49, 0.6),           # 30 - 29.4 = 0.6 N: a small force is a force
+    (1e-6, -0.6, 0.0),            # opening faster than the cell follows: 30 - 36 < 0, no pull
+])
+def test_load_cell_force_is_the_plants_md_law(gap, speed, force):
+    """F = max(0, k_L Delta + c_L dDelta/dt) where Delta = x1 + x2 - g0 > 0, else 0 (k_L = 3e7 N/m,
+    c_L = 30 N s/m); in_contact is F > 0."""
+    plant = PiezoPair(PiezoPairParameters(sensor_noise=False))
+    x = 0.5 * (P0.g0 + gap)
+    plant.set_state(_state_with(plant, x, speed, x, speed))
+    assert plant.F == pytest.approx(force, rel=1e-6, abs=1e-9)
+    assert plant.in_contact == (force > 0.0)
+
+
+def _bouc_wen_rk4(g, u, ad, lp, lm, n=4000):
+    """dg/du = ad - lam(g) g, lam = lp for g >= 0 and lm for g < 0, by RK4 in u (independent of the plant)."""
+    def f(y):
+        return ad - (lp if y >= 0.0 else lm) * y
+    du = u / n
+    for _ in range(n):
+        k1 = f(g)
+        k2 = f(g + 0.5 * du * k1)
+        k3 = f(g + 0.5 * du * k2)
+        k4 = f(g + du * k3)
+        g += du / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return g
+
+
+@pytest.mark.parametrize("beta, gamma", [(0.02, 0.01), (0.02, 0.02), (0.02, -0.02), (0.0, 0.0)])
+@pytest.mark.parametrize("ad", [0.3 * 0.46e-6, 0.0])
+@pytest.mark.parametrize("g, u", [(-5e-6, 30.0), (-5e-6, 200.0), (-1e-7, 0.5), (0.0, 40.0), (3e-6, 80.0),
+                                  (8e-6, 10.0)])
+def test_bouc_wen_advance_matches_its_ode(beta, gamma, ad, g, u):
+    """The closed form of every branch (g < 0 reaching or not reaching 0; no decay; no gain) against RK4
+    of its ODE in u. Where g crosses 0 the RK4 of the kinked right-hand side is good to ~1e-12 m."""
+    from plant_models.piezo_pair import _bouc_wen
+    lp, lm = beta + gamma, beta - gamma
+    got = _bouc_wen(g, u, ad, lp, ad / lp if lp > 0 else 0.0, lm, ad / lm if lm > 0 else 0.0)
+    assert got == pytest.approx(_bouc_wen_rk4(g, u, ad, lp, lm), rel=1e-9, abs=1e-12)
+
+
+def _touch_reference(p, v0, steps, n=2000, x0=0.0):
+    """RK4 at H/n of the stacks and the load cell alone (voltages 0), both tips starting at x0 with v0."""
+    bp = 2.0 * p.zeta * math.sqrt(p.k_p * p.m_e)
+
+    def force(x1, v1, x2, v2):
+        delta = x1 + x2 - p.g0
+        return max(0.0, p.k_L * delta + p.c_L * (v1 + v2)) if delta > 0.0 else 0.0
+
+    def rhs(y):
+        x1, v1, x2, v2 = y
+        F = force(*y)
+        return v1, (-p.k_p * x1 - bp * v1 - F) / p.m_e, v2, (-p.k_p * x2 - bp * v2 - F) / p.m_e
+
+    y, dt, out, touching = [x0, v0, x0, v0], H / n, [], 0
+    for _ in range(steps):
+        for _ in range(n):
+            k1 = rhs(y)
+            k2 = rhs([a + 0.5 * dt * b for a, b in zip(y, k1)])
+            k3 = rhs([a + 0.5 * dt * b for a, b in zip(y, k2)])
+            k4 = rhs([a + dt * b for a, b in zip(y, k3)])
+            y = [a + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+            touching += force(*y) > 0.0
+        out.append(y[:2])
+    return np.array(out), touching * dt
+
+
+@pytest.mark.parametrize("below_peak", [0.005, 0.02])
+def test_a_touch_shorter_than_a_substep_is_not_missed(below_peak):
+    """Tips flung towards each other at 0.1 m/s swing freely to a peak of x1 + x2 = 5.182 um at 47 us;
+    with the cell 0.5 % (2 %) below that peak they touch it for 5 us (10 us) inside one 25 us substep
+    and bounce off. Reference: RK4 at 50 ns. Bound 1e-9 m in x1; measured 1e-11 m; with the search for
+    a switch inside the substep left out the touch is missed: 6e-9 m (4e-8 m)."""
+    s_peak = 5.182083844e-06                    # free swing, measured with 1e-7 s steps
+    p = PiezoPairParameters(g0=s_peak * (1 - below_peak), sensor_noise=False, alpha=0.0)
+    ref, touching = _touch_reference(p, 0.1, 3)
+    assert 3e-6 < touching < 1.2e-5
+    plant = PiezoPair(p)
+    plant.set_state(_state_with(plant, 0.0, 0.1, 0.0, 0.1))
+    out = []
+    for _ in range(3):
+        plant.step(0.0, 0.0, H)
+        out.append((plant.x1, plant.v1))
+    assert np.max(np.abs(np.array(out)[:, 0] - ref[:, 0])) < 1e-9
+    assert np.max(np.abs(np.array(out)[:, 1] - ref[:, 1])) < 1e-5
+
+
+@pytest.mark.parametrize("commands", [(math.nan, 10.0), (10.0, math.nan)])
+def test_a_nan_command_on_either_channel_is_refused_and_changes_nothing(commands):
+    plant = PiezoPair(PiezoPairParameters(sensor_noise=False))
+    plant.step(10.0, 10.0, H)
+    before = plant.get_state()
+    with pytest.raises(ValueError, match="NaN"):
+        plant.step(*commands, H)
+    assert plant.get_state() == before
+
+
+def test_one_substep_is_a_valid_choice():
+    plant = PiezoPair(PiezoPairParameters(substeps=1, sensor_noise=False))
+    plant.step(1.0, 1.0, H)
+    assert plant.V1 == pytest.approx(1.0 - math.exp(-H / P0.tau_a), rel=1e-12)
+
+
+def test_a_release_faster_than_the_cell_relaxes_leaves_no_pull():
+    """Pressed 1 um (k_L Delta = 30 N) but opening at 2 m/s (c_L dDelta/dt = -60 N): the cell cannot
+    pull, F = 0 from the start although Delta > 0, and the stacks swing freely (and hit the cell again
+    later). Reference: RK4 at 50 ns. Bound 1e-9 m in x1 (measured 3e-11 m); a contact indicator of
+    k_L Delta alone, instead of min(k_L Delta, k_L Delta + c_L dDelta/dt), keeps the cell pulling: 8e-9 m."""
+    p = PiezoPairParameters(sensor_noise=False, alpha=0.0)
+    x0 = 0.5 * (p.g0 + 1e-6)
+    ref, _ = _touch_reference(p, -1.0, 5, x0=x0)
+    plant = PiezoPair(p)
+    plant.set_state(_state_with(plant, x0, -1.0, x0, -1.0))
+    assert plant.F == 0.0 and not plant.in_contact
+    out = []
+    for _ in range(5):
+        plant.step(0.0, 0.0, H)
+        out.append((plant.x1, plant.v1))
+    assert np.max(np.abs(np.array(out)[:, 0] - ref[:, 0])) < 1e-9
+    assert np.max(np.abs(np.array(out)[:, 1] - ref[:, 1])) < 1e-5
