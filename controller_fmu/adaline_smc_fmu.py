@@ -35,6 +35,11 @@ class AdalineSmc(SampledControllerShell):
         parameter("leak_bias", 0.0, "1/s", "sigma-modification of the bias w_0 (0 = off)", min=0.0),
         parameter("dead_zone", 0.0, "m/s2", "no weight update while |sigma_dot + D sigma| < dead_zone (0 = off)",
                   min=0.0),
+        parameter("N_e", 1.0, "m", "input normalisation: the network sees e/N_e; = learning rate eta/N_e^2 "
+                  "of w_e (1 = the law as printed)", min=0.0, min_open=True),
+        parameter("N_de", 1.0, "m/s", "input normalisation: the network sees e_dot/N_de; = learning rate "
+                  "eta/N_de^2 of w_de (1 = the law as printed)", min=0.0, min_open=True),
+        parameter("anti_windup", False, "", "true: no weight step that drives u further into its limit"),
         parameter("w_e_init", 0.0, "A/m", "initial w_e"),
         parameter("w_de_init", 0.0, "A.s/m", "initial w_de"),
         parameter("w_0_init", 0.0, "A", "initial w_0"),
@@ -56,7 +61,7 @@ class AdalineSmc(SampledControllerShell):
             u_min=-self.u_max, u_max=self.u_max,
             w_init=[[self.w_e_init, self.w_de_init]], w0_init=[self.w_0_init],
             adapt_e_weights=self.adapt_e_weights, leak=self.leak, leak_bias=self.leak_bias,
-            dead_zone=self.dead_zone)
+            dead_zone=self.dead_zone, e_scale=[self.N_e, self.N_de], anti_windup=self.anti_windup)
         self.velocity = VelocityEstimator(self.Ts, self.f_velocity)
         self.w_e, self.w_de, self.w_0 = self.w_e_init, self.w_de_init, self.w_0_init
 

@@ -55,6 +55,13 @@ class MadalineSmc(SampledControllerShell):
                   min=0.0),
         parameter("dead_zone_F", 0.0, "N/s", "no update of the V2 weights while |s_F| < dead_zone_F (0 = off)",
                   min=0.0),
+        parameter("N_x", 1.0, "m", "input normalisation: the network sees e_x/N_x; = learning rate "
+                  "eta/N_x^2 of the e_x weights (1 = the law as printed)", min=0.0, min_open=True),
+        parameter("N_dx", 1.0, "m/s", "input normalisation of e_x_dot (learning rate eta/N_dx^2 of its weights)",
+                  min=0.0, min_open=True),
+        parameter("N_F", 1.0, "N", "input normalisation of e_F (learning rate eta/N_F^2 of its weights)",
+                  min=0.0, min_open=True),
+        parameter("anti_windup", False, "", "true: no weight step that drives V1 or V2 further into its limit"),
     ) + MIMO_INTERFACE + (
         output("sigma_x", 0.0, "m/s", "position sliding function"),
         output("sigma_F", 0.0, "N", "force sliding function"),
@@ -72,12 +79,14 @@ class MadalineSmc(SampledControllerShell):
             G = sliding_matrix((2, 1), self.C)
             GB = [[self.GB_x, self.GB_xV2], [self.GB_FV1, self.GB_F]]
             eta = [self.eta_x, self.eta_F]
+            e_scale = [self.N_x, self.N_dx, self.N_F]
         else:
             G, GB, eta = sliding_matrix((2,), self.C), self.GB_x, self.eta_x
+            e_scale = [self.N_x, self.N_dx]
         self.law = SlidingModeNeuroController(
             G, GB, self.D, eta, self.Ts, mu=self.mu, u_min=self.V_min, u_max=self.V_max,
             adapt_e_weights=self.adapt_e_weights, leak=self.leak, leak_bias=self.leak_bias,
-            dead_zone=[self.dead_zone_x, self.dead_zone_F][:m])
+            dead_zone=[self.dead_zone_x, self.dead_zone_F][:m], e_scale=e_scale, anti_windup=self.anti_windup)
         self.velocity = VelocityEstimator(self.Ts, self.f_velocity)
 
     def sample(self):

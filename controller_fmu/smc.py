@@ -100,12 +100,12 @@ def _matrix(value, m: int, name: str, unit: str) -> list[list[float]]:
     raise ValueError(f"{name} must be a scalar, {m} diagonal entries or an {m}x{m} matrix [{unit}]")
 
 
-def _vector(value, m: int, name: str) -> list[float]:
+def _vector(value, m: int, name: str, per: str = "output") -> list[float]:
     if isinstance(value, (int, float)):
         return [float(value)] * m
     v = [float(x) for x in value]
     if len(v) != m:
-        raise ValueError(f"{name} has {len(v)} entries: must be a scalar or one per output ({m})")
+        raise ValueError(f"{name} has {len(v)} entries: must be a scalar or one per {per} ({m})")
     return v
 
 
@@ -152,11 +152,25 @@ class SlidingModeNeuroController:
     dead_zone : scalar or m entries
         Dead zone on s [units of s] (default 0 = off): output i's weights are
         not updated (and not leaked) at a sample where ``|s_i| < dead_zone_i``.
+    e_scale : scalar or n entries
+        Input normalisation N_j [units of e_tj] (default 1 = the law as printed):
+        the network sees ``e_tj / N_j``. Written in the weights of the physical
+        error (``u = sum w_ij e_tj + w_i0``, as reported), this is exactly a
+        per-weight learning rate: ``w_ij += eta_i g' (s^T GB_i) e_tj / N_j^2``;
+        the bias path is unchanged. With N_j a full-scale value of e_tj every
+        e-weight learns at a comparable rate whatever the units.
+    anti_windup : bool
+        True: no gradient step at a sample where output i is at a limit
+        (its net input, with the weights before the update, at or beyond
+        u_min or u_max) and the step would push it further out (default
+        False, the paper's law). Leakage still applies. With the ``tanh``
+        activation the output never reaches the limits; g' is its own brake.
     """
 
     def __init__(self, G, GB, D, eta, Ts, *, mu=0.0, activation="linear",
                  u_min=-math.inf, u_max=math.inf, w_init=None, w0_init=None,
-                 adapt_e_weights=True, leak=0.0, leak_bias=0.0, dead_zone=0.0):
+                 adapt_e_weights=True, leak=0.0, leak_bias=0.0, dead_zone=0.0, e_scale=1.0,
+                 anti_windup=False):
         self.G = [[float(x) for x in row] for row in G]
         m = len(self.G)
         if m < 1 or any(len(r) != len(self.G[0]) for r in self.G) or not self.G[0]:
@@ -175,6 +189,8 @@ class SlidingModeNeuroController:
         self.leak = _vector(leak, m, "leak")
         self.leak_bias = _vector(leak_bias, m, "leak_bias")
         self.dead_zone = _vector(dead_zone, m, "dead_zone")
+        self.e_scale = _vector(e_scale, n, "e_scale", "error input")
+        self.anti_windup = bool(anti_windup)
         self._robust = any(self.leak) or any(self.leak_bias) or any(self.dead_zone)
         self._w_init = [[0.0] * n for _ in range(m)] if w_init is None else \
             [[float(x) for x in row] for row in w_init]
@@ -210,6 +226,12 @@ class SlidingModeNeuroController:
                     raise ValueError(f"{name}[{i}] = {x!r} {unit} is out of range: must be finite and >= 0")
                 if name != "dead_zone" and x * self.Ts >= 1.0:
                     raise ValueError(f"{name}[{i}] = {x!r} 1/s is out of range: leak Ts must be < 1")
+        for j, x in enumerate(self.e_scale):
+            if not (isfinite(x) and x > 0):
+                raise ValueError(f"e_scale[{j}] = {x!r} is out of range: must be finite and > 0 "
+                                 "(a full-scale value of error input j, in its units)")
+        # per-weight factor 1/N_j^2 of the update (exactly 1.0 when N_j = 1)
+        self._inv_N2 = [1.0 / (x * x) for x in self.e_scale]
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation = {self.activation!r}: must be one of {ACTIVATIONS}")
         if self.activation == "tanh":
@@ -266,12 +288,14 @@ class SlidingModeNeuroController:
                 net += w * e
             t = tanh((net + self.w0[0]) / u_max)
             grad *= 1.0 - t * t
+        elif self.anti_windup:
+            grad = self._unwound(0, W0, e_t, grad)
         if self._robust:
             w0 = self._robust_update(0, W0, e_t, grad, s)
         else:
             if self.adapt_e_weights:
                 for j, e in enumerate(e_t):
-                    W0[j] += grad * e
+                    W0[j] += grad * e * self._inv_N2[j]
             w0 = self.w0[0] + grad
             self.w0[0] = w0
         net = 0
@@ -314,7 +338,7 @@ class SlidingModeNeuroController:
             norm = sqrt(acc)
             if norm > 0.0:
                 s = [s[i] + self.mu * sigma[i] / norm for i in rows]
-        GB, eta, adapt = self.GB, self.eta, self.adapt_e_weights
+        GB, eta, adapt, inv_N2 = self.GB, self.eta, self.adapt_e_weights, self._inv_N2
         tanh_act = self.activation == "tanh"
         u_min, u_max = self.u_min, self.u_max
         u = [0.0] * m
@@ -330,12 +354,14 @@ class SlidingModeNeuroController:
                     net += w * e
                 t = tanh((net + w0[i]) / u_max[i])
                 grad *= 1.0 - t * t
+            elif self.anti_windup:
+                grad = self._unwound(i, Wi, e_t, grad)
             if self._robust:
                 self._robust_update(i, Wi, e_t, grad, s[i])
             else:
                 if adapt:
                     for j, e in enumerate(e_t):
-                        Wi[j] += grad * e
+                        Wi[j] += grad * e * inv_N2[j]
                 w0[i] += grad
             net = 0
             for w, e in zip(Wi, e_t):
@@ -357,11 +383,26 @@ class SlidingModeNeuroController:
             return self.w0[i]
         if self.adapt_e_weights:
             lk = self.leak[i] * self.Ts
+            inv_N2 = self._inv_N2
             for j, e in enumerate(e_t):
-                Wi[j] += grad * e - lk * Wi[j]
+                Wi[j] += grad * e * inv_N2[j] - lk * Wi[j]
         w0 = self.w0[i] + grad - self.leak_bias[i] * self.Ts * self.w0[i]
         self.w0[i] = w0
         return w0
+
+    def _unwound(self, i: int, Wi: list, e_t: Sequence[float], grad: float) -> float:
+        """Anti-windup: 0 where output i is at a limit and ``grad`` would push it further out.
+
+        The gradient step changes the net input by ``grad (1 + sum_j e_tj^2 / N_j^2)``
+        (``grad`` alone with the e-weights frozen): always the sign of ``grad``.
+        """
+        net = 0
+        for w, e in zip(Wi, e_t):
+            net += w * e
+        net = net + self.w0[i]
+        if (grad > 0.0 and net >= self.u_max[i]) or (grad < 0.0 and net <= self.u_min[i]):
+            return 0.0
+        return grad
 
     def get_state(self) -> list[float]:
         """Everything the next samples depend on, as a flat list of floats."""

@@ -238,13 +238,15 @@ def _cmd_study(args) -> int:
     kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
     if stop is not None:
         kw["stop_time"] = stop
+    if args.rig and args.study not in ("hold", "all"):
+        raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
     names = ("belt", "hold", "piezo") if args.study == "all" else (args.study,)
     runs = failed = 0
     for name in names:
         if name == "belt":
             rows = studies.belt_study(out, **kw)
         elif name == "hold":
-            rows = studies.hold_study(out, **kw)
+            rows = studies.hold_study(out, **kw, **({"rigs": tuple(args.rig)} if args.rig else {}))
         else:
             rows = studies.piezo_study(out, **kw)
             if rows is None:
@@ -308,7 +310,7 @@ def main(argv=None) -> int:
     p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p.add_argument("--controller", default=None, metavar="CHOICE",
-                   help="swap the controller: paper, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
+                   help="swap the controller: paper, paper-raw, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
     p = sub.add_parser("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
     p.add_argument("experiment")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
@@ -329,6 +331,8 @@ def main(argv=None) -> int:
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = sub.add_parser("study", help="robustness studies: paper's law against the baselines")
     p.add_argument("study", choices=("belt", "hold", "piezo", "all"))
+    p.add_argument("--rig", action="append", choices=("belt", "piezo"),
+                   help="hold study: this rig only (repeatable; default both)")
     p.add_argument("--stop-time", type=float, default=None,
                    help="end every run at this time [s] (default: each experiment's; hold: 20 s, must be > 3 s)")
     p.add_argument("--out", default=None, help="output folder (default results/studies)")

@@ -15,7 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "get_experiment"]
+__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BELT_ADDITIONS", "PIEZO_ADDITIONS",
+           "get_experiment"]
 
 
 @dataclass(frozen=True)
@@ -30,12 +31,26 @@ class Channel:
 
 @dataclass(frozen=True)
 class StepSpec:
-    """A pulse reference judged as a step response from t_on to t_off [s] of height amplitude."""
+    """A pulse reference judged as a step response from t_on to t_off [s] of height amplitude.
+
+    The reaching of the sliding line is judged on the true state: ``sigma_true = (rate_reference -
+    rate_output) + C (reference - output)`` of the first channel, with C the value of the
+    parameter ``C_parameter`` when the experiment sets it, else ``C`` [1/s]. ``sigma`` is the
+    controller's own (measured, quantised) sigma column, reported beside it.
+    """
 
     t_on: float
     t_off: float
     amplitude: float
     sigma: str
+    rate_reference: str = ""
+    rate_output: str = ""
+    C: float = 0.0
+    C_parameter: str = ""
+
+    def sliding_C(self, parameters: dict[str, Any]) -> float:
+        """C [1/s] of the judged sliding line in an experiment with these parameters."""
+        return float(parameters.get(self.C_parameter, self.C)) if self.C_parameter else float(self.C)
 
 
 @dataclass(frozen=True)
@@ -78,8 +93,21 @@ _BELT_CONNECTIONS = (
     ("BeltDrive.y", "AdalineSmc.y"),
     ("AdalineSmc.u", "BeltDrive.i_ref"),
 )
+# The paper's gains (C, D, eta, Ts) and, around the law as printed, what a real rig has
+# (docs/findings.md, "Smooth control, bounded weights"):
+# - a first-order low-pass at 500 Hz on the backward-difference speed: the raw difference of a
+#   16384-count encoder jumps by 0.04 m/s per count and makes u chatter in a +-2.2 A band.
+#   500 Hz (3140 rad/s, 16x above D) cuts u's total variation 23x at the best e_rms of the
+#   300-2000 Hz range; its lag (0.32 ms) still lets a 10x learning rate work (12.8 um), where
+#   300 Hz (0.53 ms) makes that loop oscillate (1.8 mm). Sweep: docs/findings.md;
+# - leakage 1/s on the e-weights: quantisation feeds w_de a term that never decreases
+#   (the drift identity); a 1 s forgetting time is 2x the sigmoid's motion, so tracking is
+#   unchanged (e_rms equal to 4 digits) while the weights stay bounded;
+# - anti-windup on the current limit. The bias weight is not leaked (it is the integral action).
+# ``--controller paper-raw`` (cosim.studies) is the law exactly as printed.
+BELT_ADDITIONS = {"AdalineSmc.f_velocity": 500.0, "AdalineSmc.leak": 1.0, "AdalineSmc.anti_windup": True}
 _BELT_GAINS = {"AdalineSmc.C": 10.0, "AdalineSmc.D": 200.0, "AdalineSmc.eta": 1e-5,
-               "AdalineSmc.GB": 63.0, "AdalineSmc.Ts": 1e-4, "AdalineSmc.u_max": 6.6}
+               "AdalineSmc.GB": 63.0, "AdalineSmc.Ts": 1e-4, "AdalineSmc.u_max": 6.6, **BELT_ADDITIONS}
 _BELT_COMMON = dict(
     fmus=_BELT_FMUS, connections=_BELT_CONNECTIONS, order=("AdalineSmc", "BeltDrive", "Trajectory"),
     channels=(Channel("e", "Trajectory.y", "BeltDrive.y_true", "m"),),
@@ -100,14 +128,19 @@ BELT_PULSE = Experiment(
     description="Belt drive answers a 1 mm pulse, 0.1 s to 1.1 s (paper figs. 12-13)",
     parameters={**_BELT_GAINS, "Trajectory.shape": "pulse", "Trajectory.A": 1e-3,
                 "Trajectory.t_on": 0.1, "Trajectory.t_off": 1.1},
-    stop_time=2.0, step_response=StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma"), **_BELT_COMMON)
+    stop_time=2.0, step_response=StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma", "Trajectory.dy", "BeltDrive.dy_true",
+                                          C=10.0, C_parameter="AdalineSmc.C"), **_BELT_COMMON)
 
 # --- piezo pair (MIMO, paper section V.B) ------------------------------------------------
-# Gains: docs/mimo-tuning.md. With SI on every variable the e-weights' share of the output is
-# ||e_t||^2 times the bias path's, e_F in N: they would carry 99 % of the 10 N contact approach
-# and leave a force P gain of ~V2/e_F ~ 8 V/N (stable up to ~2 V/N), and they grow without
-# bound with e_F^2 afterwards. So the piezo runs freeze them (adapt_e_weights = False): the
-# bias path alone, a fixed PID on e_x and PI on e_F, compensates hysteresis and coupling.
+# Gains: docs/mimo-tuning.md. The full law, every weight adapting, on normalised inputs:
+# the network sees e_x / 60 um, e_x_dot / 0.6 m/s, e_F / 100 N (full-scale values), which is a
+# per-weight learning rate eta / N_j^2. In SI units the e_F weights would learn 1e10 times faster
+# than the e_x weights (e_F^2 in N^2 against e_x^2 in m^2) and carry the contact approach into a
+# force P gain past its stability limit. Leakage 1/s on the e-weights, anti-windup on the limits.
+# ``--controller paper-raw`` is the law as printed (SI inputs, no leakage), ``frozen`` the bias
+# path alone (a fixed PID on e_x, PI on e_F).
+PIEZO_ADDITIONS = {"MadalineSmc.adapt_e_weights": True, "MadalineSmc.N_x": 60e-6, "MadalineSmc.N_dx": 0.6,
+                   "MadalineSmc.N_F": 100.0, "MadalineSmc.leak": 1.0, "MadalineSmc.anti_windup": True}
 PIEZO_HOLD = 0.3  # s, contact phase: both references hold their offsets until then
 _PIEZO_FMUS = {"MadalineSmc": "MadalineSmc", "PiezoPair": "PiezoPair",
                "PositionRef": "Trajectory", "ForceRef": "Trajectory"}
@@ -124,7 +157,7 @@ _PIEZO_GAINS = {"MadalineSmc.m": 2, "MadalineSmc.C": 1e4, "MadalineSmc.D": 400.0
                 "MadalineSmc.eta_x": 5e4, "MadalineSmc.eta_F": 4.5e-5,
                 "MadalineSmc.GB_x": 0.35e-6, "MadalineSmc.GB_F": 1.8, "MadalineSmc.Ts": 1e-4,
                 "MadalineSmc.V_min": -30.0, "MadalineSmc.V_max": 150.0,
-                "MadalineSmc.adapt_e_weights": False,
+                **PIEZO_ADDITIONS,
                 "PositionRef.t_hold": PIEZO_HOLD, "ForceRef.t_hold": PIEZO_HOLD}
 _PIEZO_COMMON = dict(
     fmus=_PIEZO_FMUS, connections=_PIEZO_CONNECTIONS,

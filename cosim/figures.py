@@ -1,7 +1,15 @@
-"""Figures of a run, like the paper's (PNG, SI axes scaled to readable units)."""
+"""Figures of a run, like the paper's (PNG, SI axes scaled to readable units).
+
+A title names a paper figure only for the experiment that figure shows (:data:`PAPER_FIGURES`):
+the belt-pulse run's tracking panels are not figs. 5-11, which are the sigmoid's. Every
+figure carries a subtitle with the experiment's name and the parameters that differ from
+the built-in experiment of that name (:func:`subtitle`). Control signals are drawn raw
+(faint) with a display-only low-passed overlay (:func:`display_lowpass`).
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -10,7 +18,160 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["draw_figures"]
+from plant_models.belt_drive import BeltDriveParameters  # noqa: E402
+
+__all__ = ["draw_figures", "PAPER_FIGURES", "base_name", "paper_title", "overrides", "overrides_text",
+           "subtitle", "add_subtitle", "encoder_count", "step_window", "display_lowpass", "plot_control",
+           "DISPLAY_CUTOFF_HZ"]
+
+#: defaults of the belt drive for the encoder band: counts per motor revolution, pulley radius [m]
+ENCODER_CPR = BeltDriveParameters.encoder_cpr
+BELT_RADIUS = BeltDriveParameters.r
+#: cut-off of the display-only low-pass over control signals [Hz]
+DISPLAY_CUTOFF_HZ = 50.0
+
+#: paper figure per (built-in experiment, panel); panels not listed are no paper figure
+PAPER_FIGURES: dict[str, dict[str, str]] = {
+    "belt-sigmoid": {"position": "fig. 5", "error": "fig. 6", "velocity": "fig. 7", "control": "fig. 8",
+                     "weights": "figs. 9-11", "w1": "fig. 9", "w2": "fig. 10", "w3": "fig. 11"},
+    "belt-pulse": {"step": "fig. 12", "phase": "fig. 13"},
+    "piezo-sigmoid": {"x_tracking": "fig. 15", "x_error": "fig. 16", "V1": "fig. 17", "F_tracking": "fig. 18",
+                      "F_error": "fig. 19", "V2": "fig. 20", "x2": "fig. 21"},
+    "piezo-sine": {"x_tracking": "fig. 22a", "x2": "fig. 22b", "F_tracking": "fig. 23"},
+}
+
+
+# --- pieces (tested in tests/test_figures.py) --------------------------------------------
+def base_name(name: str) -> str:
+    """The built-in experiment a run's name comes from: the part before any ``+`` (a controller swap)."""
+    return name.split("+", 1)[0]
+
+
+def paper_title(title: str, experiment_name: str, panel: str) -> str:
+    """``title`` with ``(fig. N)`` appended when that panel of that experiment is a paper figure."""
+    fig = PAPER_FIGURES.get(base_name(experiment_name), {}).get(panel)
+    return f"{title} ({fig})" if fig else title
+
+
+def overrides(experiment) -> dict:
+    """Parameters of ``experiment`` that differ from (or are missing in) its built-in experiment.
+
+    Compared with ``EXPERIMENTS[base_name(name)]``; an experiment of no built-in name has all
+    its parameters as overrides. Parameters of the built-in one that the run dropped (a
+    controller swap drops the old controller's) are not listed: the name says ``+controller``;
+    nor are ones a swap carried unchanged from the old controller to the new one
+    (``AdalineSmc.Ts`` -> ``Pid.Ts``, same value).
+    """
+    from cosim.experiments import EXPERIMENTS
+
+    base = EXPERIMENTS.get(base_name(experiment.name))
+    if base is None:
+        return dict(experiment.parameters)
+    ref = base.parameters
+    dropped = set(base.fmus) - set(experiment.fmus)
+    carried = {(k.partition(".")[2], repr(v)) for k, v in ref.items() if k.partition(".")[0] in dropped}
+    return {k: v for k, v in experiment.parameters.items()
+            if (ref[k] != v if k in ref else (k.partition(".")[2], repr(v)) not in carried)}
+
+
+def _value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def overrides_text(experiment, max_items: int = 4, max_chars: int = 110) -> str:
+    """``"defaults"`` or ``"A.x=1, B.y=2e-05, … (+3)"``: the overrides by name, at most ``max_items``
+    and ``max_chars`` of them (whole items; a single longer one is cut), then how many more."""
+    over = overrides(experiment)
+    if not over:
+        return "defaults"
+    items = [f"{k}={_value(v)}" for k, v in sorted(over.items())]
+    shown = items[:max_items]
+    while len(shown) > 1 and len(", ".join(shown)) > max_chars:
+        shown.pop()
+    text = ", ".join(shown)
+    if len(text) > max_chars:
+        text = text[:max_chars - 1] + "…"
+    rest = len(items) - len(shown)
+    return text + (f", … (+{rest})" if rest else "")
+
+
+def subtitle(experiment) -> str:
+    """One line under a figure: the experiment's name and the overrides in effect."""
+    over = overrides_text(experiment)
+    return f"{experiment.name} — {'defaults' if over == 'defaults' else 'overrides: ' + over}"
+
+
+def add_subtitle(fig, experiment, prefix: str | None = None) -> None:
+    """Put :func:`subtitle` (after an optional first line ``prefix``) on top of ``fig``."""
+    text = subtitle(experiment) if prefix is None else f"{prefix}\n{subtitle(experiment)}"
+    fig.suptitle(text, fontsize=9, color="0.25")
+
+
+def encoder_count(parameters: dict) -> tuple[float, int]:
+    """``(metres of belt travel per encoder count, counts per revolution)`` in a run with these parameters.
+
+    ``BeltDrive.encoder_cpr`` and ``BeltDrive.r`` when set, else the plant's defaults (16384, 0.0105 m).
+    """
+    cpr = int(parameters.get("BeltDrive.encoder_cpr", ENCODER_CPR))
+    r = float(parameters.get("BeltDrive.r", BELT_RADIUS))
+    return 2 * math.pi * r / cpr, cpr
+
+
+def step_window(spec, metrics: dict, lead: float = 0.02) -> tuple[float, float, float | None]:
+    """``(t_start, t_end, t_settled)`` [s] of the step-transient panel.
+
+    From ``t_on - lead`` to past the 2 % settling instant ``t_on + settling_time_2pct`` (a quarter
+    of the settling time more, at least 50 ms, never past ``t_off`` but never before the settling
+    instant), or to ``t_off`` when the settling time is not finite (``t_settled`` None then).
+    """
+    ts = metrics.get("settling_time_2pct", math.nan)
+    ts = float(ts) if ts is not None else math.nan
+    if not math.isfinite(ts):
+        return spec.t_on - lead, spec.t_off, None
+    settled = spec.t_on + ts
+    end = max(settled, min(spec.t_off, spec.t_on + max(1.25 * ts, 0.05)))
+    return spec.t_on - lead, end, settled
+
+
+def display_lowpass(t: np.ndarray, u: np.ndarray, f_c: float = DISPLAY_CUTOFF_HZ) -> np.ndarray:
+    """``u`` through a first-order low-pass at ``f_c`` [Hz] run forward then backward (zero phase).
+
+    Each pass is -3 dB at ``f_c``, the two together -6 dB (gain 1 / (1 + (f / f_c)^2), no lag).
+
+    For display only: the filter sees the future and is no part of the loop. Starts from the
+    first (forward) and last (backward) sample, so a constant passes unchanged; NaNs are held over.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if len(u) < 2:
+        return u.copy()
+    tau = 1.0 / (2 * math.pi * f_c)
+    dt = np.diff(t)
+    alpha = dt / (tau + dt)
+
+    def one_pass(x, a):
+        xs, als = x.tolist(), a.tolist()
+        y = [math.nan] * len(xs)
+        acc = xs[0]
+        y[0] = acc
+        for i in range(1, len(xs)):
+            xi = xs[i]
+            if not math.isnan(xi):
+                acc = xi if math.isnan(acc) else acc + als[i - 1] * (xi - acc)
+            y[i] = acc
+        return np.array(y)
+
+    forward = one_pass(u, alpha)
+    return one_pass(forward[::-1], alpha[::-1])[::-1]
+
+
+def plot_control(ax, t, u, label: str, color: str = "C0", f_c: float = DISPLAY_CUTOFF_HZ) -> None:
+    """The raw control faint and thin, its :func:`display_lowpass` on top."""
+    ax.plot(t, u, color=color, alpha=0.3, lw=0.4, label=f"{label} (raw)")
+    ax.plot(t, display_lowpass(t, u, f_c), color=color, lw=1.1,
+            label=f"{label} low-passed {f_c:g} Hz (display only)")
 
 
 def _save(fig, path: Path) -> Path:
@@ -33,51 +194,70 @@ def _belt(run, out: Path) -> dict[str, Path]:
     ax = axes[0, 0]
     ax.plot(t, y_ref * 1e3, "k--", lw=1.2, label="reference")
     ax.plot(t, y * 1e3, lw=1.0, label="motor r·θ")
-    ax.set(xlabel="time [s]", ylabel="position [mm]", title="Position tracking (fig. 5)")
+    ax.set(xlabel="time [s]", ylabel="position [mm]", title=paper_title("Position tracking", name, "position"))
     ax.legend()
     ax = axes[0, 1]
     ax.plot(t, e * 1e6, lw=0.8)
-    count = 2 * np.pi * 0.0105 / 16384 * 1e6
-    ax.axhspan(-count, count, color="0.85", label="±1 encoder count")
-    ax.set(xlabel="time [s]", ylabel="error [µm]", title="Position tracking error (fig. 6)")
+    count, cpr = encoder_count(exp.parameters)
+    ax.axhspan(-count * 1e6, count * 1e6, color="0.85", label=f"±1 encoder count ({cpr} counts/rev)")
+    ax.set(xlabel="time [s]", ylabel="error [µm]", title=paper_title("Position tracking error", name, "error"))
     ax.legend(loc="upper right")
     ax = axes[1, 0]
     ax.plot(t, dy_ref, "k--", lw=1.2, label="reference")
     ax.plot(t, dy, lw=0.8, label="motor r·ω")
-    ax.set(xlabel="time [s]", ylabel="velocity [m/s]", title="Velocity tracking (fig. 7)")
+    ax.set(xlabel="time [s]", ylabel="velocity [m/s]", title=paper_title("Velocity tracking", name, "velocity"))
     ax.legend()
     ax = axes[1, 1]
-    ax.plot(t, r["AdalineSmc.u"], lw=0.6)
-    ax.set(xlabel="time [s]", ylabel="current command u [A]", title="Control input (fig. 8)")
+    plot_control(ax, t, r["AdalineSmc.u"], "u")
+    ax.set(xlabel="time [s]", ylabel="current command u [A]", title=paper_title("Control input", name, "control"))
+    ax.legend(loc="upper right", fontsize=8)
+    add_subtitle(fig, exp)
     files["tracking"] = _save(fig, out / f"{name}-tracking.png")
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for ax, (col, label, unit) in zip(axes, (("AdalineSmc.w_e", "w1 = w_e", "A/m"),
-                                            ("AdalineSmc.w_de", "w2 = w_de", "A·s/m"),
-                                            ("AdalineSmc.w_0", "w3 = w_0 (bias)", "A"))):
+    for ax, (col, label, unit, panel) in zip(axes, (("AdalineSmc.w_e", "w1 = w_e", "A/m", "w1"),
+                                                   ("AdalineSmc.w_de", "w2 = w_de", "A·s/m", "w2"),
+                                                   ("AdalineSmc.w_0", "w3 = w_0 (bias)", "A", "w3"))):
         ax.plot(t, r[col], lw=0.8)
         ax.set(ylabel=f"{label} [{unit}]")
-    axes[0].set_title("Time evolution of the weights (figs. 9-11)")
+        fig_no = PAPER_FIGURES.get(base_name(name), {}).get(panel)
+        if fig_no:
+            ax.text(0.99, 0.95, fig_no, transform=ax.transAxes, ha="right", va="top", fontsize=8, color="0.4")
+    axes[0].set_title(paper_title("Time evolution of the weights", name, "weights"))
     axes[-1].set(xlabel="time [s]")
+    add_subtitle(fig, exp)
     files["weights"] = _save(fig, out / f"{name}-weights.png")
 
     if exp.step_response is not None:
         spec = exp.step_response
-        C = float(exp.parameters.get("AdalineSmc.C", 10.0))
+        C = spec.sliding_C(exp.parameters)
+        A = spec.amplitude
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
         ax = axes[0]
-        win = (t >= spec.t_on - 0.02) & (t <= spec.t_on + 0.25)
+        t0, t1, settled = step_window(spec, run.metrics)
+        win = (t >= t0) & (t <= t1)
+        ax.axhspan((A - 0.02 * abs(A)) * 1e3, (A + 0.02 * abs(A)) * 1e3, color="0.88", zorder=0,
+                   label="±2 % of the step")
         ax.plot(t[win], y_ref[win] * 1e3, "k--", lw=1.2, label="reference")
         ax.plot(t[win], y[win] * 1e3, lw=1.0, label="motor r·θ")
-        ax.set(xlabel="time [s]", ylabel="position [mm]", title="Step transient (fig. 12)")
-        ax.legend()
+        if settled is not None:
+            ax.axvline(settled, color="C3", ls=":", lw=1.0,
+                       label=f"settled (2 %) {1e3 * (settled - spec.t_on):.0f} ms after the step")
+        else:
+            ax.text(0.98, 0.04, "not settled within 2 % in this window", transform=ax.transAxes, ha="right",
+                    fontsize=8, color="C3")
+        if len(t):
+            ax.set_xlim(t0, min(t1, max(float(t[-1]), t0 + 1e-3)))
+        ax.set(xlabel="time [s]", ylabel="position [mm]", title=paper_title("Step transient", name, "step"))
+        ax.legend(loc="lower right", fontsize=8)
         ax = axes[1]
         on = (t > spec.t_on) & (t < spec.t_off)
         ax.plot(e[on] * 1e3, de[on] * 1e3, lw=0.8, label="trajectory")
-        lim = np.array([0.0, max(1e-9, np.max(np.abs(e[on])))]) * 1e3
+        lim = np.array([0.0, max(1e-9, np.max(np.abs(e[on])) if on.any() else 0.0)]) * 1e3
         ax.plot(lim, -C * lim, "k--", lw=1.0, label=f"σ = 0 (ė = −{C:g} e)")
-        ax.set(xlabel="e [mm]", ylabel="ė [mm/s]", title="Phase plane (fig. 13)")
+        ax.set(xlabel="e [mm]", ylabel="ė [mm/s]", title=paper_title("Phase plane", name, "phase"))
         ax.legend()
+        add_subtitle(fig, exp)
         files["step"] = _save(fig, out / f"{name}-step.png")
     return files
 

@@ -1,5 +1,11 @@
 """Figures of a piezo-pair run, like the paper's figs. 15-23 (PNG; axes in um, N, V, s).
 
+Titles name a paper figure only where the panel shows it: figs. 15-21 are the sigmoid run's
+(piezo-sigmoid), figs. 22-23 the sine run's (piezo-sine; there the position tracking is fig. 22a,
+PD-2's position fig. 22b and the force tracking fig. 23, the error and voltage panels are no paper
+figure). Voltages are drawn raw (faint) under a display-only low-pass
+(:func:`cosim.figures.plot_control`); every figure has the subtitle of :func:`cosim.figures.subtitle`.
+
 Every time plot shades the contact hold (``t < t_metrics``) and marks the first contact
 (first ``F_true > 0``). Error plots are scaled to the errors after the hold; the larger
 errors of the contact phase are clipped there, the hold is shown in the tracking plots.
@@ -11,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.figures import _save, plt
+from cosim.figures import DISPLAY_CUTOFF_HZ, _save, add_subtitle, base_name, display_lowpass, paper_title, plt
 
 __all__ = ["piezo_figures"]
 
@@ -58,12 +64,14 @@ def _channel_figure(t, marks, limits, *, scale, unit, quantity, ref, true, meas,
     ax.legend(loc="upper left", ncol=2, fontsize=9)
     ax = axes[2]
     _mark(ax, t_hold, t_contact)
-    ax.plot(t, command, lw=0.7, label=l_cmd)
-    ax.plot(t, applied, lw=0.9, ls="--", label="amplifier output")
+    ax.plot(t, command, color="C0", alpha=0.3, lw=0.4, label=f"{l_cmd} (raw)")
+    ax.plot(t, display_lowpass(t, command), color="C0", lw=1.1,
+            label=f"{l_cmd} low-passed {DISPLAY_CUTOFF_HZ:g} Hz (display only)")
+    ax.plot(t, applied, color="C1", lw=0.7, ls="--", label="amplifier output (raw)")
     ax.axhline(V_hi, color="r", lw=0.6, ls=":")
     ax.axhline(V_lo, color="r", lw=0.6, ls=":", label=f"limits {V_lo:g} / {V_hi:g} V")
     ax.set(xlabel="time [s]", ylabel="voltage [V]", title=titles[2])
-    ax.legend(loc="lower right", fontsize=9)
+    ax.legend(loc="lower right", fontsize=8)
     return fig
 
 
@@ -80,9 +88,9 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     Returns
     -------
     dict of str to Path
-        ``position`` (figs. 15-17: PD-1 tracking, its error, V1), ``force`` (figs. 18-20:
-        force tracking, its error, V2), ``pd2`` (fig. 21: PD-2's position), ``weights``
-        (bias weights) and, for a sine reference, ``sine`` (figs. 22-23).
+        ``position`` (PD-1 tracking, its error, V1; figs. 15-17 of piezo-sigmoid), ``force``
+        (force tracking, its error, V2; figs. 18-20), ``pd2`` (PD-2's position; fig. 21),
+        ``weights`` (bias weights) and, for a sine reference, ``sine`` (figs. 22-23 of piezo-sine).
     """
     out = Path(out)
     r, exp = run.result, run.experiment
@@ -101,30 +109,37 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
 
     marks = (t_hold, t_contact)
     limits = (V_lo, V_hi)
-    # figs. 15-17: PD-1
+    def title(text, panel):
+        return paper_title(text, name, panel)
+
+    # PD-1 (figs. 15-17 of the sigmoid run)
     fig = _channel_figure(
         t, marks, limits, scale=UM, unit="µm", quantity="position", ref=x_ref, true=x1, meas=x1_meas,
         labels=("reference $x_{1r}$", "PD-1 position $x_1$", "as the strain gauge reads it",
                 "true $e_x = x_{1r} - x_1$", "command $V_1$"),
-        titles=("Position tracking of PD-1 (fig. 15)", "Tracking error of PD-1 (fig. 16)",
-                "Control input for PD-1 (fig. 17)"), command=V1c, applied=V1)
+        titles=(title("Position tracking of PD-1", "x_tracking"), title("Tracking error of PD-1", "x_error"),
+                title("Control input for PD-1", "V1")), command=V1c, applied=V1)
+    add_subtitle(fig, exp)
     files["position"] = _save(fig, out / f"{name}-position.png")
 
-    # figs. 18-20: force (PD-2)
+    # force (PD-2; figs. 18-20 of the sigmoid run)
     fig = _channel_figure(
         t, marks, limits, scale=1.0, unit="N", quantity="force", ref=F_ref, true=F, meas=F_meas,
         labels=("reference $F_r$", "load-cell force $F$", "as the load cell reads it (noise, drift)",
                 "true $e_F = F_r - F$", "command $V_2$"),
-        titles=("Force tracking (fig. 18)", "Force tracking error (fig. 19)", "Control input for PD-2 (fig. 20)"),
+        titles=(title("Force tracking", "F_tracking"), title("Force tracking error", "F_error"),
+                title("Control input for PD-2", "V2")),
         command=V2c, applied=V2)
+    add_subtitle(fig, exp)
     files["force"] = _save(fig, out / f"{name}-force.png")
 
-    # fig. 21: PD-2
+    # PD-2 (fig. 21 of the sigmoid run)
     fig, ax = plt.subplots(figsize=(8.5, 3.8))
     _mark(ax, t_hold, t_contact, label=True)
     ax.plot(t, x2 * UM, lw=1.0, label="PD-2 position $x_2$")
-    ax.set(xlabel="time [s]", ylabel="position [µm]", title="Position of PD-2 (fig. 21)")
+    ax.set(xlabel="time [s]", ylabel="position [µm]", title=title("Position of PD-2", "x2"))
     ax.legend(loc="best", fontsize=9)
+    add_subtitle(fig, exp)
     files["pd2"] = _save(fig, out / f"{name}-pd2.png")
 
     # bias weights (the e-weights are recorded too; frozen at 0 in the piezo experiments)
@@ -137,26 +152,32 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     frozen = exp.parameters.get("MadalineSmc.adapt_e_weights") is False
     axes[0].set_title("Bias weights" + (" (e-weights frozen at 0)" if frozen else ""))
     axes[-1].set(xlabel="time [s]")
+    add_subtitle(fig, exp)
     files["weights"] = _save(fig, out / f"{name}-weights.png")
 
     if exp.parameters.get("PositionRef.shape") == "sine":
+        sine = base_name(name) == "piezo-sine"     # figs. 22-23 are that experiment's
         fig, axes = plt.subplots(3, 1, figsize=(8.5, 9), sharex=True)
         ax = axes[0]
         _mark(ax, t_hold, t_contact, label=True)
         ax.plot(t, x_ref * UM, "k--", lw=1.3, label="reference $x_{1r}$")
         ax.plot(t, x1 * UM, lw=1.0, label="PD-1 position $x_1$")
-        ax.set(ylabel="position [µm]", title="(a) Position tracking of PD-1 (fig. 22a)")
+        ax.set(ylabel="position [µm]", title=title("(a) Position tracking of PD-1", "x_tracking") if sine
+               else "(a) Position tracking of PD-1")
         ax.legend(loc="upper left", fontsize=9)
         ax = axes[1]
         _mark(ax, t_hold, t_contact)
         ax.plot(t, x2 * UM, lw=1.0, color="C2", label="PD-2 position $x_2$")
-        ax.set(ylabel="position [µm]", title="(b) Position of PD-2 producing the force below (fig. 22b)")
+        ax.set(ylabel="position [µm]", title=title("(b) Position of PD-2 producing the force below", "x2") if sine
+               else "(b) Position of PD-2 producing the force below")
         ax.legend(loc="lower right", fontsize=9)
         ax = axes[2]
         _mark(ax, t_hold, t_contact)
         ax.plot(t, F_ref, "k--", lw=1.3, label="reference $F_r$")
         ax.plot(t, F, lw=1.0, label="load-cell force $F$")
-        ax.set(xlabel="time [s]", ylabel="force [N]", title="Force tracking (fig. 23)")
+        ax.set(xlabel="time [s]", ylabel="force [N]", title=title("Force tracking", "F_tracking") if sine
+               else "Force tracking")
         ax.legend(loc="upper left", fontsize=9)
+        add_subtitle(fig, exp)
         files["sine"] = _save(fig, out / f"{name}-figs22-23.png")
     return files

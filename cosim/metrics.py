@@ -7,7 +7,10 @@ last 0.2 s). Per control ``u``: ``{u}_rms``, ``{u}_max`` (max |u|), ``{u}_min_va
 ``{w}_range_last`` (max - min over the last 0.5 s). For a pulse: ``overshoot``
 (fraction of the step), ``settling_time_2pct`` (from t_on), ``t_reach_sigma``
 (first zero of sigma after t_on, from t_on) and ``sliding_share`` (share of the
-time from then to t_off with |sigma| within 20 % of its value just after the step).
+time from then to t_off with |sigma| within 20 % of its value just after the step),
+both on the true-state sigma (:class:`cosim.experiments.StepSpec`), and
+``t_reach_sigma_measured`` on the controller's own sigma (quantised: an encoder count
+flips its sign long before the true state reaches the line).
 
 Undefined values. A metric that has no value for a run is NaN in the dict that
 :func:`compute_metrics` returns (so tables and sums keep working), and the reason is
@@ -94,11 +97,18 @@ def step_metrics(result: Result, experiment: Experiment,
     ch = experiment.channels[0]
     t = result.time
     y = result[ch.output]
-    sigma = result[spec.sigma]
+    if spec.rate_reference and spec.rate_output:
+        C = spec.sliding_C(experiment.parameters)
+        sigma = (result[spec.rate_reference] - result[spec.rate_output]) + C * (result[ch.reference] - y)
+    else:
+        sigma = result[spec.sigma]
     on = (t > spec.t_on + 1e-12) & (t < spec.t_off - 1e-12)
     tt, yy, ss = t[on], y[on], sigma[on]
     A = spec.amplitude
     keys = ("overshoot", "settling_time_2pct", "t_reach_sigma", "sliding_share")
+    measured = spec.rate_reference and spec.sigma in result.names
+    if measured:
+        keys += ("t_reach_sigma_measured",)
     if len(tt) == 0 or A == 0:
         why = (f"the step has zero height" if A == 0 else
                f"the run ended (t = {t[-1]:g} s) before the step at t_on = {spec.t_on:g} s")
@@ -115,21 +125,38 @@ def step_metrics(result: Result, experiment: Experiment,
     else:
         last_out = np.nonzero(outside)[0][-1]
         out["settling_time_2pct"] = float(tt[last_out + 1] - spec.t_on)
-    nonzero = np.nonzero(ss != 0.0)[0]
-    if len(nonzero) == 0:
-        out["t_reach_sigma"], out["sliding_share"] = 0.0, 1.0
-        return out
-    s0 = ss[nonzero[0]]
-    crossed = np.nonzero(np.sign(ss) != np.sign(s0))[0]
-    if len(crossed) == 0:
+    i = _first_sign_change(ss)
+    if i is None:
         out["t_reach_sigma"], out["sliding_share"] = math.nan, 0.0
         reasons["t_reach_sigma"] = (f"sigma has not changed sign after the step by the end of the step "
                                     f"window (t = {tt[-1]:g} s)")
-        return out
-    i = crossed[0]
-    out["t_reach_sigma"] = float(tt[i] - spec.t_on)
-    out["sliding_share"] = float(np.mean(np.abs(ss[i:]) <= 0.2 * abs(s0)))
+    elif i < 0:                   # sigma exactly 0 throughout: on the line from the start
+        out["t_reach_sigma"], out["sliding_share"] = 0.0, 1.0
+    else:
+        s0 = ss[np.nonzero(ss != 0.0)[0][0]]
+        out["t_reach_sigma"] = float(tt[i] - spec.t_on)
+        out["sliding_share"] = float(np.mean(np.abs(ss[i:]) <= 0.2 * abs(s0)))
+    if measured:
+        j = _first_sign_change(result[spec.sigma][on])
+        out["t_reach_sigma_measured"] = math.nan if j is None else 0.0 if j < 0 else float(tt[j] - spec.t_on)
+        if j is None:
+            reasons["t_reach_sigma_measured"] = (f"the controller's sigma has not changed sign after the step "
+                                                 f"by the end of the step window (t = {tt[-1]:g} s)")
     return out
+
+
+def _first_sign_change(sigma: np.ndarray) -> int | None:
+    """Index of the first sample whose sign differs from the first non-zero one.
+
+    Leading exact zeros (the sample at the step itself) are not a sign: the reference is taken
+    at the first non-zero sample. None when sigma never changes sign, -1 when it is all zero.
+    """
+    nonzero = np.nonzero(sigma != 0.0)[0]
+    if len(nonzero) == 0:
+        return -1
+    start = nonzero[0]
+    crossed = np.nonzero(np.sign(sigma[start:]) != np.sign(sigma[start]))[0]
+    return None if len(crossed) == 0 else int(start + crossed[0])
 
 
 def json_safe(value, reasons: dict[str, str] | None = None, generic: str = "not a finite number"):

@@ -6,16 +6,23 @@ every column that refers to it, dropping the old controller's parameters except 
 shared interface ones: Ts, limits, speed filter, nominal GB). :func:`apply_controller`
 does that for a named choice of :data:`CONTROLLERS`:
 
-============== ================================ =====================================
+=============== ================================ =====================================
 choice          belt (SISO)                      piezo (MIMO)
-============== ================================ =====================================
-paper           AdalineSmc, as printed           MadalineSmc with adapt_e_weights=true
-frozen          AdalineSmc, adapt_e_weights=false (the bias path only: a fixed PID on e)
+=============== ================================ =====================================
+paper           AdalineSmc, the experiment's     MadalineSmc, the experiment's defaults:
+                defaults: speed low-pass 500 Hz, all weights adapting on normalised
+                leakage 1/s, anti-windup         inputs, leakage 1/s, anti-windup
+paper-raw       the law exactly as printed: raw backward-difference speed, SI inputs, no
+                leakage, no anti-windup (:data:`RAW`)
+frozen          the defaults with adapt_e_weights=false (the bias path only: a fixed PID on e)
 pid             Pid (triple pole, anti-windup)   PidMimo (SIMC PI per channel)
 bl-smc          BoundaryLayerSmc                 BoundaryLayerSmcMimo
-paper-leak      paper + leak = 10 1/s on the e-weights
-paper-dead-zone paper + dead zone on s (one sensor resolution of error, see DEAD_ZONE)
-============== ================================ =====================================
+paper-leak      paper-raw + leak = 10 1/s on the e-weights (leakage alone, raw speed)
+paper-dead-zone paper-raw + dead zone on s (one sensor resolution of error, see DEAD_ZONE)
+=============== ================================ =====================================
+
+The baselines keep the experiment's shared settings (:data:`SHARED`: Ts, limits, the speed
+filter, nominal GB), so every controller sees the same measurement chain.
 
 **Studies** (:func:`belt_study`, :func:`hold_study`, :func:`piezo_study`) run a grid of
 plant variants for every controller on the sweep engine (:mod:`cosim.sweep`) and
@@ -38,7 +45,7 @@ from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
 
 __all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
            "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
-           "draw_run_figures", "hold_metrics"]
+           "draw_run_figures", "hold_metrics", "RAW", "eta_for_gain"]
 
 CONTROLLER_FMUS = {"siso": ("AdalineSmc", "Pid", "BoundaryLayerSmc"),
                    "mimo": ("MadalineSmc", "PidMimo", "BoundaryLayerSmcMimo")}
@@ -51,19 +58,26 @@ DEAD_ZONE = {"siso": {"dead_zone": 200.0 * 10.0 * 2 * math.pi * 0.0105 / 16384},
              "mimo": {"dead_zone_x": 400.0 * 1e4 * 10e-9, "dead_zone_F": 400.0 * 0.05}}
 LEAK = 10.0   # 1/s: the e-weights forget over 0.1 s = 1/C of the belt
 
+#: the law exactly as printed: every addition of the experiments' defaults switched off
+RAW = {"siso": {"adapt_e_weights": True, "f_velocity": 0.0, "leak": 0.0, "leak_bias": 0.0, "dead_zone": 0.0,
+                "anti_windup": False, "N_e": 1.0, "N_de": 1.0},
+       "mimo": {"adapt_e_weights": True, "f_velocity": 0.0, "leak": 0.0, "leak_bias": 0.0, "dead_zone_x": 0.0,
+                "dead_zone_F": 0.0, "anti_windup": False, "N_x": 1.0, "N_dx": 1.0, "N_F": 1.0}}
+
 CONTROLLERS: dict[str, dict[str, tuple[str, dict]]] = {
     "paper": {"siso": ("AdalineSmc", {"adapt_e_weights": True}),
               "mimo": ("MadalineSmc", {"adapt_e_weights": True})},
+    "paper-raw": {"siso": ("AdalineSmc", RAW["siso"]), "mimo": ("MadalineSmc", RAW["mimo"])},
     "frozen": {"siso": ("AdalineSmc", {"adapt_e_weights": False}),
                "mimo": ("MadalineSmc", {"adapt_e_weights": False})},
     "pid": {"siso": ("Pid", {}), "mimo": ("PidMimo", {})},
     "bl-smc": {"siso": ("BoundaryLayerSmc", {}), "mimo": ("BoundaryLayerSmcMimo", {})},
-    "paper-leak": {"siso": ("AdalineSmc", {"adapt_e_weights": True, "leak": LEAK}),
-                   "mimo": ("MadalineSmc", {"adapt_e_weights": True, "leak": LEAK})},
-    "paper-dead-zone": {"siso": ("AdalineSmc", {"adapt_e_weights": True, **DEAD_ZONE["siso"]}),
-                        "mimo": ("MadalineSmc", {"adapt_e_weights": True, **DEAD_ZONE["mimo"]})},
+    "paper-leak": {"siso": ("AdalineSmc", {**RAW["siso"], "leak": LEAK}),
+                   "mimo": ("MadalineSmc", {**RAW["mimo"], "leak": LEAK})},
+    "paper-dead-zone": {"siso": ("AdalineSmc", {**RAW["siso"], **DEAD_ZONE["siso"]}),
+                        "mimo": ("MadalineSmc", {**RAW["mimo"], **DEAD_ZONE["mimo"]})},
 }
-BASELINE_CHOICES = ("paper", "frozen", "pid", "bl-smc")
+BASELINE_CHOICES = ("paper", "paper-raw", "frozen", "pid", "bl-smc")
 
 
 # --- swapping the controller -------------------------------------------------------------
@@ -188,12 +202,31 @@ BELT_VARIANTS = (
     Variant("friction x0.5", _friction(0.5)),
     Variant("friction x2", _friction(2.0)),
     Variant("encoder 4096", {"BeltDrive.encoder_cpr": 4096}),
-    Variant("eta x0.1", {"AdalineSmc.eta": 1e-6}, ("paper", "frozen")),
-    Variant("eta x10", {"AdalineSmc.eta": 1e-4}, ("paper", "frozen")),
+    Variant("eta x0.1", {"AdalineSmc.eta": 1e-6}, ("paper", "paper-raw", "frozen")),
+    Variant("eta x10", {"AdalineSmc.eta": 1e-4}, ("paper", "paper-raw", "frozen")),
 )
+
+def eta_for_gain(gain: float, GB: float, Ts: float, C: float | None = None) -> float:
+    """The learning rate [units of eta] whose bias update has the per-sample loop gain ``gain``.
+
+    One bias step w_0 += eta GB s moves u by eta GB s; within one sample that move changes s =
+    sigma_dot + D sigma by ``GB (C + 1/Ts) / Ts`` per unit of u on a position channel whose
+    output follows u statically (sigma = e_dot + C e: the piezo's x per V1), by ``GB / Ts`` on a
+    first-order channel (sigma = e: the force per V2). The dimensionless gain of the bias path is
+    then eta GB^2 (C + 1/Ts) / Ts or eta GB^2 / Ts (for the belt, where u sets the acceleration,
+    eta GB^2 = 0.040). Parameters: GB [units of the output per unit of u], Ts [s], C [1/s] for a
+    position channel, None for a first-order one.
+    """
+    s_per_u = GB * (C + 1.0 / Ts) / Ts if C is not None else GB / Ts
+    return gain / (GB * s_per_u)
+
 
 PIEZO_VARIANTS = (
     Variant("nominal"),
+    # the paper's eta = 1.5 read as the per-sample loop gain of the bias update, on both channels
+    # (the experiments' eta_x, eta_F have 1.22 and 1.46)
+    Variant("eta-hat 1.5", {"MadalineSmc.eta_x": eta_for_gain(1.5, 0.35e-6, 1e-4, C=1e4),
+                            "MadalineSmc.eta_F": eta_for_gain(1.5, 1.8, 1e-4)}, ("paper", "paper-raw", "frozen")),
     Variant("hysteresis x0", {"PiezoPair.alpha": 0.0}),
     Variant("hysteresis x2", {"PiezoPair.alpha": 0.6}),
     Variant("d -20 %", {"PiezoPair.d1": 0.46e-6 * 0.8, "PiezoPair.d2": 0.44e-6 * 0.8}),
@@ -322,38 +355,52 @@ def belt_study(out: str | Path, *, variants: Sequence[Variant] = BELT_VARIANTS,
     return rows
 
 
-# --- long holds --------------------------------------------------------------------------
-HOLD_CONTROLLERS = ("paper", "frozen", "paper-leak", "paper-dead-zone", "pid", "bl-smc")
+# --- long runs ---------------------------------------------------------------------------
+HOLD_CONTROLLERS = ("paper", "paper-raw", "frozen", "paper-leak", "paper-dead-zone", "pid", "bl-smc")
 HOLD_ENCODERS = (16384, 4096)
+HOLD_RIGS = ("belt", "piezo")
+#: the long run of each rig: belt-sigmoid (then holding 0.2 m), piezo-sine (periodic, period 1 s)
+HOLD_EXPERIMENTS = {"belt": "belt-sigmoid", "piezo": "piezo-sine"}
+#: window [s] of the weights' means in :func:`hold_metrics`: one whole period of both piezo sines
+WEIGHT_MEAN_WINDOW = 1.0
 
 
 def hold_metrics(series: dict, experiment: Experiment, t_hold: float) -> dict[str, float]:
     """Metrics of the hold phase (t >= t_hold) of a long run from its returned columns.
 
-    ``e_rms_hold`` [m], ``u_tv_per_s`` [A/s]; per weight ``w``: ``{w}_at_hold`` (value at
-    t_hold), ``{w}_final`` and ``{w}_slope`` (least-squares slope over the second half of
-    the hold, per second): a weight that converges has a slope near 0.
+    Per channel ``c``: ``{c}_rms_hold``, ``{c}_max_hold`` [its unit]; per control ``u``:
+    ``{u}_tv_per_s`` [its unit per s]; per weight ``w``: ``{w}_at_hold`` (value at t_hold),
+    ``{w}_final``, ``{w}_slope`` (least-squares slope over the second half of the hold, per
+    second: a weight that converges has a slope near 0) and ``{w}_change`` (relative change of
+    its mean over a window of :data:`WEIGHT_MEAN_WINDOW` from the middle of the run to its end:
+    for a 20 s run, from 10 s to 20 s; means over whole periods, so a weight that oscillates
+    with a periodic reference is judged by its level, not by its phase).
     """
     t = series["time"]
     hold = t >= t_hold - 1e-12
-    ch = experiment.channels[0]
     out: dict[str, float] = {}
-    if ch.reference in series and ch.output in series:
-        e = series[ch.reference] - series[ch.output]
-        out["e_rms_hold"] = float(np.sqrt(np.mean(e[hold] ** 2)))
-        out["e_max_hold"] = float(np.max(np.abs(e[hold])))
+    for ch in experiment.channels:
+        if ch.reference in series and ch.output in series:
+            e = series[ch.reference] - series[ch.output]
+            out[f"{ch.label}_rms_hold"] = float(np.sqrt(np.mean(e[hold] ** 2)))
+            out[f"{ch.label}_max_hold"] = float(np.max(np.abs(e[hold])))
     for label, col in experiment.controls:
         if col in series:
             u = series[col][hold]
             span = t[hold][-1] - t[hold][0]
             out[f"{label}_tv_per_s"] = float(np.sum(np.abs(np.diff(u))) / span) if span > 0 else math.nan
     half = t >= 0.5 * (t_hold + t[-1])
+    t_mid = 0.5 * t[-1]
+    at_mid = (t > t_mid - WEIGHT_MEAN_WINDOW - 1e-12) & (t <= t_mid + 1e-12)
+    at_end = t > t[-1] - WEIGHT_MEAN_WINDOW - 1e-12
     for label, col in experiment.weights:
         if col in series:
             w = series[col]
             out[f"{label}_at_hold"] = float(np.interp(t_hold, t, w))
             out[f"{label}_final"] = float(w[-1])
             out[f"{label}_slope"] = float(np.polyfit(t[half], w[half], 1)[0]) if half.sum() > 2 else math.nan
+            mid, end = float(np.mean(w[at_mid])), float(np.mean(w[at_end]))
+            out[f"{label}_change"] = (end - mid) / abs(mid) if mid != 0.0 else (0.0 if end == 0.0 else math.inf)
     return out
 
 
@@ -361,77 +408,113 @@ def hold_metrics(series: dict, experiment: Experiment, t_hold: float) -> dict[st
 HOLD_START = 3.0
 
 
+def _series_columns(exp: Experiment) -> tuple[str, ...]:
+    return tuple(sorted({ch.reference for ch in exp.channels} | {ch.output for ch in exp.channels}
+                        | {col for _, col in exp.controls} | {col for _, col in exp.weights}))
+
+
 def hold_study(out: str | Path, *, stop_time: float = 20.0, t_hold: float = HOLD_START,
                controllers: Sequence[str] = HOLD_CONTROLLERS, encoders: Sequence[int] = HOLD_ENCODERS,
-               workers: int = 2, scheduler: str | None = None, fmu_dir=None, progress=True,
-               keep_every: int = 10) -> list[dict]:
-    """belt-sigmoid run to ``stop_time`` (the sigmoid ends by 2.5 s, then holds 0.2 m).
+               rigs: Sequence[str] = HOLD_RIGS, workers: int = 2, scheduler: str | None = None, fmu_dir=None,
+               progress=True, keep_every: int = 10) -> list[dict]:
+    """Long runs of both rigs to ``stop_time``: do the weights converge or drift?
 
-    Writes ``hold.csv``, ``hold.md`` and ``hold-weights.png`` (w_de, w_e, w_0 against
-    time) into ``out``. The long run shows whether the weights converge or drift.
+    belt: belt-sigmoid (the sigmoid ends by 2.5 s, then holds 0.2 m) with each encoder of
+    ``encoders``; piezo: piezo-sine (periodic). Writes ``hold.csv``, ``hold.md`` and
+    ``hold-weights.png`` (belt) / ``hold-piezo-weights.png`` into ``out``.
     """
     out = Path(out)
-    base = get_experiment("belt-sigmoid")
+    unknown = [r for r in rigs if r not in HOLD_EXPERIMENTS]
+    if unknown:
+        raise ValueError(f"unknown rig {unknown[0]!r}: choose from {', '.join(HOLD_EXPERIMENTS)}")
     tasks = []
-    for cpr in encoders:
-        for c in controllers:
-            exp = apply_controller(base, c)
-            cols = tuple({ch.reference for ch in exp.channels} | {ch.output for ch in exp.channels}
-                         | {col for _, col in exp.controls} | {col for _, col in exp.weights})
-            tasks.append(Task((f"encoder {cpr}", c), exp, {"BeltDrive.encoder_cpr": cpr}, stop_time,
-                              columns=tuple(sorted(cols)), keep_every=keep_every))
+    for rig in rigs:
+        base = get_experiment(HOLD_EXPERIMENTS[rig])
+        cases = [(f"encoder {cpr}", {"BeltDrive.encoder_cpr": cpr}) for cpr in encoders] if rig == "belt" else \
+            [(base.name, {})]
+        for case, overrides in cases:
+            for c in controllers:
+                exp = apply_controller(base, c)
+                tasks.append(Task((rig, case, c), exp, overrides, stop_time, columns=_series_columns(exp),
+                                  keep_every=keep_every))
     results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
     rows = []
     for t, r in zip(tasks, results):
-        row = {"encoder": t.key[0], "controller": t.key[1], "status": r.status, "error": r.error or "",
-               "wall_s": r.wall_s}
-        row.update({k: r.metrics[k] for k in ("e_rms", "e_max", "e_ss") if k in r.metrics})
+        row = {"rig": t.key[0], "case": t.key[1], "controller": t.key[2], "status": r.status,
+               "error": r.error or "", "wall_s": r.wall_s}
+        row.update({k: v for k, v in r.metrics.items() if k.endswith(("_rms", "_max", "_ss"))})
         if r.series is not None:
             row.update(hold_metrics(r.series, t.experiment, t_hold))
         rows.append(row)
     write_table(rows, out, "hold")
-    shown = (("e_max", "e_max over the whole run (the motion included) [um]", 1e6),
-             ("e_rms_hold", f"e_rms in the hold, t >= {t_hold:g} s [um]", 1e6),
-             ("e_ss", "e_ss, last 0.2 s [um]", 1e6),
-             ("u_tv_per_s", "u total variation per second in the hold [A/s]", 1.0),
-             ("w_de_at_hold", f"w_de at t = {t_hold:g} s [A s/m]", 1.0),
-             ("w_de_final", f"w_de at t = {stop_time:g} s [A s/m]", 1.0),
-             ("w_de_slope", "w_de slope over the second half of the hold [A s/m per s]", 1.0),
-             ("w_e_final", f"w_e at t = {stop_time:g} s [A/m]", 1.0),
-             ("w_0_final", f"w_0 at t = {stop_time:g} s [A]", 1.0))
-    intro = (f"belt-sigmoid run to {stop_time:g} s: the sigmoid reaches 0.2 m by about 2.5 s and the reference "
-             f"then holds. Nominal plant, encoder of 16384 or 4096 counts per revolution. Weights are the "
-             f"paper's w1 = w_e, w2 = w_de, w3 = w_0 (— for controllers without weights).")
-    (out / "hold.md").write_text(_study_markdown("Belt drive: long hold, do the weights converge?", intro, rows,
-                                                 shown, list(controllers), row_key="encoder"))
-    _hold_figure(tasks, results, out / "hold-weights.png", t_hold)
+    parts = ["# Long runs: do the weights converge?", "",
+             f"Each run to {stop_time:g} s, nominal plant, metrics of the hold from t = {t_hold:g} s. "
+             "'change' is the relative change of a weight's mean over 1 s from the middle of the run to its "
+             "end (10 s to 20 s for a 20 s run). Weights: the belt's w1 = w_e, w2 = w_de, w3 = w_0; "
+             "— for controllers without weights.", ""]
+    for rig in rigs:
+        sub = [r for r in rows if r["rig"] == rig]
+        if rig == "belt":
+            shown = (("e_max", "e_max over the whole run (the motion included) [um]", 1e6),
+                     ("e_rms_hold", f"e_rms in the hold, t >= {t_hold:g} s [um]", 1e6),
+                     ("e_ss", "e_ss, last 0.2 s [um]", 1e6),
+                     ("u_tv_per_s", "u total variation per second in the hold [A/s]", 1.0),
+                     ("w_de_at_hold", f"w_de at t = {t_hold:g} s [A s/m]", 1.0),
+                     ("w_de_final", f"w_de at t = {stop_time:g} s [A s/m]", 1.0),
+                     ("w_de_change", "w_de change, middle to end [%]", 100.0),
+                     ("w_e_change", "w_e change, middle to end [%]", 100.0),
+                     ("w_de_slope", "w_de slope over the second half of the hold [A s/m per s]", 1.0),
+                     ("w_0_final", f"w_0 at t = {stop_time:g} s [A]", 1.0))
+        else:
+            shown = (("x_rms_hold", f"x_rms for t >= {t_hold:g} s [um]", 1e6),
+                     ("F_rms_hold", f"F_rms for t >= {t_hold:g} s [N] (the load cell drifts 0.1 N/s)", 1.0),
+                     ("V2_tv_per_s", "V2 total variation per second [V/s]", 1.0),
+                     *((f"{w}_change", f"{w} change, middle to end [%]", 100.0) for w in
+                       ("w_x_e", "w_x_de", "w_x_eF", "w_F_e", "w_F_de", "w_F_eF")),
+                     ("w_F_eF_final", f"w_F_eF at t = {stop_time:g} s [V/N]", 1.0))
+        parts += [f"# {HOLD_EXPERIMENTS[rig]}", ""]
+        for metric, heading, scale in shown:
+            parts += [f"## {heading}", "", _wide(sub, metric, scale, "case", list(controllers)), ""]
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        parts += ["## Failed runs", ""] + [f"- {r['case']}, {r['controller']}: {r['error']}" for r in failed] + [""]
+    (out / "hold.md").write_text("\n".join(parts))
+    if "belt" in rigs:
+        _hold_figure([(t, r) for t, r in zip(tasks, results) if t.key[0] == "belt"], out / "hold-weights.png",
+                     t_hold, (("w_de", "A·s/m"), ("w_e", "A/m"), ("w_0", "A")),
+                     "Weights in a long hold (sigmoid, then holding 0.2 m)")
+    if "piezo" in rigs:
+        _hold_figure([(t, r) for t, r in zip(tasks, results) if t.key[0] == "piezo"], out / "hold-piezo-weights.png",
+                     t_hold, (("w_x_e", "V/m"), ("w_x_de", "V·s/m"), ("w_F_eF", "V/N"), ("w_F_0", "V")),
+                     "Weights in a long piezo-sine run")
     return rows
 
 
-def _hold_figure(tasks, results, path: Path, t_hold: float):
+def _hold_figure(pairs, path: Path, t_hold: float, weights, title: str):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    encs = list(dict.fromkeys(t.key[0] for t in tasks))
-    fig, axes = plt.subplots(3, len(encs), figsize=(5.5 * len(encs), 8), sharex=True, squeeze=False)
-    for t, r in zip(tasks, results):
+    cases = list(dict.fromkeys(t.key[1] for t, _ in pairs))
+    fig, axes = plt.subplots(len(weights), len(cases), figsize=(5.5 * len(cases), 2.7 * len(weights)), sharex=True,
+                             squeeze=False)
+    for t, r in pairs:
         if r.series is None:
             continue
-        j = encs.index(t.key[0])
-        for i, (label, unit) in enumerate((("w_de", "A·s/m"), ("w_e", "A/m"), ("w_0", "A"))):
+        j = cases.index(t.key[1])
+        for i, (label, unit) in enumerate(weights):
             col = dict(t.experiment.weights).get(label)
             if col and col in r.series:
-                axes[i, j].plot(r.series["time"], r.series[col], lw=0.8, label=t.key[1])
+                axes[i, j].plot(r.series["time"], r.series[col], lw=0.8, label=t.key[2])
                 axes[i, j].set(ylabel=f"{label} [{unit}]")
-    for j, enc in enumerate(encs):
-        axes[0, j].set_title(f"{enc} counts/rev")
+    for j, case in enumerate(cases):
+        axes[0, j].set_title(case)
         axes[-1, j].set(xlabel="time [s]")
-        for i in range(3):
+        for i in range(len(weights)):
             axes[i, j].axvline(t_hold, color="0.7", lw=0.8)
             axes[i, j].grid(True, alpha=0.3)
         axes[0, j].legend(fontsize=8)
-    fig.suptitle("Weights in a long hold (sigmoid, then holding 0.2 m)")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -440,7 +523,7 @@ def _hold_figure(tasks, results, path: Path, t_hold: float):
 
 # --- piezo -------------------------------------------------------------------------------
 PIEZO_EXPERIMENTS = ("piezo-sigmoid", "piezo-sine")
-PIEZO_CONTROLLERS = ("paper", "frozen", "pid", "bl-smc", "paper-leak")
+PIEZO_CONTROLLERS = ("paper", "paper-raw", "frozen", "pid", "bl-smc")
 
 
 def piezo_study(out: str | Path, *, experiments: Sequence[str] = PIEZO_EXPERIMENTS,
@@ -462,9 +545,9 @@ def piezo_study(out: str | Path, *, experiments: Sequence[str] = PIEZO_EXPERIMEN
     rows = _rows(tasks, results, ("experiment", "variant", "controller"))
     write_table(rows, out, "piezo")
     parts = ["# Piezo pair: robustness", "",
-             "Metrics after the 0.3 s contact hold, on the true plant outputs. 'paper' is MadalineSmc with "
-             "adapt_e_weights = true (the law as printed); 'frozen' is the experiments' setting (bias path "
-             "only). Hysteresis scales PiezoPair.alpha (0.3), d scales d1 and d2 together, k_L the load cell "
+             "Metrics after the 0.3 s contact hold, on the true plant outputs. 'paper' is MadalineSmc as the "
+             "experiments set it (every weight adapting on normalised inputs, leakage 1/s, anti-windup); "
+             "'paper-raw' the law as printed (SI inputs, no leakage); 'frozen' the bias path only. Hysteresis scales PiezoPair.alpha (0.3), d scales d1 and d2 together, k_L the load cell "
              "(k_L x3 with 8 substeps).", ""]
     for e in experiments:
         sub = [r for r in rows if r["experiment"] == e]
@@ -485,7 +568,7 @@ def draw_run_figures(run, out: str | Path) -> dict[str, Path]:
     :mod:`cosim.figures` reads AdalineSmc/MadalineSmc columns by name; with a baseline
     controller this draws each channel (reference, output, error) and each control.
     """
-    from cosim.figures import draw_figures
+    from cosim.figures import add_subtitle, draw_figures
 
     comp, family = controller_component(run.experiment)
     if comp == CONTROLLER_FMUS[family][0]:
@@ -510,7 +593,7 @@ def draw_run_figures(run, out: str | Path) -> dict[str, Path]:
     axes[n, 0].legend(fontsize=8)
     axes[n, 0].set(xlabel="time [s]", ylabel="control")
     axes[n, 1].axis("off")
-    fig.suptitle(exp.description, fontsize=9)
+    add_subtitle(fig, exp, prefix=exp.description)
     fig.tight_layout()
     path = out / f"{exp.name}-tracking.png"
     fig.savefig(path, dpi=110)

@@ -84,25 +84,36 @@ HAND_BASE = {"C": 12.0, "D": 180.0, "eta": 1e-5, "GB": 70.0, "u_max": 2.0, "Ts":
 
 
 def hand_adaline(inputs, p):
-    """AdalineSmc by hand: e = y_ref - y, de = dy_ref - (y(k) - y(k-1))/Ts (0 at k = 0),
-    sigma = C e + de, s = sigma_dot + D sigma + mu sign(sigma), grad = eta GB s g'(n_before),
-    w += grad [e, de, 1], u = g(n_after) limited to +-u_max; g = n or u_max tanh(n/u_max)."""
+    """AdalineSmc by hand: e = y_ref - y, de = dy_ref - v with v = (y(k) - y(k-1))/Ts (0 at
+    k = 0), low-passed v(k) = a v(k-1) + (1 - a) v_raw, a = exp(-2 pi f_velocity Ts) when
+    f_velocity > 0, sigma = C e + de, s = sigma_dot + D sigma + mu sign(sigma),
+    grad = eta GB s g'(n_before), 0 with anti-windup when n_before is at a limit and grad points
+    outwards; w_e += grad e / N_e^2 - leak Ts w_e, w_de likewise with N_de, w_0 += grad,
+    u = g(n_after) limited to +-u_max; g = n or u_max tanh(n/u_max)."""
     C, D, eta, GB, Ts, u_max = (p[k] for k in ("C", "D", "eta", "GB", "Ts", "u_max"))
     mu, tanh_act = p.get("mu", 0.0), p.get("activation", 0) == 1
+    N_e, N_de, leak = p.get("N_e", 1.0), p.get("N_de", 1.0), p.get("leak", 0.0)
+    a = np.exp(-2 * np.pi * p["f_velocity"] * Ts) if p.get("f_velocity", 0.0) > 0 else 0.0
     we, wde, w0 = p.get("w_e_init", 0.0), p.get("w_de_init", 0.0), p.get("w_0_init", 0.0)
     out = {k: [] for k in HAND_OUTS}
     y_prev = sigma_prev = None
+    v = 0.0
     for y_ref, dy_ref, y in zip(inputs["y_ref"], inputs["dy_ref"], inputs["y"]):
-        v = 0.0 if y_prev is None else (y - y_prev) / Ts
+        v = a * v + (1 - a) * (0.0 if y_prev is None else (y - y_prev) / Ts)
         e, de = y_ref - y, dy_ref - v
         sigma = C * e + de
         sd = 0.0 if sigma_prev is None else (sigma - sigma_prev) / Ts
         y_prev, sigma_prev = y, sigma
         s = sd + D * sigma + (mu * np.sign(sigma) if mu else 0.0)
         grad = eta * GB * s
+        n_before = we * e + wde * de + w0
         if tanh_act:
-            grad *= 1.0 - np.tanh((we * e + wde * de + w0) / u_max) ** 2
-        we, wde, w0 = we + grad * e, wde + grad * de, w0 + grad
+            grad *= 1.0 - np.tanh(n_before / u_max) ** 2
+        elif p.get("anti_windup") and ((grad > 0 and n_before >= u_max) or (grad < 0 and n_before <= -u_max)):
+            grad = 0.0
+        we = we + grad * e / N_e ** 2 - leak * Ts * we
+        wde = wde + grad * de / N_de ** 2 - leak * Ts * wde
+        w0 = w0 + grad
         n = we * e + wde * de + w0
         u = u_max * np.tanh(n / u_max) if tanh_act else n
         u = min(max(u, -u_max), u_max)
@@ -114,6 +125,8 @@ def hand_adaline(inputs, p):
 @pytest.mark.parametrize("extra", [
     {}, {"w_e_init": 150.0}, {"w_de_init": 40.0}, {"w_0_init": -0.3}, {"mu": 0.8},
     {"activation": 1, "w_0_init": 1.0}, {"activation": 1, "u_max": 0.05},
+    {"N_e": 2e-3}, {"N_de": 0.05}, {"leak": 400.0, "w_de_init": 40.0}, {"f_velocity": 300.0},
+    {"anti_windup": True},
 ], ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()) or "defaults")
 def test_adaline_fmu_equals_the_law_by_hand(fmus, extra):
     p = {**HAND_BASE, **extra}
@@ -122,7 +135,7 @@ def test_adaline_fmu_equals_the_law_by_hand(fmus, extra):
     assert np.abs(want["u"]).max() < p["u_max"]            # the limit does not hide the law
     for k in HAND_OUTS:
         np.testing.assert_allclose(got[k], want[k], rtol=1e-12, atol=1e-18, err_msg=k)
-    if extra:                                              # the parameter changes what the law says
+    if extra and extra != {"anti_windup": True}:           # the parameter changes what the law says
         base = hand_adaline(HAND_IN, HAND_BASE)
         assert np.abs(want["u"] - base["u"]).max() > 1e-3 * np.abs(base["u"]).max()
 
@@ -157,6 +170,7 @@ def hand_madaline(inputs, p):
     Ts, C, D = p["Ts"], p["C"], p["D"]
     GB = [[p["GB_x"], p["GB_xV2"]], [p["GB_FV1"], p["GB_F"]]]
     eta = [p["eta_x"], p["eta_F"]]
+    inv_N2 = [1.0 / p.get(k, 1.0) ** 2 for k in ("N_x", "N_dx", "N_F")] + [1.0]
     W = [[0.0] * 4, [0.0] * 4]                   # [w_e, w_de, w_eF, w_0] per output
     out = {k: [] for k in MIMO_OUTS}
     x_prev = prev = None
@@ -171,7 +185,7 @@ def hand_madaline(inputs, p):
         V = []
         for c in range(2):
             grad = eta[c] * (s[0] * GB[0][c] + s[1] * GB[1][c])
-            W[c] = [w + grad * zj for w, zj in zip(W[c], z)]
+            W[c] = [w + grad * zj * f for w, zj, f in zip(W[c], z, inv_N2)]
             V.append(sum(w * zj for w, zj in zip(W[c], z)))
         row = V + sig + [0.5 * (s[0] ** 2 + s[1] ** 2)] + W[0] + W[1]
         for k, val in zip(MIMO_OUTS, row):
@@ -192,3 +206,34 @@ def test_madaline_fmu_with_couplings_equals_the_law_by_hand(fmus):
     for other in (swapped, plain):
         for k in ("V1", "V2"):
             assert np.abs(other[k] - want[k]).max() > 1e-3 * np.abs(want[k]).max(), k
+
+
+def test_madaline_fmu_with_normalised_inputs_equals_the_law_by_hand(fmus):
+    p = {**MIMO_P, "N_x": 3e-3, "N_dx": 0.02, "N_F": 0.2}
+    got = drive(fmus["MadalineSmc"], MIMO_IN, MIMO_OUTS, p)
+    want = hand_madaline(MIMO_IN, p)
+    for k in MIMO_OUTS:
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-11, atol=1e-18 * max(1.0, np.abs(want[k]).max()),
+                                   err_msg=k)
+    plain = hand_madaline(MIMO_IN, MIMO_P)
+    for k in ("w_x_e", "w_F_de", "w_F_eF"):       # each scale reaches its own weights
+        assert np.abs(plain[k] - want[k]).max() > 0.1 * np.abs(want[k]).max(), k
+
+
+def test_adaline_fmu_anti_windup_stops_the_weights_at_the_limit(fmus):
+    """A constant error the limited output cannot remove: without anti-windup w_0 integrates on
+    for ever; with it the weights stop where the net input reaches u_max and u stays there."""
+    n = 1000
+    inputs = {"y_ref": np.full(n, 1e-3), "dy_ref": np.zeros(n), "y": np.zeros(n)}
+    p = {**HAND_BASE, "u_max": 0.5}
+    free = drive(fmus["AdalineSmc"], inputs, HAND_OUTS, p)
+    held = drive(fmus["AdalineSmc"], inputs, HAND_OUTS, {**p, "anti_windup": True})
+    want = hand_adaline(inputs, {**p, "anti_windup": True})
+    for k in HAND_OUTS:
+        np.testing.assert_allclose(held[k], want[k], rtol=1e-12, atol=1e-18, err_msg=k)
+    n_held = held["w_e"] * 1e-3 + held["w_0"]     # de = 0 after the first sample
+    k_sat = int(np.argmax(n_held >= 0.5))
+    assert 0 < k_sat < n // 2
+    assert np.all(np.diff(held["w_0"][k_sat + 1:]) == 0.0) and np.all(held["u"][k_sat:] == 0.5)
+    assert n_held[-1] < 0.5 * (1 + 1e-2)          # stops within one step of the limit
+    assert free["w_0"][-1] > 3 * held["w_0"][-1]  # the law as printed winds up

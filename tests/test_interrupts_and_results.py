@@ -291,7 +291,7 @@ def test_metrics_json_is_strict_json_with_null_and_a_reason(fmus, tmp_path):
     assert metrics["settling_time_2pct_reason"].startswith("the response has not settled within 2 %")
     assert metrics["overshoot"] >= 0 and metrics["e_rms"] > 0
     assert all(v is not None for k, v in metrics.items() if k != "settling_time_2pct")
-    assert "settling_time_2pct  nan  (the response has not settled" in proc.stdout
+    assert re.search(r"^  settling_time_2pct +nan +\(the response has not settled", proc.stdout, re.M), proc.stdout
 
 
 def test_a_run_ending_before_the_step_has_null_step_metrics_with_the_reason(fmus, tmp_path):

@@ -158,9 +158,15 @@ def test_piezo_metrics_start_at_t_metrics():
 
 
 # --- step response (belt-pulse's columns) --------------------------------------------------
-def _pulse_result(exp, y_step, sigma_step, n=20000):
-    """belt-pulse columns: y(t) = y_step(t - t_on) inside (t_on, t_off), 0 elsewhere."""
+def _pulse_result(exp, y_step, sigma_step, n=20000, measured_sigma=None):
+    """belt-pulse columns: y(t) = y_step(t - t_on) inside (t_on, t_off), 0 elsewhere.
+
+    The true-state sigma, (dy_ref - dy_true) + C (y_ref - y), is sigma_step: dy_ref = 0 and
+    dy_true = C e - sigma (not the derivative of y: the metrics take the columns as given).
+    The controller's sigma column is measured_sigma (default: the same as the true one).
+    """
     spec = exp.step_response
+    C = spec.sliding_C(exp.parameters)
     t = _grid(n)
     inside = (t > spec.t_on + 1e-12) & (t < spec.t_off - 1e-12)
     tau = np.where(inside, t - spec.t_on, 0.0)
@@ -168,9 +174,11 @@ def _pulse_result(exp, y_step, sigma_step, n=20000):
     sigma = np.where(inside, sigma_step(tau), 0.0)
     y_ref = np.where(inside, spec.amplitude, 0.0)
     z = np.zeros(n)
-    return _result(t, {"Trajectory.y": y_ref, "BeltDrive.y_true": y, "AdalineSmc.u": z,
+    measured = sigma if measured_sigma is None else np.where(inside, measured_sigma(tau), 0.0)
+    return _result(t, {"Trajectory.y": y_ref, "BeltDrive.y_true": y, "Trajectory.dy": z,
+                       "BeltDrive.dy_true": C * (y_ref - y) - sigma, "AdalineSmc.u": z,
                        "AdalineSmc.w_e": z, "AdalineSmc.w_de": z, "AdalineSmc.w_0": z,
-                       "AdalineSmc.sigma": sigma})
+                       "AdalineSmc.sigma": measured})
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -278,3 +286,46 @@ def test_non_finite_samples_give_nan_with_a_reason():
     m = compute_metrics(res, exp, reasons)
     assert math.isnan(m["u_rms"]) and "not all finite" in reasons["u_rms"]
     assert m["e_rms"] == 0.0 and "e_rms" not in reasons
+
+
+def test_reaching_is_judged_on_the_true_state_and_the_measured_sigma_reported_beside_it():
+    exp = get_experiment("belt-pulse")
+    A = exp.step_response.amplitude
+    # true sigma: positive until 30 ms (sample 300), then negative; the controller's sigma
+    # (quantised) flips at 2.5 ms already
+    res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)),
+                        lambda s: np.where(np.rint(s / DT) < 300, 1.0, -0.05),
+                        measured_sigma=lambda s: np.where(np.rint(s / DT) < 25, 1.0, -0.05))
+    m = compute_metrics(res, exp)
+    assert m["t_reach_sigma"] == pytest.approx(300 * DT, abs=1e-12)
+    assert m["t_reach_sigma_measured"] == pytest.approx(25 * DT, abs=1e-12)
+    assert m["sliding_share"] == 1.0
+
+
+def test_the_judged_sliding_line_follows_the_experiments_C():
+    base = get_experiment("belt-pulse")
+    A, tau, b = base.step_response.amplitude, 0.1, 5e-3
+    for C in (10.0, 30.0):
+        exp = base.with_parameters({"AdalineSmc.C": C})
+        assert exp.step_response.sliding_C(exp.parameters) == C
+        # e = A exp(-t/tau), dy_true = b: sigma_true = C e - b, zero at t* = tau ln(C A / b)
+        res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / tau)), lambda s: 0 * s)
+        inside = res["Trajectory.y"] != 0.0
+        res.data[:, res.names.index("BeltDrive.dy_true")] = np.where(inside, b, 0.0)
+        t_star = tau * math.log(C * A / b)
+        m = compute_metrics(res, exp)
+        assert t_star <= m["t_reach_sigma"] <= t_star + DT + 1e-12
+
+
+def test_a_sigma_exactly_zero_right_after_the_step_is_not_a_sign_change():
+    exp = get_experiment("belt-pulse")
+    A = exp.step_response.amplitude
+    j = lambda s: np.rint(s / DT)  # noqa: E731
+    res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)),
+                        lambda s: np.where(j(s) < 3, 0.0, np.where(j(s) < 100, 0.5, -0.01)))
+    m = compute_metrics(res, exp)
+    assert m["t_reach_sigma"] == pytest.approx(100 * DT, abs=1e-12)
+    # all zero: on the line from the start
+    res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)), lambda s: 0 * s)
+    m = compute_metrics(res, exp)
+    assert m["t_reach_sigma"] == 0.0 and m["sliding_share"] == 1.0

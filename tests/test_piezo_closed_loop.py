@@ -1,26 +1,28 @@
 """The piezo-pair experiments, closed loop through the master and the built FMUs.
 
-Measured (after the 0.3 s contact hold, true plant outputs; the runs are deterministic):
+Measured (after the 0.3 s contact hold, true plant outputs; the runs are deterministic), the
+experiments' default law: every weight adapting on normalised inputs (N = 60 um, 0.6 m/s, 100 N),
+leakage 1/s, anti-windup (cosim.experiments.PIEZO_ADDITIONS):
 
 ==============  ==========  ==========  =========  =========
 run             x_rms [um]  x_max [um]  F_rms [N]  F_max [N]
 ==============  ==========  ==========  =========  =========
-sigmoid         0.0992      0.326       0.160      0.492
-sigmoid a x2    0.111       0.360       0.176      0.532
-sigmoid a = 0   0.0898      0.296       0.159      0.507
-sigmoid d-20%   0.123       0.393       0.180      0.567
-sine            0.329       0.540       0.750      1.388
-sine a x2       0.426       0.749       0.955      1.876
-sine a = 0      0.260       0.444       0.611      1.259
-sine d-20%      0.406       0.655       0.926      1.612
+sigmoid         0.0989      0.327       0.160      0.499
+sigmoid a x2    0.111       0.360       0.175      0.530
+sigmoid a = 0   0.0899      0.298       0.164      0.551
+sigmoid d-20%   0.123       0.393       0.180      0.571
+sine            0.328       0.540       0.738      1.386
+sine a x2       0.425       0.743       0.927      1.824
+sine a = 0      0.260       0.446       0.613      1.272
+sine d-20%      0.405       0.654       0.914      1.609
 ==============  ==========  ==========  =========  =========
 
 Every metric is held to a two-sided band of +-25 % around its measured value, so a regression
-either way fails; a chattering loop (the paper's law with adapting e-weights gives x_rms 4 to
-22 um, V1 and V2 bang-bang between the limits) or a lost contact fails them by far. What the
-hysteresis does is asserted as ratios to the nominal run (a stack force without hysteresis
-makes every variant equal to the nominal run): on the sine, alpha x2 raises x_rms by 30 % and
-F_rms by 27 %, alpha = 0 lowers them by 21 % and 18 %; on the sigmoid x_rms by +12 % / -9 %.
+either way fails; a chattering loop (the law as printed, SI inputs, gives x_rms 4 to 22 um, V1
+and V2 bang-bang between the limits) or a lost contact fails them by far. What the hysteresis
+does is asserted as ratios to the nominal run (a stack force without hysteresis makes every
+variant equal to the nominal run): on the sine, alpha x2 raises x_rms by 30 % and F_rms by 26 %,
+alpha = 0 lowers them by 21 % and 17 %; on the sigmoid x_rms by +12 % / -9 %.
 """
 
 from __future__ import annotations
@@ -35,15 +37,15 @@ from plant_models.piezo_pair import PiezoPairParameters
 UM = 1e-6
 BAND = 0.25
 MEASURED = {  # (experiment, variant): (x_rms, x_max [m], F_rms, F_max [N])
-    ("piezo-sigmoid", "nominal"): (0.0992 * UM, 0.326 * UM, 0.160, 0.492),
-    ("piezo-sigmoid", "hysteresis x2"): (0.111 * UM, 0.360 * UM, 0.176, 0.532),
-    ("piezo-sigmoid", "d -20 %"): (0.123 * UM, 0.393 * UM, 0.180, 0.567),
-    ("piezo-sine", "nominal"): (0.329 * UM, 0.540 * UM, 0.750, 1.388),
-    ("piezo-sine", "hysteresis x2"): (0.426 * UM, 0.749 * UM, 0.955, 1.876),
-    ("piezo-sine", "d -20 %"): (0.406 * UM, 0.655 * UM, 0.926, 1.612),
+    ("piezo-sigmoid", "nominal"): (0.0989 * UM, 0.327 * UM, 0.160, 0.499),
+    ("piezo-sigmoid", "hysteresis x2"): (0.111 * UM, 0.360 * UM, 0.175, 0.530),
+    ("piezo-sigmoid", "d -20 %"): (0.123 * UM, 0.393 * UM, 0.180, 0.571),
+    ("piezo-sine", "nominal"): (0.328 * UM, 0.540 * UM, 0.738, 1.386),
+    ("piezo-sine", "hysteresis x2"): (0.425 * UM, 0.743 * UM, 0.927, 1.824),
+    ("piezo-sine", "d -20 %"): (0.405 * UM, 0.654 * UM, 0.914, 1.609),
 }
 #: measured (V1_rms, V2_rms, V1_max_value, V2_max_value) [V] of the nominal runs; limits -30, 150 V
-VOLTAGES = {"piezo-sigmoid": (50.3, 63.7, 66.9, 83.2), "piezo-sine": (43.8, 68.0, 69.1, 98.0)}
+VOLTAGES = {"piezo-sigmoid": (50.2, 63.7, 66.8, 82.9), "piezo-sine": (43.8, 67.9, 69.0, 97.6)}
 _P = PiezoPairParameters()        # the PiezoPair FMU's defaults
 VARIANTS = {
     "hysteresis x2": {"PiezoPair.alpha": 2 * _P.alpha},
@@ -114,9 +116,10 @@ def test_contact_is_made_and_settled_within_the_hold(nominal):
     assert np.all(F[t > t[touching[0]] + 0.01] > 0.0)      # and stays in contact
 
 
-def test_bias_path_is_the_fixed_pid_of_the_analysis(nominal):
-    """With frozen e-weights, w_x0 = K_x (sigma(k) - sigma(0) + D Ts sum sigma), K = eta GB / Ts."""
-    r, p = nominal.result, nominal.experiment.parameters
+def _bias_path_is_a_fixed_pid(run):
+    """w_x0 = K_x (sigma(k) - sigma(0) + D Ts sum sigma), K = eta GB / Ts, whatever the e-weights
+    do (the bias update depends on s alone; the limits are not reached, so anti-windup is idle)."""
+    r, p = run.result, run.experiment.parameters
     g = {k.removeprefix("MadalineSmc."): v for k, v in p.items()}
     Ts, D = g["Ts"], g["D"]
     assert r.time[1] - r.time[0] == pytest.approx(Ts)      # one sample per recorded row
@@ -126,8 +129,24 @@ def test_bias_path_is_the_fixed_pid_of_the_analysis(nominal):
         K = eta * GB / Ts
         pid = K * (sigma - sigma[0]) + K * D * Ts * np.cumsum(sigma)
         np.testing.assert_allclose(r[f"MadalineSmc.{w}"][1:], pid, rtol=1e-9, atol=1e-9)
-    for w in ("w_x_e", "w_x_de", "w_x_eF", "w_F_e", "w_F_de", "w_F_eF"):
-        assert np.all(r[f"MadalineSmc.{w}"] == 0.0)
+
+
+E_WEIGHTS = ("w_x_e", "w_x_de", "w_x_eF", "w_F_e", "w_F_de", "w_F_eF")
+
+
+def test_every_weight_adapts_and_the_bias_path_is_the_fixed_pid_of_the_analysis(nominal):
+    _bias_path_is_a_fixed_pid(nominal)
+    m = nominal.metrics
+    for w in E_WEIGHTS:                                    # the full law: not frozen
+        assert np.count_nonzero(nominal.result[f"MadalineSmc.{w}"]) > 0.9 * len(nominal.result), w
+    assert m["V1_max_value"] < 150.0 and m["V2_max_value"] < 150.0 and m["V1_min_value"] > -30.0
+
+
+def test_frozen_e_weights_leave_the_bias_path_alone(fmus):
+    run = run_experiment("piezo-sine", {"MadalineSmc.adapt_e_weights": False}, stop_time=1.0)
+    _bias_path_is_a_fixed_pid(run)
+    for w in E_WEIGHTS:
+        assert np.all(run.result[f"MadalineSmc.{w}"] == 0.0), w
 
 
 def test_true_force_is_off_by_the_sensor_drift(sigmoid):
@@ -158,9 +177,9 @@ def hysteresis_runs(fmus):
 
 
 @pytest.mark.parametrize("exp, quantity, x2_band, off_band", [
-    ("piezo-sine", 0, (1.15, 1.45), (0.65, 0.90)),      # measured 1.30, 0.79
-    ("piezo-sine", 1, (1.13, 1.42), (0.68, 0.92)),      # measured 1.27, 0.815
-    ("piezo-sigmoid", 0, (1.06, 1.18), (0.84, 0.96)),   # measured 1.115, 0.906
+    ("piezo-sine", 0, (1.15, 1.45), (0.65, 0.90)),      # measured 1.296, 0.792
+    ("piezo-sine", 1, (1.12, 1.40), (0.70, 0.93)),      # measured 1.255, 0.830
+    ("piezo-sigmoid", 0, (1.06, 1.18), (0.84, 0.96)),   # measured 1.117, 0.908
 ], ids=["sine x_rms", "sine F_rms", "sigmoid x_rms"])
 def test_hysteresis_changes_the_tracking_error_both_ways(hysteresis_runs, exp, quantity, x2_band, off_band):
     """Hysteresis x2 raises the error, alpha = 0 lowers it, each by the measured share."""

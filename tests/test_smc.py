@@ -128,7 +128,9 @@ def test_state_round_trip_reproduces_the_future():
 @pytest.mark.parametrize("kwargs, match", [
     (dict(eta=0.0), "eta"), (dict(D=-1.0), "D"), (dict(Ts=0.0), "Ts"), (dict(GB=0.0), "GB"),
     (dict(mu=-1.0), "mu"), (dict(activation="relu"), "activation"),
-    (dict(activation="tanh"), "tanh"),
+    (dict(activation="tanh"), "tanh"), (dict(e_scale=[1.0, 0.0]), r"e_scale\[1\] = 0.0 is out of range"),
+    (dict(e_scale=[1.0, 2.0, 3.0]), "e_scale has 3 entries: must be a scalar or one per error input"),
+    (dict(e_scale=math.nan), "e_scale"), (dict(leak=-1.0), "leak"),
 ])
 def test_bad_parameters_are_named(kwargs, match):
     args = dict(G=[[10.0, 1.0]], GB=63.0, D=200.0, eta=1e-5, Ts=1e-4)
@@ -170,12 +172,14 @@ def test_weights_and_outputs_stay_finite_under_bounded_inputs(C, D, eta, GB, u_m
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), mu=st.sampled_from([0.0, 3.0]), activation=st.sampled_from(["linear", "tanh"]),
-       adapt=st.booleans())
-def test_the_one_output_fast_path_equals_the_general_law_bit_for_bit(seed, mu, activation, adapt):
+       adapt=st.booleans(), scaled=st.booleans(), anti_windup=st.booleans(), leak=st.sampled_from([0.0, 5.0]))
+def test_the_one_output_fast_path_equals_the_general_law_bit_for_bit(seed, mu, activation, adapt, scaled,
+                                                                   anti_windup, leak):
     rng = np.random.default_rng(seed)
     args = dict(G=[[10.0, 1.0]], GB=63.0, D=200.0, eta=1e-5, Ts=1e-4)
     kw = dict(mu=mu, activation=activation, u_min=-6.6, u_max=6.6, adapt_e_weights=adapt,
-              w_init=[[1.0, -2.0]], w0_init=[0.3])
+              w_init=[[1.0, -2.0]], w0_init=[0.3], e_scale=[3e-3, 0.05] if scaled else 1.0,
+              anti_windup=anti_windup, leak=leak)
     fast, general = SlidingModeNeuroController(**args, **kw), SlidingModeNeuroController(**args, **kw)
     for e_t in rng.normal(size=(200, 2)) * [1e-3, 1e-2]:
         assert fast.step(e_t) == general._step_general(e_t)
@@ -292,3 +296,43 @@ def test_tanh_activation_and_its_derivative_in_the_update():
         assert law.W[0] == pytest.approx(w, rel=1e-12)
         assert u == pytest.approx(u_max * math.tanh(n_after / u_max), rel=1e-12)
         assert abs(u) < u_max                             # tanh, not the clip, keeps it inside
+
+
+# --- input normalisation and anti-windup ------------------------------------------------------
+@pytest.mark.parametrize("m", [1, 2])
+def test_normalised_inputs_are_the_law_on_scaled_errors(m):
+    """e_scale N: the law on e_t, weights reported for e_t, equals the law as printed fed with
+    e_t / N (its weights w' = w N): the same u at every sample, to rounding."""
+    rng = np.random.default_rng(3)
+    if m == 1:
+        G, GB, N = [[10.0, 1.0]], 63.0, [2e-3, 0.05]
+    else:
+        G, GB, N = sliding_matrix((2, 1), 50.0), [[2.0, 0.4], [-0.7, 1.5]], [1e-3, 0.02, 0.5]
+    n = len(G[0])
+    scaled = SlidingModeNeuroController(G, GB, 200.0, 1e-5, 1e-4, e_scale=N, u_min=-5, u_max=5)
+    # the printed law on e' = e / N: its sliding matrix must see the physical errors, so G' = G N
+    G_prime = [[g * Nj for g, Nj in zip(row, N)] for row in G]
+    printed = SlidingModeNeuroController(G_prime, GB, 200.0, 1e-5, 1e-4, u_min=-5, u_max=5)
+    for e_t in rng.normal(size=(300, n)) * np.array(N) * 0.3:
+        u1 = scaled.step(list(e_t))
+        u2 = printed.step([e / Nj for e, Nj in zip(e_t, N)])
+        np.testing.assert_allclose(u1, u2, rtol=1e-9, atol=1e-12)
+    for i in range(m):
+        np.testing.assert_allclose(scaled.W[i], [w / Nj for w, Nj in zip(printed.W[i], N)], rtol=1e-9)
+    assert scaled.w0 == pytest.approx(printed.w0, rel=1e-9)
+    assert max(abs(w) for w in scaled.W[0]) > 0     # the e-weights did learn
+
+
+def test_anti_windup_of_the_general_law_holds_each_output_at_its_own_limit():
+    G, GB = sliding_matrix((2, 1), 10.0), [[1.0, 0.0], [0.0, 1.0]]
+    kw = dict(u_min=[-1.0, -1.0], u_max=[0.2, 50.0], anti_windup=True)
+    law = SlidingModeNeuroController(G, GB, 100.0, 1e-2, 1e-4, **kw)
+    free = SlidingModeNeuroController(G, GB, 100.0, 1e-2, 1e-4, **{**kw, "anti_windup": False})
+    e_t = [1e-2, 0.0, 1e-2]                      # a constant error: both outputs integrate upwards
+    for _ in range(3000):
+        u, uf = law.step(e_t), free.step(e_t)
+    assert u[0] == 0.2 and uf[0] == 0.2           # output 0 at its limit ...
+    net0 = sum(w * e for w, e in zip(law.W[0], e_t)) + law.w0[0]
+    assert 0.2 <= net0 < 0.2 + 0.01               # ... and its net input stopped just past it
+    assert free.w0[0] > 10 * law.w0[0]            # while the free one winds up
+    assert u[1] == pytest.approx(uf[1]) and u[1] < 50.0   # output 1 is free of its limit: untouched
