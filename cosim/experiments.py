@@ -48,6 +48,12 @@ class StepSpec:
     C: float = 0.0
     C_parameter: str = ""
 
+    def __post_init__(self):
+        if bool(self.rate_reference) != bool(self.rate_output):
+            raise ValueError("StepSpec: rate_reference and rate_output go together (both column names, or "
+                             f"neither to judge the controller's sigma), got {self.rate_reference!r}, "
+                             f"{self.rate_output!r}")
+
     def sliding_C(self, parameters: dict[str, Any]) -> float:
         """C [1/s] of the judged sliding line in an experiment with these parameters."""
         return float(parameters.get(self.C_parameter, self.C)) if self.C_parameter else float(self.C)

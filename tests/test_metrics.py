@@ -329,3 +329,90 @@ def test_a_sigma_exactly_zero_right_after_the_step_is_not_a_sign_change():
     res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)), lambda s: 0 * s)
     m = compute_metrics(res, exp)
     assert m["t_reach_sigma"] == 0.0 and m["sliding_share"] == 1.0
+
+
+# --- mutation audit (scripts/mutation.py metrics --fast) ------------------------------------
+def test_the_reasons_name_the_times_they_speak_of():
+    exp = get_experiment("belt-pulse")
+    A = exp.step_response.amplitude
+    j = lambda s: np.rint(s / DT)  # noqa: E731
+    res = _pulse_result(exp, lambda s: 0.5 * A + 0 * s, lambda s: 1.0 + 0 * s, n=5000,
+                        measured_sigma=lambda s: 1.0 + 0 * s)
+    reasons = {}
+    compute_metrics(res, exp, reasons)
+    last = res.time[-1]                                           # 0.4999 s: the step window's end
+    assert reasons["settling_time_2pct"] == ("the response has not settled within 2 % of the step by the end of "
+                                             f"the step window (t = {last:g} s)")
+    assert reasons["t_reach_sigma"] == f"sigma has not changed sign after the step by the end of the step window (t = {last:g} s)"
+    assert reasons["t_reach_sigma_measured"] == ("the controller's sigma has not changed sign after the step by the "
+                                                 f"end of the step window (t = {last:g} s)")
+    short = _pulse_result(exp, lambda s: A + 0 * s, lambda s: 1.0 + 0 * s, n=500)
+    reasons = {}
+    step_metrics(short, exp, reasons)
+    assert reasons["overshoot"] == "the run ended (t = 0.0499 s) before the step at t_on = 0.1 s"
+    # a negative step that the run does not reach is not a step "of zero height"
+    neg = replace(exp, step_response=replace(exp.step_response, amplitude=-1e-3))
+    reasons = {}
+    step_metrics(short, neg, reasons)
+    assert "before the step" in reasons["overshoot"]
+
+
+def test_the_step_metrics_keys_with_and_without_the_controllers_sigma():
+    exp = get_experiment("belt-pulse")
+    A = exp.step_response.amplitude
+    res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)), lambda s: np.where(s < 0.01, 1.0, -0.1))
+    assert set(step_metrics(res, exp)) == {"overshoot", "settling_time_2pct", "t_reach_sigma", "sliding_share",
+                                            "t_reach_sigma_measured"}
+    no_sigma = replace(exp, step_response=replace(exp.step_response, sigma="Pid.sigma"))
+    assert set(step_metrics(res, no_sigma)) == {"overshoot", "settling_time_2pct", "t_reach_sigma", "sliding_share"}
+    flat = replace(exp, step_response=replace(exp.step_response, amplitude=0.0))
+    assert set(step_metrics(res, flat)) == set(step_metrics(res, exp))
+    # the controller's sigma exactly 0 throughout: on the line from the start
+    zero = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)), lambda s: np.where(s < 0.01, 1.0, -0.1),
+                         measured_sigma=lambda s: 0 * s)
+    assert step_metrics(zero, exp)["t_reach_sigma_measured"] == 0.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_reaching_and_sliding_share_for_either_sign_of_the_initial_sigma(sign):
+    exp = get_experiment("belt-pulse")
+    A = exp.step_response.amplitude
+    S0 = sign * 0.4
+    j = lambda s: np.rint(s / DT)  # noqa: E731
+    # sigma: S0 at the first sample after the step, the other sign from the second on (a crossing at
+    # once), within 20 % of |S0| from sample 100 on (0.15 |S0|: outside 20 % of any later value)
+    res = _pulse_result(exp, lambda s: A * (1 - np.exp(-s / 0.01)),
+                        lambda s: np.where(j(s) < 2, S0, np.where(j(s) < 100, -0.5 * S0, -0.15 * S0)))
+    m = compute_metrics(res, exp)
+    assert m["t_reach_sigma"] == pytest.approx(2 * DT, abs=1e-12)
+    n_after = 9999 - 2 + 1
+    assert m["sliding_share"] == pytest.approx((n_after - 98) / n_after, rel=1e-12)
+
+
+def test_one_sample_gives_no_metrics():
+    exp = get_experiment("belt-sigmoid")
+    one = _result(_grid(1), {"Trajectory.y": [1e-3], "BeltDrive.y_true": [0.0], "AdalineSmc.u": [1.0],
+                             "AdalineSmc.w_e": [0.0], "AdalineSmc.w_de": [0.0], "AdalineSmc.w_0": [0.0]})
+    assert compute_metrics(one, exp) == {}
+
+
+def test_two_samples_are_enough_for_the_tracking_metrics():
+    exp = get_experiment("belt-sigmoid")
+    t = _grid(2)
+    m = compute_metrics(_result(t, {"Trajectory.y": [0.0, 1e-3], "BeltDrive.y_true": [0.0, 0.0],
+                                    "AdalineSmc.u": [0.0, 1.0], "AdalineSmc.w_e": [0.0, 0.0],
+                                    "AdalineSmc.w_de": [0.0, 0.0], "AdalineSmc.w_0": [0.0, 0.5]}), exp)
+    assert m["e_max"] == 1e-3 and m["e_rms"] == pytest.approx(1e-3 / math.sqrt(2), rel=1e-12)
+    assert m["u_tv"] == 1.0 and m["w_0_final"] == 0.5
+
+
+def test_json_safe_replaces_non_finite_numbers_in_lists_only():
+    assert json_safe([1.0, math.nan, 2, math.inf, "x"]) == [1.0, None, 2, None, "x"]
+    assert json_safe({"a": [math.nan, 3.0]}) == {"a": [None, 3.0]}
+
+
+def test_a_step_spec_with_one_rate_column_is_refused():
+    from cosim.experiments import StepSpec
+
+    with pytest.raises(ValueError, match="rate_reference and rate_output go together"):
+        StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma", rate_reference="Trajectory.dy")

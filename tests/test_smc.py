@@ -336,3 +336,152 @@ def test_anti_windup_of_the_general_law_holds_each_output_at_its_own_limit():
     assert 0.2 <= net0 < 0.2 + 0.01               # ... and its net input stopped just past it
     assert free.w0[0] > 10 * law.w0[0]            # while the free one winds up
     assert u[1] == pytest.approx(uf[1]) and u[1] < 50.0   # output 1 is free of its limit: untouched
+
+
+# --- mutation audit (scripts/mutation.py law --fast): the right values, not just a sign ---------
+def test_siso_samples_by_hand():
+    """Three samples of the printed SISO law written out: sigma = C e + de, sigma_dot by backward
+    difference (0 at k = 0), s = sigma_dot + D sigma, grad = eta GB s, w += grad [e, de, 1]."""
+    C, D, eta, GB, Ts = 10.0, 200.0, 1e-5, 63.0, 1e-4
+    law = SlidingModeNeuroController([[C, 1.0]], GB, D, eta, Ts)
+    w = [0.0, 0.0, 0.0]
+    sigma_prev = None
+    for e, de in ((1e-3, 0.0), (1.1e-3, 2e-3), (0.9e-3, -1e-3)):
+        sigma = C * e + de
+        sd = 0.0 if sigma_prev is None else (sigma - sigma_prev) / Ts
+        s = sd + D * sigma
+        grad = eta * GB * s
+        w = [w[0] + grad * e, w[1] + grad * de, w[2] + grad]
+        u = law.step((e, de))[0]
+        assert (law.sigma[0], law.sigma_dot[0], law.s[0]) == pytest.approx((sigma, sd, s), rel=1e-12)
+        assert law.W[0] + [law.w0[0]] == pytest.approx(w, rel=1e-12)
+        assert u == pytest.approx(w[0] * e + w[1] * de + w[2], rel=1e-12)
+        assert law.E == pytest.approx(0.5 * s * s, rel=1e-12)
+        sigma_prev = sigma
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_leakage_and_dead_zone_by_hand(m):
+    """w_ij += grad e_j / N_j^2 - leak Ts w_ij, w_i0 += grad - leak_bias Ts w_i0, and no change at
+    all at a sample where |s_i| < dead_zone_i; with each of leak, leak_bias alone on as well."""
+    Ts = 1e-4
+    if m == 1:
+        G, GB, eta, N = [[10.0, 1.0]], [[63.0]], [1e-5], [2e-3, 0.1]
+    else:
+        G, GB, eta, N = sliding_matrix((2, 1), 10.0), [[2.0, 0.4], [-0.7, 1.5]], [1e-3, 2e-3], [1e-3, 1e-2, 0.5]
+    rng = np.random.default_rng(5)
+    inputs = rng.normal(size=(30, len(G[0]))) * np.array(N) * 0.5
+    sig_all = np.array([[sum(g * e for g, e in zip(row, e_t)) for row in G] for e_t in inputs])
+    s_all = np.vstack([200.0 * sig_all[:1], np.diff(sig_all, axis=0) / Ts + 200.0 * sig_all[1:]])
+    median_s = float(np.median(np.abs(s_all)))        # s does not depend on the weights: half the samples skip
+    for leak, leak_bias, dz in ((40.0, 0.0, 0.0), (0.0, 30.0, 0.0), (40.0, 30.0, 0.0), (0.0, 0.0, median_s)):
+        law = SlidingModeNeuroController(G, GB, 200.0, eta, Ts, leak=leak, leak_bias=leak_bias, dead_zone=dz,
+                                         e_scale=N, w_init=[[0.5] * len(G[0])] * m, w0_init=[0.2] * m)
+        W = [[0.5] * len(G[0]) for _ in range(m)]
+        w0 = [0.2] * m
+        prev = None
+        skipped = 0
+        for e_t in inputs:
+            sig = [sum(g * e for g, e in zip(row, e_t)) for row in G]
+            sd = [0.0] * m if prev is None else [(a - b) / Ts for a, b in zip(sig, prev)]
+            prev = sig
+            s = [sd[i] + 200.0 * sig[i] for i in range(m)]
+            for i in range(m):
+                if abs(s[i]) < dz:
+                    skipped += 1
+                    continue
+                grad = eta[i] * sum(s[j] * GB[j][i] for j in range(m))
+                W[i] = [w + grad * e / n ** 2 - leak * Ts * w for w, e, n in zip(W[i], e_t, N)]
+                w0[i] = w0[i] + grad - leak_bias * Ts * w0[i]
+            u = law.step(list(e_t))
+            for i in range(m):
+                np.testing.assert_allclose(law.W[i], W[i], rtol=1e-11, atol=1e-15)
+                assert law.w0[i] == pytest.approx(w0[i], rel=1e-11, abs=1e-15)
+                assert u[i] == pytest.approx(sum(w * e for w, e in zip(W[i], e_t)) + w0[i], rel=1e-11, abs=1e-15)
+        if dz:
+            assert 0 < skipped < 30 * m                 # the dead zone acts on some samples, not all
+
+
+@pytest.mark.parametrize("at, grad_sign, held", [
+    ("max", +1, True), ("max", -1, False), ("min", -1, True), ("min", +1, False),
+    ("above", +1, True), ("below", -1, True), ("below", +1, False),
+])
+def test_anti_windup_holds_only_what_points_outwards_even_exactly_at_the_limit(at, grad_sign, held):
+    """The net input exactly at a limit (w_0 = u_max or u_min, e = 0 in the weights) or beyond it: a
+    step further out is dropped, a step back in is taken."""
+    u_min, u_max = -2.0, 3.0
+    w0 = {"max": u_max, "min": u_min, "above": u_max + 1.0, "below": u_min - 1.0}[at]
+    # e_t = [e, de] with zero e-weights: net = w0 exactly; s = D C e at k = 0, its sign that of e
+    e = grad_sign * 1e-3
+    law = SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, u_min=u_min, u_max=u_max,
+                                     w0_init=[w0], anti_windup=True)
+    law.step((e, 0.0))
+    grad = 1e-5 * 63.0 * 200.0 * 10.0 * e
+    assert law.w0[0] == (w0 if held else pytest.approx(w0 + grad, rel=1e-12))
+    general = SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, u_min=u_min, u_max=u_max,
+                                         w0_init=[w0], anti_windup=True)
+    general._step_general((e, 0.0))
+    assert general.w0 == law.w0
+
+
+def test_a_reset_law_and_estimator_start_from_zero():
+    law = SlidingModeNeuroController(sliding_matrix((2, 1), 10.0), 1.0, 100.0, 1e-3, 1e-4)
+    law.step((1.0, 2.0, 3.0))
+    law.reset()
+    assert law.get_state() == [0.0] * len(law.get_state())
+    v = VelocityEstimator(1e-4, 50.0)
+    v.step(1.0)
+    v.reset()
+    assert v.get_state() == [0.0, 0.0, 0.0]
+
+
+def test_velocity_estimator_state_round_trip_reproduces_the_future():
+    v = VelocityEstimator(1e-4, 300.0)
+    ys = np.cumsum(np.random.default_rng(2).normal(size=60)) * 1e-6
+    for y in ys[:30]:
+        v.step(y)
+    saved = v.get_state()
+    assert saved[2] == 1.0
+    first = [v.step(y) for y in ys[30:]]
+    w = VelocityEstimator(1e-4, 300.0)
+    w.set_state(saved)
+    assert [w.step(y) for y in ys[30:]] == first
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: siso_sliding_row(1.5, 10.0), r"order = 1.5 is out of range"),
+    (lambda: siso_sliding_row(0, 10.0), r"order = 0 is out of range"),
+    (lambda: siso_sliding_row(2, 0.0), r"C = 0.0 1/s is out of range"),
+    (lambda: sliding_matrix((2, 1), [10.0]), r"C has 1 entries: must be a scalar or one per channel \(2\)"),
+    (lambda: SlidingModeNeuroController([[1.0, 2.0], [3.0]], [[1, 0], [0, 1]], 1.0, 1.0, 1e-4), "non-empty m x n"),
+    (lambda: SlidingModeNeuroController([[1.0, 2.0]] * 2, [1.0], 1.0, 1.0, 1e-4), "GB must be a scalar"),
+    (lambda: SlidingModeNeuroController([[1.0, 2.0]] * 2, [[1.0, 0.0]], 1.0, 1.0, 1e-4), "GB must be a scalar"),
+    (lambda: SlidingModeNeuroController([[1.0, 2.0]] * 2, 1.0, 1.0, [1.0, 2.0, 3.0], 1e-4),
+     r"eta has 3 entries: must be a scalar or one per output \(2\)"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, -1e-5, 1e-4), r"eta\[0\] = -1e-05"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, leak=1e4), "leak Ts must be < 1"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, leak_bias=2e4), "leak_bias"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, e_scale=[1.0, -1.0]),
+     r"e_scale\[1\] = -1.0"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, w_init=[[0.0]]), "w_init must be 1 x 2"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, w_init=[[0.0, 0.0]] * 2),
+     "w_init must be 1 x 2"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4).set_state([0.0] * 3),
+     r"state has 3 values: expected 9"),
+    (lambda: SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4).set_state([0.0] * 10),
+     r"state has 10 values: expected 9"),
+    (lambda: sliding_matrix((2, 1), [10.0, 20.0, 30.0]), r"C has 3 entries"),
+    (lambda: VelocityEstimator(-1e-4), r"Ts = -0.0001 s is out of range"),
+    (lambda: VelocityEstimator(1e-4, -1.0), r"f_velocity = -1.0 Hz is out of range"),
+])
+def test_every_bad_argument_is_refused_by_name(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_accepted_edges():
+    """What must be accepted: a dead zone of any size (no Ts limit), a slow filter, leak Ts just < 1."""
+    SlidingModeNeuroController([[10.0, 1.0]], 63.0, 200.0, 1e-5, 1e-4, dead_zone=1e6, leak=9999.0)
+    assert siso_sliding_row(2, 0.5) == [0.5, 1.0]                 # any C > 0, not only C >= 1
+    assert VelocityEstimator(1e-4, 0.5).a == pytest.approx(math.exp(-2 * math.pi * 0.5 * 1e-4))
+    assert sliding_matrix((2, 2), [3.0, 4.0]) == [[3.0, 1.0, 0.0, 0.0], [0.0, 0.0, 4.0, 1.0]]
