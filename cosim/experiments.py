@@ -100,7 +100,7 @@ _BELT_CONNECTIONS = (
     ("AdalineSmc.u", "BeltDrive.i_ref"),
 )
 # The paper's gains (C, D, eta, Ts) and, around the law as printed, what a real rig has
-# (docs/findings.md, "Smooth control, bounded weights"):
+# (docs/findings.md, "Smooth control and bounded weights"):
 # - a first-order low-pass at 500 Hz on the backward-difference speed: the raw difference of a
 #   16384-count encoder jumps by 0.04 m/s per count and makes u chatter in a +-2.2 A band.
 #   500 Hz (3140 rad/s, 16x above D) cuts u's total variation 23x at the best e_rms of the
