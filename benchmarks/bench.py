@@ -186,6 +186,37 @@ def instantiation(rounds=4, per_round=50):
     return statistics.median(times["same"]), statistics.median(times["new"])
 
 
+def c_host_calls(reps=9, steps=2000):
+    """Per-call cost [us] of get, set and doStep from a C host (tests/c_host/timing_host.c) with only
+    ``cosim host-env``'s environment: the belt loop on the main thread, and BeltDrive alone.
+    None when no C compiler is installed."""
+    import re
+    import shutil
+    import tempfile
+
+    from tests.test_c_host_loop import _bare_env, write_system
+
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if not gcc:
+        return None
+    exp = get_experiment("belt-sigmoid")
+    paths = ensure_built(sorted(set(exp.fmus.values())))
+    with tempfile.TemporaryDirectory(prefix="bench_c_host_") as tmp:
+        work = Path(tmp)
+        exe = work / "timing_host"
+        subprocess.run([gcc, "-O2", "-o", str(exe), str(ROOT / "tests" / "c_host" / "timing_host.c"), "-ldl",
+                        "-lpthread"], check=True, capture_output=True)
+        system = work / "belt.txt"
+        write_system(replace(exp, stop_time=0.01), paths, work / "fmus", system, ["BeltDrive.y_true"])
+        out = {}
+        for label, extra in (("belt loop", []), ("BeltDrive alone", ["BeltDrive"])):
+            done = subprocess.run([str(exe), str(system), str(reps), str(steps), "main", *extra], env=_bare_env(),
+                                  capture_output=True, text=True, check=True)
+            m = re.search(r"get +([0-9.]+) +set +([0-9.]+) +doStep +([0-9.]+)", done.stdout)
+            out[label] = tuple(float(x) for x in m.groups())
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiments", nargs="*", default=["belt-sigmoid", "piezo-sine"])
@@ -246,6 +277,14 @@ def main(argv=None):
     same, new = instantiation()
     print(f"\ninstantiation: belt loop (3 FMUs) made, initialised, stepped once and freed, median of 200: "
           f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
+    calls = c_host_calls()
+    if calls is None:
+        print("\nC host: no C compiler (gcc) on PATH, skipped")
+    else:
+        print("\nC host (tests/c_host/timing_host.c, only `cosim host-env`'s environment), median of 9 x 2000 "
+              "steps, us per call:")
+        for label, (get, set_, step) in calls.items():
+            print(f"  {label:16s} get {get:5.2f}  set {set_:5.2f}  doStep {step:6.2f}")
     if not args.no_memory:
         short, long = memory_probe()
         print(f"\nmemory: 3 s belt run recorded every step: peak RSS {short['peak_rss_mib']:.1f} MiB; "

@@ -799,9 +799,63 @@ static void fall(Instance *inst, int state, int call, fmi2Status status) {
              inst->worst_text[0] ? ": " : "", inst->worst_text);
 }
 
+/* 8. Thread states. pythonfmu enters Python with PyGILState_Ensure/Release around every call; on
+ *    a host thread Python does not know (every thread of a C host: the export library
+ *    initialises Python on a thread of its own), that makes and destroys a PyThreadState per
+ *    call (and maps and unmaps its frame stack). So the first call on such a thread makes one
+ *    with PyGILState_Ensure and keeps it (counter above zero), releasing the GIL at once with
+ *    PyEval_SaveThread: pythonfmu's own Ensure then only takes the GIL. A thread that has a
+ *    thread state already (a Python host's, or one another shim keeps) is left alone. The
+ *    kept state is released when the thread exits (a pthread key destructor), never after
+ *    Python is finalised; the main thread's lives until Py_Finalize at exit. */
+typedef int (*gil_ensure_t)(void);
+typedef void (*gil_release_t)(int);
+typedef void *(*ts_void_t)(void);
+typedef void (*ts_restore_t)(void *);
+typedef int (*py_int_t)(void);
+static struct { gil_ensure_t ensure; gil_release_t release; ts_void_t this_state, save; ts_restore_t restore;
+                py_int_t initialized; } py;
+static pthread_once_t py_once = PTHREAD_ONCE_INIT;
+static pthread_key_t kept_key;
+static int kept_key_ok = 0;
+static __thread void *kept = NULL;   /* the thread state this shim keeps on this thread */
+static __thread int kept_gil;        /* what its PyGILState_Ensure returned */
+
+static void drop_kept(void *ts) {    /* at thread exit */
+    if (!ts || ts != kept || !py.initialized()) return;
+    py.restore(ts);
+    py.release(kept_gil);            /* counter 0: clears and deletes the state, releases the GIL */
+    kept = NULL;
+}
+
+static void py_lookup(void) {
+    py.ensure = (gil_ensure_t)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    py.release = (gil_release_t)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    py.this_state = (ts_void_t)dlsym(RTLD_DEFAULT, "PyGILState_GetThisThreadState");
+    py.save = (ts_void_t)dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+    py.restore = (ts_restore_t)dlsym(RTLD_DEFAULT, "PyEval_RestoreThread");
+    py.initialized = (py_int_t)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (!(py.ensure && py.release && py.this_state && py.save && py.restore && py.initialized)) py.ensure = NULL;
+    else kept_key_ok = pthread_key_create(&kept_key, drop_kept) == 0;
+}
+
+static void keep_thread_state(void) {
+    if (kept) return;
+    pthread_once(&py_once, py_lookup);
+    if (!py.ensure || !kept_key_ok || !py.initialized() || py.this_state()) return;
+    kept_gil = py.ensure();
+    kept = py.save();
+    pthread_setspecific(kept_key, kept);
+}
+
+__attribute__((destructor)) static void forget_key(void) {   /* dlclose: no destructor may point here */
+    if (kept_key_ok) pthread_key_delete(kept_key);
+}
+
 /* The instance behind c if the call is allowed in its state, ready for the call; NULL (the call
  * returns fmi2Error) after a message if c is no instance in use or the call is out of order. */
 static Instance *begin(fmi2Component c, int call) {
+    keep_thread_state();
     Instance *inst = live(c, call);
     if (!inst) return NULL;
     if (!(rules[call].allowed & inst->state)) {
@@ -933,6 +987,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
                               "fmi2Instantiate: %s", wrong);
         return NULL;
     }
+    keep_thread_state();
     char *key = make_key(guid, resources, name, visible);
     Instance *inst = reuse(key, callbacks, loggingOn);
     if (inst) {
@@ -971,6 +1026,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;                                   /* nothing to free, as free(NULL) */
+    keep_thread_state();
     pthread_mutex_lock(&lock);
     Instance *inst = unlink_from(&instances, c, NULL);   /* compares pointers only */
     pthread_mutex_unlock(&lock);
