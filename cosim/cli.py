@@ -9,6 +9,7 @@
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
+    cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim host-env
 
 Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceback).
@@ -285,6 +286,12 @@ def _cmd_export_ssp(args) -> int:
                               fmu_dir=args.fmus)
 
 
+def _cmd_info(args) -> int:
+    from cosim.info import info_lines
+    print("\n".join(info_lines(args.target, args.fmus)))
+    return 0
+
+
 def _cmd_host_env(args) -> int:
     from cosim.hosts import host_env_command
     return host_env_command()
@@ -345,19 +352,22 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = sub.add_parser("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
+    p.add_argument("target", help="an experiment, a project FMU's name, or a path to a .fmu file")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     sub.add_parser("host-env", help="print the environment a C host needs for these FMUs")
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
-    if args.command in ("run", "export-ssp", "sweep", "study") and args.fmus is None:
+    if args.command in ("run", "export-ssp", "sweep", "study", "info") and args.fmus is None:
         args.fmus = DEFAULT_OUT
     try:
         for option in ("out", "fmus"):           # Path("") would be the current folder
             if getattr(args, option, None) == "":
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
-                "sweep": _cmd_sweep, "study": _cmd_study,
+                "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
                 "host-env": _cmd_host_env}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import sys
 import pytest
 
 from cosim.build import ROOT, FmuSource, ensure_built, is_stale
+from cosim.cli import main
 from cosim.experiments import EXPERIMENTS, get_experiment
 from cosim.metrics import compute_metrics
 from cosim.result import Result
@@ -156,3 +158,30 @@ def test_a_stale_fmu_is_rebuilt_after_a_source_edit(tmp_path):
     assert {v.name: v.start for v in md.modelVariables}["A"] in ("0.3", 0.3)   # the edited default
     assert ensure_built([source], out)["Trajectory"] == second          # fresh: not rebuilt again
     assert read_model_description(str(second)).guid == new_guid
+
+
+def test_cosim_info_lists_every_parameter_of_an_fmu_and_of_an_experiment(fmus, capsys):
+    from fmpy import read_model_description
+
+    assert main(["info", "AdalineSmc"]) == 0
+    out = capsys.readouterr().out
+    md = read_model_description(str(fmus["AdalineSmc"]))
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
+    assert len(params) == 19                          # C ... w_0_init
+    for v in params:                                   # every parameter, with its default and unit
+        line = next(l for l in out.splitlines() if l.split()[:1] == [v.name])
+        assert str(v.start) in line.split() and (not v.unit or v.unit in line.split()), line
+    assert re.search(r"^  eta +Real +1e-05 +A2\.s4/m2 +\[0\.0, \] +learning rate$", out, re.M), out
+    assert "inputs:" in out and "outputs:" in out
+    # an experiment: the values it sets, marked, beside the defaults it leaves
+    assert main(["info", "belt-sigmoid"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^  f_velocity +Real +500\.0 \(set\) +Hz", out, re.M), out
+    assert re.search(r"^  mu +Real +0 +m/s2", out, re.M), out
+    assert "BeltDrive (BeltDrive.fmu): set with --set BeltDrive.NAME=VALUE" in out
+    # a path to an .fmu file works too; anything else is refused by name
+    assert main(["info", str(fmus["Trajectory"])]) == 0
+    assert "t_hold" in capsys.readouterr().out
+    assert main(["info", "belt-sigmoidd"]) == 2
+    err = capsys.readouterr().err
+    assert "not an experiment (belt-sigmoid, belt-pulse" in err and "a project FMU (AdalineSmc" in err
