@@ -116,7 +116,7 @@ def encoder_count(parameters: dict) -> tuple[float, int]:
     """
     cpr = int(parameters.get("BeltDrive.encoder_cpr", ENCODER_CPR))
     r = float(parameters.get("BeltDrive.r", BELT_RADIUS))
-    return 2 * math.pi * r / cpr, cpr
+    return BeltDriveParameters(r=r, encoder_cpr=cpr).count, cpr
 
 
 def step_window(spec, metrics: dict, lead: float = 0.02) -> tuple[float, float, float | None]:

@@ -42,6 +42,7 @@ import numpy as np
 
 from cosim.experiments import EXPERIMENTS, Experiment, get_experiment
 from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
+from plant_models.belt_drive import BeltDriveParameters
 
 __all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
            "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
@@ -54,7 +55,7 @@ SHARED = ("Ts", "u_max", "V_min", "V_max", "f_velocity", "GB", "GB_x", "GB_F", "
 
 #: dead zones on s of one sensor resolution of error: D C (one encoder count, 3.8 um)
 #: for the belt [m/s2]; D C sigma_x (10 nm) and D sigma_F (0.05 N) for the piezo [m/s2, N/s]
-DEAD_ZONE = {"siso": {"dead_zone": 200.0 * 10.0 * 2 * math.pi * 0.0105 / 16384},
+DEAD_ZONE = {"siso": {"dead_zone": 200.0 * 10.0 * BeltDriveParameters().count},
              "mimo": {"dead_zone_x": 400.0 * 1e4 * 10e-9, "dead_zone_F": 400.0 * 0.05}}
 LEAK = 10.0   # 1/s: the e-weights forget over 0.1 s = 1/C of the belt
 

@@ -64,6 +64,11 @@ class BeltDriveParameters:
     quantize: bool = True       #: y is quantised to whole encoder counts
     substeps: int = 1           #: RK4 steps per communication step (mechanics)
 
+    @property
+    def count(self) -> float:
+        """Position y per encoder count [m]: 2 pi r / encoder_cpr."""
+        return 2 * math.pi * self.r / self.encoder_cpr
+
     def validate(self) -> None:
         """Raise ValueError naming the first parameter out of its accepted range."""
         positive = ("Kt", "J_m", "i_max", "tau_i", "w_s", "r", "m_carr", "c_spec", "L_ax",
@@ -125,7 +130,7 @@ class BeltDrive:
         self.params = p = params or BeltDriveParameters()
         p.validate()
         self.substeps = int(p.substeps)
-        self.count = 2 * math.pi * p.r / p.encoder_cpr   # m of y per encoder count
+        self.count = p.count                              # m of y per encoder count
         self._prepare()
         self.reset()
 

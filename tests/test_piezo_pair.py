@@ -582,8 +582,13 @@ def test_a_touch_shorter_than_a_substep_is_not_missed(below_peak):
     assert 3e-6 < touching < 1.2e-5
     plant = PiezoPair(p)
     plant.set_state(_state_with(plant, 0.0, 0.1, 0.0, 0.1))
+    _assert_unforced_steps_follow(plant, ref)
+
+
+def _assert_unforced_steps_follow(plant, ref):
+    """One step of H at zero command per row of ``ref`` (x1, v1): x1 within 1e-9 m, v1 within 1e-5 m/s."""
     out = []
-    for _ in range(3):
+    for _ in range(len(ref)):
         plant.step(0.0, 0.0, H)
         out.append((plant.x1, plant.v1))
     assert np.max(np.abs(np.array(out)[:, 0] - ref[:, 0])) < 1e-9
@@ -617,9 +622,4 @@ def test_a_release_faster_than_the_cell_relaxes_leaves_no_pull():
     plant = PiezoPair(p)
     plant.set_state(_state_with(plant, x0, -1.0, x0, -1.0))
     assert plant.F == 0.0 and not plant.in_contact
-    out = []
-    for _ in range(5):
-        plant.step(0.0, 0.0, H)
-        out.append((plant.x1, plant.v1))
-    assert np.max(np.abs(np.array(out)[:, 0] - ref[:, 0])) < 1e-9
-    assert np.max(np.abs(np.array(out)[:, 1] - ref[:, 1])) < 1e-5
+    _assert_unforced_steps_follow(plant, ref)
