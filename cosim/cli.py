@@ -2,8 +2,9 @@
 
     cosim build [--out DIR]
     cosim list
-    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--stop-time T]
-              [--output-interval T] [--out DIR] [--plot]
+    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
+              [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
+              [--fmi-logging] [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
@@ -12,7 +13,8 @@
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim host-env
 
-Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceback).
+Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
+command, shows the traceback). The options of ``run`` follow ``fmpy simulate``'s names.
 """
 
 from __future__ import annotations
@@ -92,8 +94,19 @@ def _cmd_run(args) -> int:
     exp = _experiment(args.experiment, args.controller)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    if not math.isfinite(args.start_time):
+        raise UsageError(f"--start-time {args.start_time!r}: give a finite time in seconds")
+    if args.stop_time is None and not exp.stop_time > args.start_time:
+        raise UsageError(f"--start-time {args.start_time:g}: must be before the stop time {exp.stop_time:g} s "
+                         "(or give --stop-time)")
+    if args.step_size is not None:
+        if not (math.isfinite(args.step_size) and args.step_size > 0):
+            raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
+        from dataclasses import replace
+        exp = replace(exp, step=args.step_size)
     overrides = _parse_sets(args.set)
     record_every = _record_every(args, exp)
+    output_variables = _output_variables(args.output_variables)
     out = _writable(args.out or Path("results") / exp.name)
     draw = None
     if args.plot and args.controller is not None:
@@ -102,7 +115,8 @@ def _cmd_run(args) -> int:
         with output_lock(out), StopSignals() as signals, signals.deferred("stopping once the results are written"):
             run = run_experiment(exp, overrides, stop_time=args.stop_time, fmu_dir=args.fmus,
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
-                                 record_every=record_every)
+                                 record_every=record_every, start_time=args.start_time,
+                                 output_variables=output_variables, fmi_logging=args.fmi_logging)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
@@ -127,6 +141,19 @@ def _cmd_run(args) -> int:
         print(f"error: run failed part way: {run.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _output_variables(text: str | None) -> list[str] | None:
+    """``--output-variables A.x,B.y``: the columns of result.csv (time is always written)."""
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"--output-variables {text!r}: give COMPONENT.VARIABLE names separated by commas")
+    bad = [n for n in names if n != "time" and n.count(".") < 1]
+    if bad:
+        raise UsageError(f"--output-variables: {', '.join(map(repr, bad))} is not of the form COMPONENT.VARIABLE")
+    return [n for n in dict.fromkeys(names) if n != "time"]
 
 
 def _record_every(args, exp) -> int:
@@ -302,23 +329,36 @@ def main(argv=None) -> int:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     from cosim import __version__
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
+    # --debug after the command too (``cosim run X --debug``); SUPPRESS keeps the main one's value
+    debug = argparse.ArgumentParser(add_help=False)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="build all FMUs")
+
+    def command(name: str, **kw) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[debug], **kw)
+    p = command("build", help="build all FMUs")
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
-    sub.add_parser("list", help="list the experiments")
-    p = sub.add_parser("run", help="run an experiment")
+    command("list", help="list the experiments")
+    p = command("run", help="run an experiment")
     p.add_argument("experiment")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
+    p.add_argument("--start-time", type=float, default=0.0, help="start time [s] (default 0)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
+    p.add_argument("--step-size", type=float, default=None, metavar="H",
+                   help="communication step [s] (default the experiment's, 1e-4)")
     p.add_argument("--output-interval", type=float, default=None, metavar="T",
                    help="record every T seconds, a whole multiple of the step (default: every step)")
+    p.add_argument("--output-variables", default=None, metavar="A.x,B.y",
+                   help="the columns of result.csv (default every output; the metrics' columns are recorded "
+                        "for the metrics either way)")
+    p.add_argument("--fmi-logging", action="store_true", help="print every FMU log message")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
     p.add_argument("--plot", action="store_true", help="write the figures as PNG")
     p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p.add_argument("--controller", default=None, metavar="CHOICE",
                    help="swap the controller: paper, paper-raw, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
-    p = sub.add_parser("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
+    p = command("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
     p.add_argument("experiment")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
     p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
@@ -336,7 +376,7 @@ def main(argv=None) -> int:
                    help="wall-time limit of each run: a run past it is a row with status timeout")
     p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("study", help="robustness studies: paper's law against the baselines")
+    p = command("study", help="robustness studies: paper's law against the baselines")
     p.add_argument("study", choices=("belt", "hold", "piezo", "all"))
     p.add_argument("--rig", action="append", choices=("belt", "piezo"),
                    help="hold study: this rig only (repeatable; default both)")
@@ -346,16 +386,16 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("export-ssp", help="write an experiment as an SSP 1.0 archive")
+    p = command("export-ssp", help="write an experiment as an SSP 1.0 archive")
     p.add_argument("experiment")
     p.add_argument("file", help="the .ssp file to write")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
+    p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
     p.add_argument("target", help="an experiment, a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    sub.add_parser("host-env", help="print the environment a C host needs for these FMUs")
+    command("host-env", help="print the environment a C host needs for these FMUs")
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":

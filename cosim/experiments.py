@@ -86,6 +86,7 @@ class Experiment:
     t_metrics: float = 0.0                     # metrics from this time on (after a hold phase)
     step_response: StepSpec | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    source: str = "built-in"                   # where the experiment came from: "built-in" or a file
 
     def with_parameters(self, overrides: dict[str, Any]) -> "Experiment":
         """A copy with some parameters overridden (names are checked by the master)."""

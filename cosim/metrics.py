@@ -34,7 +34,7 @@ import numpy as np
 from cosim.experiments import Experiment
 from cosim.result import Result
 
-__all__ = ["compute_metrics", "step_metrics", "json_safe", "SS_WINDOW", "WEIGHT_WINDOW"]
+__all__ = ["columns_needed", "compute_metrics", "step_metrics", "json_safe", "SS_WINDOW", "WEIGHT_WINDOW"]
 
 SS_WINDOW = 0.2      # s, steady-state window at the end of the run
 WEIGHT_WINDOW = 0.5  # s, window for the weights' range at the end of the run
@@ -42,6 +42,16 @@ WEIGHT_WINDOW = 0.5  # s, window for the weights' range at the end of the run
 
 def _window(t: np.ndarray, start: float) -> np.ndarray:
     return t >= start - 1e-12
+
+
+def columns_needed(experiment: Experiment) -> list[str]:
+    """The result columns :func:`compute_metrics` reads for this experiment, in order, once each."""
+    names = [n for ch in experiment.channels for n in (ch.reference, ch.output)]
+    names += [col for _, col in experiment.controls] + [col for _, col in experiment.weights]
+    spec = experiment.step_response
+    if spec is not None:
+        names += [n for n in (spec.sigma, spec.rate_reference, spec.rate_output) if n]
+    return list(dict.fromkeys(names))
 
 
 def compute_metrics(result: Result, experiment: Experiment,

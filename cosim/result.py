@@ -11,6 +11,9 @@ import numpy as np
 
 __all__ = ["Result"]
 
+#: doubles formatted at a time when a result is written (32 MiB of them)
+_BLOCK_DOUBLES = 1 << 22
+
 
 class Result:
     """Recorded time series of a run.
@@ -51,6 +54,17 @@ class Result:
     def __len__(self) -> int:
         return len(self.time)
 
+    def select(self, names: Iterable[str]) -> "Result":
+        """A Result with only these columns (in this order), the same time, status and wall time."""
+        names = [n for n in names if n != "time"]          # time is always there
+        unknown = [n for n in names if n not in self._index]
+        if unknown:
+            raise KeyError(f"no column {', '.join(map(repr, unknown))}: columns are time, {', '.join(self.names)}")
+        cols = [self._index[n] for n in names]
+        out = Result(self.time, names, self.data[:, cols], status=self.status, wall_time=self.wall_time)
+        out.profile = self.profile
+        return out
+
     @property
     def ok(self) -> bool:
         return self.status == "ok"
@@ -65,23 +79,41 @@ class Result:
         return self.simulated_time / self.wall_time if self.wall_time and self.wall_time > 0 else math.nan
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write ``time`` and every column, full precision (repr of the float)."""
+        """Write ``time`` and every column: one header row of names, then one row per sample.
+
+        Every number is written in its shortest form that reads back as the same double
+        (``repr``'s digits: ``0.1``, ``1e-7``, ``-0.0``, ``NaN``, ``inf``), so
+        :meth:`from_csv` (or any reader that parses decimal doubles correctly) gets the
+        recorded values bit for bit. Formatted by polars, in blocks of rows, so the memory
+        taken stays about that of one block.
+        """
+        import polars as pl
+
         path = Path(path)
-        chunk = 4096                          # rows converted at a time: memory stays that of the arrays
-        with path.open("w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(["time"] + self.names)
-            for start in range(0, len(self.time), chunk):
-                times = self.time[start:start + chunk].tolist()
-                rows = self.data[start:start + chunk].tolist()
-                writer.writerows([repr(t)] + [repr(x) for x in row] for t, row in zip(times, rows))
+        names = ["time"] + self.names
+        if len(set(names)) != len(names):
+            raise ValueError(f"column names must be unique to be written to CSV: {names}")
+        block = max(1, _BLOCK_DOUBLES // len(names))         # rows per block
+        with path.open("wb") as f:
+            for start in range(0, max(1, len(self.time)), block):
+                stop = start + block
+                frame = pl.DataFrame([pl.Series("time", self.time[start:stop])]
+                                     + [pl.Series(n, np.ascontiguousarray(self.data[start:stop, i]))
+                                        for i, n in enumerate(self.names)])
+                frame.write_csv(f, include_header=start == 0, line_terminator="\n")
         return path
 
     @classmethod
     def from_csv(cls, path: str | Path, status: str = "ok") -> "Result":
-        """Read a file written by :meth:`to_csv`."""
-        with Path(path).open(newline="") as f:
-            rows = list(csv.reader(f))
-        header, body = rows[0], rows[1:]
-        values = np.array([[float(x) for x in r] for r in body]) if body else np.zeros((0, len(header)))
+        """Read a file written by :meth:`to_csv` (bit for bit the values written)."""
+        import polars as pl
+
+        path = Path(path)
+        with path.open(newline="") as f:
+            header = next(csv.reader(f), None)
+        if not header or header[0] != "time":
+            raise ValueError(f"{str(path)!r} is not a result file: its first column must be 'time', "
+                             f"the header is {header!r}")
+        frame = pl.read_csv(path, schema={n: pl.Float64 for n in header}, infer_schema=False)
+        values = frame.to_numpy() if frame.height else np.zeros((0, len(header)))
         return cls(values[:, 0], header[1:], values[:, 1:], status=status)

@@ -39,7 +39,8 @@ from typing import Any, Callable, Iterator
 from cosim.build import DEFAULT_OUT, ensure_built
 from cosim.experiments import Experiment, get_experiment
 from cosim.master import CoSimulationError, Master
-from cosim.metrics import compute_metrics, json_safe
+from cosim.metrics import columns_needed, compute_metrics, json_safe
+from cosim.provenance import column_info, csv_metadata, provenance
 from cosim.result import Result
 
 __all__ = ["Run", "run_experiment", "run_on", "write_outputs", "ProgressBar", "StopSignals", "Interrupted",
@@ -60,6 +61,10 @@ class Run:
     error: str | None = None
     reasons: dict[str, str] = field(default_factory=dict)
     interrupted: str | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)      # cosim.provenance.provenance
+    columns: dict[str, dict[str, str]] = field(default_factory=dict)  # unit and description per column
+    output_variables: list[str] | None = None                     # the columns result.csv gets (None: all)
+    parameters_set: dict[str, Any] = field(default_factory=dict)  # the values the FMUs got, by FMI type
 
     @property
     def status(self) -> str:
@@ -69,7 +74,8 @@ class Run:
 def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | None = None, *,
                    stop_time: float | None = None, fmu_dir: Path | str = DEFAULT_OUT,
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
-                   profile: bool = False, signals: "StopSignals | None" = None) -> Run:
+                   profile: bool = False, signals: "StopSignals | None" = None, start_time: float = 0.0,
+                   output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
     Configuration errors (unknown names, bad values, bad time grid) raise
@@ -77,7 +83,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     ``signals`` (:class:`StopSignals`), a SIGINT or SIGTERM during the build raises
     :class:`Interrupted` once the FMU being built is written (a compiler killed part way
     would leave its temporary files), and one during the run stops it between steps
-    (``run.interrupted``).
+    (``run.interrupted``). ``output_variables`` limits the columns of the written result
+    (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
     """
     exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
     exp = exp.with_parameters(overrides or {})
@@ -85,9 +92,10 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         from dataclasses import replace
         exp = replace(exp, stop_time=stop_time)
     names = sorted(set(exp.fmus.values()))
+    more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging)
     if signals is None:
         paths = ensure_built(names, fmu_dir)
-        return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile)
+        return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
     paths = {}
     with signals.deferred("stopping once the FMU being built is written"):
         for name in names:
@@ -98,12 +106,13 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         raise Interrupted(signals.signum)
     with signals.deferred():                                           # FMU code from here: signals only mark
         return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile,
-                      interrupt=signals.pending)
+                      interrupt=signals.pending, **more)
 
 
 def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
-           interrupt: Callable[[], str | None] | None = None) -> Run:
+           interrupt: Callable[[], str | None] | None = None, start_time: float = 0.0,
+           output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
@@ -118,11 +127,15 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
             reason = interrupt()
             if reason is not None and t < stop - 0.5 * exp.step:   # at the stop time the run is complete
                 raise RunInterrupted(reason, t)
+    record = None
+    if output_variables is not None:                   # those asked for, and what the metrics read
+        record = list(dict.fromkeys([*output_variables, *columns_needed(exp)]))
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
-                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every)
+                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
+                    record=record, echo_log=fmi_logging)
     interrupted = None
     try:
-        result = master.run(exp.stop_time, progress=checked, profile=profile)
+        result = master.run(exp.stop_time, start_time=start_time, progress=checked, profile=profile)
         error = None
     except RunInterrupted as exc:
         result, interrupted = exc.result, exc.reason
@@ -138,11 +151,14 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
         master.close()
     reasons: dict[str, str] = {}
     metrics = compute_metrics(result, exp, reasons)
-    return Run(exp, result, metrics, error, reasons, interrupted)
+    return Run(exp, result, metrics, error, reasons, interrupted, provenance=provenance(master, exp.source),
+               columns=column_info(master, result.names),
+               output_variables=list(output_variables) if output_variables is not None else None,
+               parameters_set={f"{c}.{v.name}": value for c, v, value in master.parameters})
 
 
 #: what a run writes into its folder: a folder holding anything else is never replaced
-RUN_FILES = ("result.csv", "metrics.json", "*.png")
+RUN_FILES = ("result.csv", "result.csv-metadata.json", "metrics.json", "*.png")
 
 
 class OutputError(RuntimeError):
@@ -173,18 +189,24 @@ def write_outputs(run: Run, out: Path | str, plot: bool = False,
 
 
 def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
-    files = {"result": run.result.to_csv(out / "result.csv")}
+    written = run.result if run.output_variables is None else run.result.select(run.output_variables)
+    files = {"result": written.to_csv(out / "result.csv")}
+    meta = out / "result.csv-metadata.json"
+    meta.write_text(json.dumps(csv_metadata("result.csv", run.columns, written.names), indent=2) + "\n")
+    files["columns"] = meta
     summary = {
         "experiment": run.experiment.name,
         "status": run.status,
+        "start_time": float(run.result.time[0]) if len(run.result) else None,
         "stop_time": run.experiment.stop_time,
         "step": run.experiment.step,
         "algorithm": run.experiment.algorithm,
-        "parameters": run.experiment.parameters,
+        "parameters": typed_parameters(run),
         "wall_time_s": run.result.wall_time,
         "real_time_factor": run.result.real_time_factor,
         "metrics": json_safe(run.metrics, run.reasons),
         "python": platform.python_version(),
+        "provenance": run.provenance,
     }
     summary = json_safe(summary, {"wall_time_s": "the wall time of the run was not measured",
                                   "real_time_factor": "no simulated time or no measured wall time"})
@@ -198,6 +220,25 @@ def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
     return files
 
 
+def typed_parameters(run: Run) -> dict[str, Any]:
+    """The experiment's parameter values as the FMUs got them (``--set`` strings converted to the
+    variable's type: ``"10"`` -> 10.0 for a Real); a value given by name (a Trajectory shape) keeps it."""
+    out = {}
+    for qname, value in run.experiment.parameters.items():
+        typed = run.parameters_set.get(qname, value)
+        out[qname] = value if isinstance(value, str) and not isinstance(typed, str) and not _numeric(value) \
+            else typed
+    return out
+
+
+def _numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return text.strip().lower() in ("true", "false")
+    return True
+
+
 def _target(out: Path | str) -> Path:
     """The folder a run writes, absolute, symbolic links resolved (so its lock is one file)."""
     target = Path(os.path.realpath(out))
@@ -208,7 +249,7 @@ def _target(out: Path | str) -> Path:
 
 def _is_run_file(entry: os.DirEntry) -> bool:
     return (entry.is_file(follow_symlinks=False)
-            and (entry.name in ("result.csv", "metrics.json") or entry.name.endswith(".png")))
+            and (entry.name in RUN_FILES or entry.name.endswith(".png")))
 
 
 def check_replaceable(out: Path | str) -> None:
