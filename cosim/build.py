@@ -56,7 +56,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "fmus" if (ROOT / "pyproject.toml").is_file() else Path.cwd() / "fmus"
 
 __all__ = ["FmuSource", "FMU_SOURCES", "PROJECT_PACKAGES", "GENERATION_TOOL", "build_fmu", "build_all",
-           "ensure_built", "fmu_path", "is_stale", "closure", "content_stamp", "fmu_guid", "built_by_us"]
+           "ensure_built", "resolve_fmus", "fmu_path", "is_stale", "closure", "content_stamp", "fmu_guid", "built_by_us"]
 
 #: the project's packages whose modules an FMU may import; they are bundled, never shared
 PROJECT_PACKAGES = ("controller_fmu", "plant_models", "fmu_runtime")
@@ -598,6 +598,28 @@ def build_all(out: Path | str = DEFAULT_OUT, names=None) -> tuple[list[Path], li
         else:
             built.append(build_fmu(n, out))
     return built, kept
+
+
+def resolve_fmus(values, out: Path | str = DEFAULT_OUT) -> dict[str, Path]:
+    """``{value: FMU file}`` for an experiment's FMU values: a project FMU's name (built into ``out``
+    when missing or stale) or the path of an .fmu file (used as it is).
+
+    KeyError naming the value and what is accepted, for one that is neither.
+    """
+    values = list(dict.fromkeys(values))
+    names = [v for v in values if v in FMU_SOURCES]
+    paths: dict[str, Path] = {}
+    for v in values:
+        if v in FMU_SOURCES:
+            continue
+        path = Path(v)
+        if path.suffix != ".fmu" or not path.is_file():
+            what = "no such file" if path.suffix == ".fmu" else "not a project FMU"
+            raise KeyError(f"unknown FMU {v!r} ({what}): give a project FMU ({', '.join(FMU_SOURCES)}) or the "
+                           "path of an .fmu file")
+        paths[v] = path
+    built = ensure_built(names, out)
+    return {v: built[v] if v in built else paths[v] for v in values}
 
 
 def ensure_built(names, out: Path | str = DEFAULT_OUT) -> dict[str, Path]:

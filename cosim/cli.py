@@ -1,10 +1,10 @@
 """``cosim``: build the FMUs, list and run the experiments.
 
     cosim build [--out DIR]
-    cosim list
-    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
+    cosim list [FILE.toml ...]
+    cosim run EXPERIMENT|FILE.toml|FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
               [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
-              [--fmi-logging] [--out DIR] [--plot]
+              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
@@ -70,10 +70,21 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from cosim.experiments import EXPERIMENTS
-    width = max(len(n) for n in EXPERIMENTS)
-    for name, exp in EXPERIMENTS.items():
-        print(f"{name:<{width}}  {exp.stop_time:g} s  {exp.description}")
+    """The built-in experiments, then those of the files given (each checked against the schema)."""
+    from cosim.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, load_experiment
+    rows = [(name, f"{exp.stop_time:g} s", exp.description) for name, exp in EXPERIMENTS.items()]
+    for path in args.files or ():
+        try:
+            exp = load_experiment(path)
+        except ExperimentFileError as exc:
+            raise UsageError(str(exc)) from None
+        rows.append((path, f"{exp.stop_time:g} s", f"{exp.name}: {exp.description}"))
+    width = max(len(r[0]) for r in rows)
+    for i, (name, stop, text) in enumerate(rows):
+        if i == len(EXPERIMENTS):
+            print("experiment files:")
+        print(f"{name:<{width}}  {stop:>5}  {text}")
+    print(f"(built-in experiment files: {BUILT_IN_DIR}; run a file of your own with cosim run FILE.toml)")
     return 0
 
 
@@ -91,19 +102,23 @@ def _cmd_run(args) -> int:
     from cosim.runner import (OutputError, ProgressBar, StopSignals, output_lock, profile_lines, run_experiment,
                               write_outputs)
 
-    exp = _experiment(args.experiment, args.controller)
+    if args.step_size is not None and not (math.isfinite(args.step_size) and args.step_size > 0):
+        raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
+    exp = _experiment(args.experiment, args.controller, step=args.step_size)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
-    if not math.isfinite(args.start_time):
-        raise UsageError(f"--start-time {args.start_time!r}: give a finite time in seconds")
-    if args.stop_time is None and not exp.stop_time > args.start_time:
-        raise UsageError(f"--start-time {args.start_time:g}: must be before the stop time {exp.stop_time:g} s "
-                         "(or give --stop-time)")
-    if args.step_size is not None:
-        if not (math.isfinite(args.step_size) and args.step_size > 0):
-            raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
-        from dataclasses import replace
-        exp = replace(exp, step=args.step_size)
+    start = exp.start_time if args.start_time is None else args.start_time
+    if not math.isfinite(start):
+        raise UsageError(f"--start-time {start!r}: give a finite time in seconds")
+    stop = exp.stop_time if args.stop_time is None else args.stop_time
+    if not stop > start:
+        raise UsageError(f"--start-time {start:g}: must be before the stop time {stop:g} s"
+                         + (" (or give --stop-time)" if args.stop_time is None else ""))
+    from dataclasses import replace
+    if args.algorithm is not None:
+        exp = replace(exp, algorithm=args.algorithm)
+    if args.order is not None:
+        exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
     overrides = _parse_sets(args.set)
     record_every = _record_every(args, exp)
     output_variables = _output_variables(args.output_variables)
@@ -115,7 +130,7 @@ def _cmd_run(args) -> int:
         with output_lock(out), StopSignals() as signals, signals.deferred("stopping once the results are written"):
             run = run_experiment(exp, overrides, stop_time=args.stop_time, fmu_dir=args.fmus,
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
-                                 record_every=record_every, start_time=args.start_time,
+                                 record_every=record_every, start_time=start,
                                  output_variables=output_variables, fmi_logging=args.fmi_logging)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
@@ -167,14 +182,16 @@ def _record_every(args, exp) -> int:
         raise UsageError(str(exc).replace("output interval", "--output-interval", 1)) from None
 
 
-def _experiment(name: str, controller: str | None):
-    """The named experiment, with its controller swapped for ``--controller`` (cosim.studies)."""
-    from cosim.experiments import get_experiment
+def _experiment(name: str, controller: str | None, step: float | None = None):
+    """The named experiment (or file), with its controller swapped for ``--controller`` (cosim.studies)."""
+    from cosim.experiments import ExperimentFileError, get_experiment
 
     try:
-        exp = get_experiment(name)
+        exp = get_experiment(name, step=step)
     except KeyError as exc:
         raise UsageError(exc.args[0]) from None
+    except ExperimentFileError as exc:
+        raise UsageError(str(exc)) from None
     if controller is None:
         return exp
     from cosim.studies import apply_controller
@@ -300,13 +317,9 @@ def _check_workers(args) -> None:
 
 
 def _cmd_export_ssp(args) -> int:
-    from cosim.experiments import get_experiment
     from cosim.ssp import export_ssp_command
 
-    try:
-        get_experiment(args.experiment)
-    except KeyError as exc:
-        raise UsageError(exc.args[0]) from None
+    _experiment(args.experiment, None)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
     return export_ssp_command(args.experiment, args.file, _parse_sets(args.set), stop_time=args.stop_time,
@@ -338,11 +351,12 @@ def main(argv=None) -> int:
         return sub.add_parser(name, parents=[debug], **kw)
     p = command("build", help="build all FMUs")
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
-    command("list", help="list the experiments")
+    p = command("list", help="list the built-in experiments (and check experiment files)")
+    p.add_argument("files", nargs="*", metavar="FILE.toml", help="experiment files to list after the built-in ones")
     p = command("run", help="run an experiment")
-    p.add_argument("experiment")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
-    p.add_argument("--start-time", type=float, default=0.0, help="start time [s] (default 0)")
+    p.add_argument("--start-time", type=float, default=None, help="start time [s] (default the experiment's, 0)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
     p.add_argument("--step-size", type=float, default=None, metavar="H",
                    help="communication step [s] (default the experiment's, 1e-4)")
@@ -351,7 +365,11 @@ def main(argv=None) -> int:
     p.add_argument("--output-variables", default=None, metavar="A.x,B.y",
                    help="the columns of result.csv (default every output; the metrics' columns are recorded "
                         "for the metrics either way)")
-    p.add_argument("--fmi-logging", action="store_true", help="print every FMU log message")
+    p.add_argument("--fmi-logging", action="store_true", help="print the FMUs' warnings and errors as they log them")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
+                   help="coupling (default the experiment's; an SSP archive's: gauss-seidel)")
+    p.add_argument("--order", default=None, metavar="A,B,C",
+                   help="Gauss-Seidel stepping order (default the experiment's; an SSP archive's: its components')")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
     p.add_argument("--plot", action="store_true", help="write the figures as PNG")
     p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
@@ -359,7 +377,7 @@ def main(argv=None) -> int:
     p.add_argument("--controller", default=None, metavar="CHOICE",
                    help="swap the controller: paper, paper-raw, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
     p = command("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
-    p.add_argument("experiment")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
     p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
                    help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B")
@@ -387,7 +405,7 @@ def main(argv=None) -> int:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = command("export-ssp", help="write an experiment as an SSP 1.0 archive")
-    p.add_argument("experiment")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("file", help="the .ssp file to write")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")

@@ -12,11 +12,18 @@ integer (0, 1, 2; :data:`cosim.master.VALUE_NAMES`).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
-__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BELT_ADDITIONS", "PIEZO_ADDITIONS",
-           "get_experiment"]
+if sys.version_info >= (3, 11):
+    import tomllib
+else:                                                    # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BUILT_IN_DIR", "ExperimentFileError",
+           "experiment_from_dict", "load_experiment", "get_experiment"]
 
 
 @dataclass(frozen=True)
@@ -87,123 +94,182 @@ class Experiment:
     step_response: StepSpec | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     source: str = "built-in"                   # where the experiment came from: "built-in" or a file
+    start_time: float = 0.0                    # s
 
     def with_parameters(self, overrides: dict[str, Any]) -> "Experiment":
         """A copy with some parameters overridden (names are checked by the master)."""
         return replace(self, parameters={**self.parameters, **overrides})
 
 
-_BELT_FMUS = {"AdalineSmc": "AdalineSmc", "BeltDrive": "BeltDrive", "Trajectory": "Trajectory"}
-_BELT_CONNECTIONS = (
-    ("Trajectory.y", "AdalineSmc.y_ref"),
-    ("Trajectory.dy", "AdalineSmc.dy_ref"),
-    ("BeltDrive.y", "AdalineSmc.y"),
-    ("AdalineSmc.u", "BeltDrive.i_ref"),
-)
-# The paper's gains (C, D, eta, Ts) and, around the law as printed, what a real rig has
-# (docs/findings.md, "Smooth control and bounded weights"):
-# - a first-order low-pass at 500 Hz on the backward-difference speed: the raw difference of a
-#   16384-count encoder jumps by 0.04 m/s per count and makes u chatter in a +-2.2 A band.
-#   500 Hz (3140 rad/s, 16x above D) cuts u's total variation 23x at the best e_rms of the
-#   300-2000 Hz range; its lag (0.32 ms) still lets a 10x learning rate work (12.8 um), where
-#   300 Hz (0.53 ms) makes that loop oscillate (1.8 mm). Sweep: docs/findings.md;
-# - leakage 1/s on the e-weights: quantisation feeds w_de a term that never decreases
-#   (the drift identity); a 1 s forgetting time is 2x the sigmoid's motion, so tracking is
-#   unchanged (e_rms equal to 4 digits) while the weights stay bounded;
-# - anti-windup on the current limit. The bias weight is not leaked (it is the integral action).
-# ``--controller paper-raw`` (cosim.studies) is the law exactly as printed.
-BELT_ADDITIONS = {"AdalineSmc.f_velocity": 500.0, "AdalineSmc.leak": 1.0, "AdalineSmc.anti_windup": True}
-_BELT_GAINS = {"AdalineSmc.C": 10.0, "AdalineSmc.D": 200.0, "AdalineSmc.eta": 1e-5,
-               "AdalineSmc.GB": 63.0, "AdalineSmc.Ts": 1e-4, "AdalineSmc.u_max": 6.6, **BELT_ADDITIONS}
-_BELT_COMMON = dict(
-    fmus=_BELT_FMUS, connections=_BELT_CONNECTIONS, order=("AdalineSmc", "BeltDrive", "Trajectory"),
-    channels=(Channel("e", "Trajectory.y", "BeltDrive.y_true", "m"),),
-    controls=(("u", "AdalineSmc.u"),),
-    weights=(("w_e", "AdalineSmc.w_e"), ("w_de", "AdalineSmc.w_de"), ("w_0", "AdalineSmc.w_0")),
-    figures="belt",
-)
+# --- experiment files ------------------------------------------------------------------------
+#: where the built-in experiments' files are (shipped in the package)
+BUILT_IN_DIR = Path(__file__).resolve().parent / "experiment_files"
 
-BELT_SIGMOID = Experiment(
-    name="belt-sigmoid",
-    description="Belt drive tracks a 0.2 m sigmoid (paper figs. 5-11), nominal 2 kg load",
-    parameters={**_BELT_GAINS, "Trajectory.shape": "sigmoid", "Trajectory.A": 0.2,
-                "Trajectory.a": 8.0, "Trajectory.t0": 1.25},
-    stop_time=3.0, **_BELT_COMMON)
-
-BELT_PULSE = Experiment(
-    name="belt-pulse",
-    description="Belt drive answers a 1 mm pulse, 0.1 s to 1.1 s (paper figs. 12-13)",
-    parameters={**_BELT_GAINS, "Trajectory.shape": "pulse", "Trajectory.A": 1e-3,
-                "Trajectory.t_on": 0.1, "Trajectory.t_off": 1.1},
-    stop_time=2.0, step_response=StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma", "Trajectory.dy", "BeltDrive.dy_true",
-                                          C=10.0, C_parameter="AdalineSmc.C"), **_BELT_COMMON)
-
-# --- piezo pair (MIMO, paper section V.B) ------------------------------------------------
-# Gains: docs/mimo-tuning.md. The full law, every weight adapting, on normalised inputs:
-# the network sees e_x / 60 um, e_x_dot / 0.6 m/s, e_F / 100 N (full-scale values), which is a
-# per-weight learning rate eta / N_j^2. In SI units the e_F weights would learn 1e10 times faster
-# than the e_x weights (e_F^2 in N^2 against e_x^2 in m^2) and carry the contact approach into a
-# force P gain past its stability limit. Leakage 1/s on the e-weights, anti-windup on the limits.
-# ``--controller paper-raw`` is the law as printed (SI inputs, no leakage), ``frozen`` the bias
-# path alone (a fixed PID on e_x, PI on e_F).
-PIEZO_ADDITIONS = {"MadalineSmc.adapt_e_weights": True, "MadalineSmc.N_x": 60e-6, "MadalineSmc.N_dx": 0.6,
-                   "MadalineSmc.N_F": 100.0, "MadalineSmc.leak": 1.0, "MadalineSmc.anti_windup": True}
-PIEZO_HOLD = 0.3  # s, contact phase: both references hold their offsets until then
-_PIEZO_FMUS = {"MadalineSmc": "MadalineSmc", "PiezoPair": "PiezoPair",
-               "PositionRef": "Trajectory", "ForceRef": "Trajectory"}
-_PIEZO_CONNECTIONS = (
-    ("PositionRef.y", "MadalineSmc.x_ref"),
-    ("PositionRef.dy", "MadalineSmc.dx_ref"),
-    ("PiezoPair.x1", "MadalineSmc.x"),
-    ("ForceRef.y", "MadalineSmc.F_ref"),
-    ("PiezoPair.F", "MadalineSmc.F"),
-    ("MadalineSmc.V1", "PiezoPair.V1_cmd"),
-    ("MadalineSmc.V2", "PiezoPair.V2_cmd"),
-)
-_PIEZO_GAINS = {"MadalineSmc.m": 2, "MadalineSmc.C": 1e4, "MadalineSmc.D": 400.0,
-                "MadalineSmc.eta_x": 5e4, "MadalineSmc.eta_F": 4.5e-5,
-                "MadalineSmc.GB_x": 0.35e-6, "MadalineSmc.GB_F": 1.8, "MadalineSmc.Ts": 1e-4,
-                "MadalineSmc.V_min": -30.0, "MadalineSmc.V_max": 150.0,
-                **PIEZO_ADDITIONS,
-                "PositionRef.t_hold": PIEZO_HOLD, "ForceRef.t_hold": PIEZO_HOLD}
-_PIEZO_COMMON = dict(
-    fmus=_PIEZO_FMUS, connections=_PIEZO_CONNECTIONS,
-    order=("MadalineSmc", "PiezoPair", "PositionRef", "ForceRef"),
-    channels=(Channel("x", "PositionRef.y", "PiezoPair.x1_true", "m"),
-              Channel("F", "ForceRef.y", "PiezoPair.F_true", "N")),
-    controls=(("V1", "MadalineSmc.V1"), ("V2", "MadalineSmc.V2")),
-    weights=tuple((w, f"MadalineSmc.{w}") for w in
-                  ("w_x_e", "w_x_de", "w_x_eF", "w_x_0", "w_F_e", "w_F_de", "w_F_eF", "w_F_0")),
-    figures="piezo", t_metrics=PIEZO_HOLD,
-)
-
-PIEZO_SIGMOID = Experiment(
-    name="piezo-sigmoid",
-    description="Piezo pair: contact hold 0.3 s, then x1 5 -> 25 um and F 10 -> 60 N sigmoids (paper figs. 15-21)",
-    parameters={**_PIEZO_GAINS,
-                "PositionRef.shape": "sigmoid", "PositionRef.offset": 5e-6, "PositionRef.A": 20e-6,
-                "PositionRef.a": 15.0, "PositionRef.t0": 0.7,
-                "ForceRef.shape": "sigmoid", "ForceRef.offset": 10.0, "ForceRef.A": 50.0,
-                "ForceRef.a": 15.0, "ForceRef.t0": 0.7},
-    stop_time=2.0, **_PIEZO_COMMON)
-
-PIEZO_SINE = Experiment(
-    name="piezo-sine",
-    description="Piezo pair: contact hold 0.3 s at 15 um / 35 N, then x1 = 15 + 10 sin(2 pi 2 t) um and "
-                "F = 35 + 25 sin(2 pi t) N, ramped in over 0.25 s (paper figs. 22-23)",
-    parameters={**_PIEZO_GAINS,
-                "PositionRef.shape": "sine", "PositionRef.offset": 15e-6, "PositionRef.A": 10e-6,
-                "PositionRef.f": 2.0, "PositionRef.t_ramp": 0.25,
-                "ForceRef.shape": "sine", "ForceRef.offset": 35.0, "ForceRef.A": 25.0,
-                "ForceRef.f": 1.0, "ForceRef.t_ramp": 0.25},
-    stop_time=2.0, **_PIEZO_COMMON)
-
-EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (BELT_SIGMOID, BELT_PULSE, PIEZO_SIGMOID, PIEZO_SINE)}
+_TOP_KEYS = {"name": str, "description": str, "start_time": (int, float), "stop_time": (int, float),
+             "step": (int, float),
+             "algorithm": str, "order": list, "t_metrics": (int, float), "figures": str,
+             "components": dict, "connections": list, "parameters": dict, "channels": list,
+             "controls": dict, "weights": dict, "step_response": dict}
+_REQUIRED = ("stop_time", "components")
+_CHANNEL_KEYS = ("label", "reference", "output", "unit")
+_STEP_KEYS = {"t_on": (int, float), "t_off": (int, float), "amplitude": (int, float), "sigma": str,
+              "rate_reference": str, "rate_output": str, "C": (int, float), "C_parameter": str}
+_TYPE_NAMES = {str: "a string", list: "an array", dict: "a table", (int, float): "a number"}
 
 
-def get_experiment(name: str) -> Experiment:
-    """The experiment of that name, or KeyError listing the known ones."""
+class ExperimentFileError(ValueError):
+    """An experiment file that cannot be read or does not follow the schema (docs/experiment-files.md)."""
+
+
+def _check(where: str, key: str, value, kind) -> None:
+    if kind == (int, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
+        raise ExperimentFileError(f"{where}: {key} = {value!r} must be {_TYPE_NAMES[kind]}")
+
+
+def _fmu_value(where: str, comp: str, value, base: Path | None) -> str:
+    """A project FMU's name as it is, or a path made absolute (relative to the file's folder)."""
+    _check(where, f"components.{comp}", value, str)
+    from cosim.build import FMU_SOURCES
+    if value in FMU_SOURCES:
+        return value
+    path = Path(value).expanduser()
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    if path.suffix != ".fmu":
+        raise ExperimentFileError(f"{where}: components.{comp} = {value!r} is neither a project FMU "
+                                  f"({', '.join(FMU_SOURCES)}) nor the path of an .fmu file")
+    return str(path.resolve())
+
+
+def _flat_parameters(where: str, table: dict) -> dict[str, Any]:
+    """``{"C.x": v}`` from a table of ``"C.x" = v`` entries and/or ``[parameters.C]`` sub-tables."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        items = [(f"{key}.{k}", v) for k, v in value.items()] if isinstance(value, dict) else [(key, value)]
+        for qname, v in items:
+            if isinstance(v, (dict, list)) or "." not in qname:
+                raise ExperimentFileError(f"{where}: parameters.{qname} must be a value, given as "
+                                          f"'COMPONENT.NAME = value' or under [parameters.COMPONENT]")
+            if qname in out:
+                raise ExperimentFileError(f"{where}: parameter {qname} is given twice")
+            out[qname] = v
+    return out
+
+
+def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", base: Path | None = None,
+                         source: str = "built-in", default_name: str = "experiment") -> Experiment:
+    """An :class:`Experiment` from the experiment-file schema (docs/experiment-files.md).
+
+    ``base`` is the folder relative FMU paths are taken from; ``where`` names the file in errors.
+    """
+    unknown = [k for k in data if k not in _TOP_KEYS]
+    if unknown:
+        raise ExperimentFileError(f"{where}: unknown key {unknown[0]!r}: the keys are {', '.join(_TOP_KEYS)}")
+    missing = [k for k in _REQUIRED if k not in data]
+    if missing:
+        raise ExperimentFileError(f"{where}: {missing[0]!r} is missing (required: {', '.join(_REQUIRED)})")
+    for key, kind in _TOP_KEYS.items():
+        if key in data:
+            _check(where, key, data[key], kind)
+    if not data["components"]:
+        raise ExperimentFileError(f"{where}: [components] is empty: name each component's FMU, "
+                                  "e.g. Plant = \"plant.fmu\"")
+    fmus = {c: _fmu_value(where, c, f, base) for c, f in data["components"].items()}
+    connections = []
+    for i, pair in enumerate(data.get("connections", [])):
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, str) for x in pair)):
+            raise ExperimentFileError(f"{where}: connections[{i}] = {pair!r} must be a pair "
+                                      "[\"Source.output\", \"Destination.input\"]")
+        connections.append((pair[0], pair[1]))
+    channels = []
+    for i, ch in enumerate(data.get("channels", [])):
+        if not isinstance(ch, dict) or set(ch) - set(_CHANNEL_KEYS) or not {"label", "reference", "output"} <= set(ch):
+            raise ExperimentFileError(f"{where}: channels[{i}] must be a table with label, reference, output "
+                                      f"and optionally unit, got {ch!r}")
+        channels.append(Channel(ch["label"], ch["reference"], ch["output"], ch.get("unit", "")))
+    for key in ("controls", "weights"):
+        for label, col in data.get(key, {}).items():
+            _check(where, f"{key}.{label}", col, str)
+    figures = data.get("figures", "generic")
+    if figures not in ("belt", "piezo", "generic"):
+        raise ExperimentFileError(f"{where}: figures = {figures!r} is not a figure kind: give generic (any "
+                                  "experiment's channels, controls and weights), belt or piezo (the paper's rigs)")
+    step_response = None
+    if "step_response" in data:
+        spec = data["step_response"]
+        bad = [k for k in spec if k not in _STEP_KEYS]
+        if bad:
+            raise ExperimentFileError(f"{where}: step_response.{bad[0]} is unknown: the keys are "
+                                      f"{', '.join(_STEP_KEYS)}")
+        for k in ("t_on", "t_off", "amplitude", "sigma"):
+            if k not in spec:
+                raise ExperimentFileError(f"{where}: step_response.{k} is missing")
+        for k, v in spec.items():
+            _check(where, f"step_response.{k}", v, _STEP_KEYS[k])
+        step_response = StepSpec(**{k: float(v) if _STEP_KEYS[k] == (int, float) else v for k, v in spec.items()})
+    order = tuple(data.get("order", list(fmus)))
+    return Experiment(
+        name=data.get("name", default_name), description=data.get("description", ""), fmus=fmus,
+        connections=tuple(connections), parameters=_flat_parameters(where, data.get("parameters", {})),
+        stop_time=float(data["stop_time"]), order=order, channels=tuple(channels),
+        controls=tuple(data.get("controls", {}).items()), weights=tuple(data.get("weights", {}).items()),
+        figures=figures, step=float(data.get("step", 1e-4)),
+        algorithm=data.get("algorithm", "gauss-seidel"), t_metrics=float(data.get("t_metrics", 0.0)),
+        step_response=step_response, source=source, start_time=float(data.get("start_time", 0.0)))
+
+
+def load_experiment(path: str | Path, *, source: str | None = None) -> Experiment:
+    """The experiment of a TOML file (schema: docs/experiment-files.md); ExperimentFileError if it is not one."""
+    path = Path(path)
     try:
-        return EXPERIMENTS[name]
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ExperimentFileError(f"{str(path)!r}: cannot read it ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ExperimentFileError(f"{str(path)!r}: not a UTF-8 text file") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentFileError(f"{str(path)!r}: not valid TOML ({exc})") from None
+    return experiment_from_dict(data, where=str(path), base=path.parent.resolve(),
+                                source=source or str(path.resolve()), default_name=path.stem)
+
+
+def _built_ins() -> dict[str, Experiment]:
+    exps = [load_experiment(f, source="built-in") for f in sorted(BUILT_IN_DIR.glob("*.toml"))]
+    if not exps:
+        raise RuntimeError(f"the built-in experiment files are missing from {BUILT_IN_DIR}: the package is "
+                           "installed without its data files (reinstall it)")
+    order = ("belt-sigmoid", "belt-pulse", "piezo-sigmoid", "piezo-sine")     # the paper's order first
+    exps.sort(key=lambda e: (order.index(e.name) if e.name in order else len(order), e.name))
+    return {e.name: e for e in exps}
+
+
+EXPERIMENTS: dict[str, Experiment] = _built_ins()
+
+#: s, the piezo experiments' contact phase: both references hold their offsets until then
+PIEZO_HOLD = EXPERIMENTS["piezo-sine"].t_metrics
+
+
+def get_experiment(name: str | Path, *, step: float | None = None) -> Experiment:
+    """A built-in experiment by name, or the experiment of a TOML file or an SSP archive
+    (``step`` [s] for one that gives none); KeyError listing the known ones."""
+    text = str(name)
+    if isinstance(name, Path) or text.endswith((".toml", ".ssp")):
+        if not Path(name).is_file():
+            raise KeyError(f"experiment file {text!r} does not exist")
+        if text.endswith(".ssp"):
+            from cosim.ssp import load_ssp
+            return load_ssp(name, step=step)
+        exp = load_experiment(name)
+        return exp if step is None else replace(exp, step=float(step))
+    try:
+        exp = EXPERIMENTS[name]
+        return exp if step is None else replace(exp, step=float(step))
     except KeyError:
-        raise KeyError(f"unknown experiment {name!r}: known are {', '.join(EXPERIMENTS)}") from None
+        raise KeyError(f"unknown experiment {name!r}: known are {', '.join(EXPERIMENTS)}, or give an "
+                       "experiment file (FILE.toml) or an SSP archive (FILE.ssp)") from None

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 
 from plant_models.belt_drive import BeltDriveParameters  # noqa: E402
 
-__all__ = ["draw_figures", "PAPER_FIGURES", "base_name", "paper_title", "overrides", "overrides_text",
+__all__ = ["draw_figures", "generic_figures", "FIGURE_KINDS", "PAPER_FIGURES", "base_name", "paper_title", "overrides", "overrides_text",
            "subtitle", "add_subtitle", "encoder_count", "step_window", "display_lowpass", "plot_control",
            "DISPLAY_CUTOFF_HZ"]
 
@@ -98,7 +98,13 @@ def overrides_text(experiment, max_items: int = 4, max_chars: int = 110) -> str:
 
 
 def subtitle(experiment) -> str:
-    """One line under a figure: the experiment's name and the overrides in effect."""
+    """One line under a figure: the experiment's name and the overrides in effect (for an experiment
+    from a file of no built-in name: the file)."""
+    from cosim.experiments import EXPERIMENTS
+
+    source = getattr(experiment, "source", "built-in")
+    if source != "built-in" and base_name(experiment.name) not in EXPERIMENTS:
+        return f"{experiment.name} — {Path(source).name}"
     over = overrides_text(experiment)
     return f"{experiment.name} — {'defaults' if over == 'defaults' else 'overrides: ' + over}"
 
@@ -262,6 +268,60 @@ def _belt(run, out: Path) -> dict[str, Path]:
     return files
 
 
+def _unit(run, column: str, fallback: str = "") -> str:
+    unit = (run.columns.get(column) or {}).get("unit", "") if getattr(run, "columns", None) else ""
+    return unit or fallback
+
+
+def generic_figures(run, out: Path) -> dict[str, Path]:
+    """Figures of any experiment from its channels, controls and weights (SI units of the FMUs).
+
+    ``NAME-tracking.png``: per channel, the reference with the output, and the error; ``NAME-signals.png``:
+    every control (raw, with the display low-pass) and every weight. A figure with nothing to draw
+    is left out.
+    """
+    exp, r, name = run.experiment, run.result, run.experiment.name
+    t = r.time
+    files: dict[str, Path] = {}
+    if exp.channels:
+        fig, axes = plt.subplots(len(exp.channels), 2, figsize=(11, 3.2 * len(exp.channels) + 0.6), squeeze=False)
+        for row, ch in zip(axes, exp.channels):
+            unit = ch.unit or _unit(run, ch.output)
+            suffix = f" [{unit}]" if unit else ""
+            row[0].plot(t, r[ch.reference], "k--", lw=1.2, label=f"reference {ch.reference}")
+            row[0].plot(t, r[ch.output], lw=0.9, label=f"output {ch.output}")
+            row[0].set(xlabel="time [s]", ylabel=f"{ch.label}{suffix}", title=f"Tracking: {ch.label}")
+            row[0].legend(loc="best", fontsize=8)
+            row[1].plot(t, r[ch.reference] - r[ch.output], lw=0.8)
+            row[1].set(xlabel="time [s]", ylabel=f"error{suffix}", title=f"Tracking error: {ch.label}")
+            if exp.t_metrics > 0:
+                for ax in row:
+                    ax.axvline(exp.t_metrics, color="0.6", ls=":", lw=1.0)
+        add_subtitle(fig, exp)
+        files["tracking"] = _save(fig, out / f"{name}-tracking.png")
+    panels = [("control", label, col) for label, col in exp.controls] + \
+             [("weight", label, col) for label, col in exp.weights]
+    if panels:
+        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.9 * len(panels) + 0.8), sharex=True, squeeze=False)
+        for ax, (kind, label, col) in zip(axes[:, 0], panels):
+            unit = _unit(run, col)
+            if kind == "control":
+                plot_control(ax, t, r[col], label)
+                ax.legend(loc="upper right", fontsize=7)
+            else:
+                ax.plot(t, r[col], lw=0.8)
+            ax.set(ylabel=f"{label}" + (f" [{unit}]" if unit else ""))
+        axes[0, 0].set_title("Controls and weights")
+        axes[-1, 0].set(xlabel="time [s]")
+        add_subtitle(fig, exp)
+        files["signals"] = _save(fig, out / f"{name}-signals.png")
+    return files
+
+
+#: figure kinds of an experiment (its ``figures``): the paper's rigs, and any experiment
+FIGURE_KINDS = ("belt", "piezo", "generic")
+
+
 def draw_figures(run, out: Path | str) -> dict[str, Path]:
     """Write the experiment's figures into ``out``; returns their paths by kind."""
     out = Path(out)
@@ -271,4 +331,6 @@ def draw_figures(run, out: Path | str) -> dict[str, Path]:
     if kind == "piezo":
         from cosim.figures_piezo import piezo_figures
         return piezo_figures(run, out)
-    raise ValueError(f"unknown figure kind {kind!r}")
+    if kind == "generic":
+        return generic_figures(run, out)
+    raise ValueError(f"unknown figure kind {kind!r}: the kinds are {', '.join(FIGURE_KINDS)}")

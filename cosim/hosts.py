@@ -19,6 +19,7 @@ after k communication steps (row 0: after initialisation), like
 from __future__ import annotations
 
 import math
+import os
 import shlex
 import shutil
 import sys
@@ -32,7 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from fmpy import read_model_description
 
-from cosim.build import DEFAULT_OUT, ensure_built
+from cosim.build import DEFAULT_OUT, resolve_fmus
 from cosim.experiments import Experiment, get_experiment
 from cosim.archives import check_archive
 from cosim.master import ALGORITHMS, ConfigurationError, _convert, no_such_variable
@@ -90,7 +91,7 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
 
     Raises :class:`cosim.master.ConfigurationError` for unknown names or bad values.
     """
-    exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(dict(overrides or {}))
     if stop_time is not None:
         exp = replace(exp, stop_time=float(stop_time))
@@ -98,7 +99,7 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
     if n < 1 or abs(n * exp.step - exp.stop_time) > 1e-9 * max(1.0, exp.stop_time):
         raise ConfigurationError(f"step {exp.step!r} s does not divide the stop time {exp.stop_time!r} s "
                                  "into whole steps")
-    built = ensure_built(sorted(set(exp.fmus.values())), fmu_dir)
+    built = resolve_fmus(sorted(set(exp.fmus.values())), fmu_dir)
     paths = {c: Path(built[f]) for c, f in exp.fmus.items()}
     for c, p in paths.items():             # before any host extracts them (libcosim writes '../' entries out)
         check_archive(p, kind="FMU", label=f"{c}: ")

@@ -51,26 +51,27 @@ def info_lines(target: str, fmu_dir: str | Path) -> list[str]:
     KeyError
         If ``target`` is neither an experiment, a project FMU nor an existing ``.fmu`` file.
     """
-    from cosim.build import FMU_SOURCES, ensure_built
-    from cosim.experiments import EXPERIMENTS
+    from cosim.build import FMU_SOURCES, ensure_built, resolve_fmus
+    from cosim.experiments import EXPERIMENTS, load_experiment
 
-    if target in EXPERIMENTS:
-        exp = EXPERIMENTS[target]
-        paths = ensure_built(sorted(set(exp.fmus.values())), fmu_dir)
+    if target in EXPERIMENTS or target.endswith(".toml"):
+        exp = EXPERIMENTS[target] if target in EXPERIMENTS else load_experiment(target)
+        paths = resolve_fmus(sorted(set(exp.fmus.values())), fmu_dir)
         lines = [f"{exp.name}: {exp.description}", f"  stop time {exp.stop_time:g} s, step {exp.step:g} s, "
                  f"{exp.algorithm}, order {', '.join(exp.order)}"]
         for comp, fmu in exp.fmus.items():
             rows = [r for r in fmu_variables(paths[fmu]) if r["causality"] == "parameter"]
             values = {k.partition(".")[2]: v for k, v in exp.parameters.items() if k.partition(".")[0] == comp}
-            lines += ["", f"{comp} ({fmu}.fmu): set with --set {comp}.NAME=VALUE"] + _table(rows, values)
+            shown = fmu if fmu.endswith(".fmu") else f"{fmu}.fmu"
+            lines += ["", f"{comp} ({shown}): set with --set {comp}.NAME=VALUE"] + _table(rows, values)
         return lines
     if target in FMU_SOURCES:
         path = ensure_built([target], fmu_dir)[target]
     elif target.endswith(".fmu") and Path(target).is_file():
         path = Path(target)
     else:
-        raise KeyError(f"cosim info {target!r}: not an experiment ({', '.join(EXPERIMENTS)}), a project FMU "
-                       f"({', '.join(FMU_SOURCES)}) or an existing .fmu file")
+        raise KeyError(f"cosim info {target!r}: not an experiment ({', '.join(EXPERIMENTS)}, or FILE.toml), a "
+                       f"project FMU ({', '.join(FMU_SOURCES)}) or an existing .fmu file")
     rows = fmu_variables(path)
     lines = [f"{path}"]
     for causality in ("parameter", "input", "output"):

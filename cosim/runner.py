@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from cosim.build import DEFAULT_OUT, ensure_built
+from cosim.build import DEFAULT_OUT, resolve_fmus
 from cosim.experiments import Experiment, get_experiment
 from cosim.master import CoSimulationError, Master
 from cosim.metrics import columns_needed, compute_metrics, json_safe
@@ -74,7 +74,7 @@ class Run:
 def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | None = None, *,
                    stop_time: float | None = None, fmu_dir: Path | str = DEFAULT_OUT,
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
-                   profile: bool = False, signals: "StopSignals | None" = None, start_time: float = 0.0,
+                   profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
                    output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
@@ -86,7 +86,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     (``run.interrupted``). ``output_variables`` limits the columns of the written result
     (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
     """
-    exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(overrides or {})
     if stop_time is not None:
         from dataclasses import replace
@@ -94,14 +94,14 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     names = sorted(set(exp.fmus.values()))
     more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging)
     if signals is None:
-        paths = ensure_built(names, fmu_dir)
+        paths = resolve_fmus(names, fmu_dir)
         return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
     paths = {}
     with signals.deferred("stopping once the FMU being built is written"):
         for name in names:
             if signals.signum is not None:
                 raise Interrupted(signals.signum)
-            paths.update(ensure_built([name], fmu_dir))
+            paths.update(resolve_fmus([name], fmu_dir))
     if signals.signum is not None:
         raise Interrupted(signals.signum)
     with signals.deferred():                                           # FMU code from here: signals only mark
@@ -111,7 +111,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
 
 def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
-           interrupt: Callable[[], str | None] | None = None, start_time: float = 0.0,
+           interrupt: Callable[[], str | None] | None = None, start_time: float | None = None,
            output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
@@ -135,7 +135,8 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
                     record=record, echo_log=fmi_logging)
     interrupted = None
     try:
-        result = master.run(exp.stop_time, start_time=start_time, progress=checked, profile=profile)
+        start = exp.start_time if start_time is None else start_time
+        result = master.run(exp.stop_time, start_time=start, progress=checked, profile=profile)
         error = None
     except RunInterrupted as exc:
         result, interrupted = exc.result, exc.reason

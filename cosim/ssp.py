@@ -25,6 +25,7 @@ chooses (libcosim: Jacobi); the experiment's Gauss-Seidel order is not part of S
 
 from __future__ import annotations
 
+import json
 import re
 import zipfile
 from pathlib import Path
@@ -39,7 +40,8 @@ from cosim.hosts import HostError, System, _libcosim, _step_ns, load_system, rec
 from cosim.master import ConfigurationError
 from cosim.result import Result
 
-__all__ = ["export_ssp", "read_ssp_experiment", "run_ssp_libcosim", "ssp_name", "NAMESPACES"]
+__all__ = ["export_ssp", "load_ssp", "read_ssp_experiment", "run_ssp_libcosim", "ssp_name", "NAMESPACES",
+           "EXPERIMENT_ANNOTATION"]
 
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -134,9 +136,13 @@ def _ssd(system: System, fmu_names: Mapping[str, str], names: Mapping[str, str])
         _el(connections, "ssd", "Connection", startElement=names[sc], startConnector=sv.name,
             endElement=names[dc], endConnector=dv.name)
     step = repr(float(exp.step))
-    ann = _el(_el(sys_el, "ssd", "Annotations"), "ssc", "Annotation", type="org.openmodelica")
+    annotations = _el(sys_el, "ssd", "Annotations")
+    ann = _el(annotations, "ssc", "Annotation", type="org.openmodelica")
     info = _el(_el(ann, "oms", "Annotations"), "oms", "SimulationInformation")
     _el(info, "oms", "FixedStepMaster", description="oms-ma", stepSize=step)
+    ours = _el(annotations, "ssc", "Annotation", type=EXPERIMENT_ANNOTATION)
+    etree.SubElement(ours, f"{{{_EXP_NS}}}Experiment", nsmap={"cosim": _EXP_NS}).text = \
+        json.dumps(_experiment_annotation(exp, names))
     definitions = {u.name: u for md in system.models.values() for u in md.unitDefinitions}
     if units_used:
         units = _el(root, "ssd", "Units")
@@ -151,7 +157,8 @@ def _ssd(system: System, fmu_names: Mapping[str, str], names: Mapping[str, str])
                 if base.offset != 0.0:
                     attrs["offset"] = repr(float(base.offset))
             _el(unit, "ssc", "BaseUnit", **attrs)
-    de = _el(root, "ssd", "DefaultExperiment", startTime="0.0", stopTime=repr(float(exp.stop_time)))
+    de = _el(root, "ssd", "DefaultExperiment", startTime=repr(float(exp.start_time)),
+             stopTime=repr(float(exp.stop_time)))
     ann = _el(_el(de, "ssd", "Annotations"), "ssc", "Annotation", type="com.opensimulationplatform")
     _el(_el(ann, "osp", "Algorithm"), "osp", "FixedStepAlgorithm", baseStepSize=step)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
@@ -263,3 +270,215 @@ def export_ssp_command(experiment: str, path: str, overrides: Mapping[str, str],
         fmus = sorted(Path(n).name for n in z.namelist() if n.endswith(".fmu"))
     print(f"{out}: {', '.join(fmus)}; stop time {info['stop_time']:g} s, step {info['step']:g} s")
     return 0
+
+
+# --- reading any SSP 1.0 archive as an experiment --------------------------------------------
+#: the annotation type under which :func:`export_ssp` keeps what SSP 1.0 has no place for (the
+#: Gauss-Seidel order, the channels, controls and weights the metrics and figures read)
+EXPERIMENT_ANNOTATION = "org.sliding-mode-neuro-fmi.experiment"
+_EXP_NS = "urn:sliding-mode-neuro-fmi:experiment"
+_SSV_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+
+
+def _experiment_annotation(exp: Experiment, names: Mapping[str, str]) -> dict:
+    """The experiment's judging data (columns renamed to the SSD's component names) as JSON-able data."""
+    def col(c: str) -> str:
+        comp, _, var = c.partition(".")
+        return f"{names.get(comp, comp)}.{var}" if c else c
+
+    out: dict[str, Any] = {"name": exp.name, "description": exp.description, "algorithm": exp.algorithm,
+                           "order": [names[c] for c in exp.order], "t_metrics": exp.t_metrics,
+                           "figures": exp.figures,
+                           "channels": [{"label": ch.label, "reference": col(ch.reference), "output": col(ch.output),
+                                         "unit": ch.unit} for ch in exp.channels],
+                           "controls": {label: col(c) for label, c in exp.controls},
+                           "weights": {label: col(c) for label, c in exp.weights}}
+    if exp.step_response is not None:
+        s = exp.step_response
+        out["step_response"] = {"t_on": s.t_on, "t_off": s.t_off, "amplitude": s.amplitude, "sigma": col(s.sigma),
+                                "rate_reference": col(s.rate_reference), "rate_output": col(s.rate_output),
+                                "C": s.C, "C_parameter": col(s.C_parameter)}
+    return out
+
+
+def _ssv_value(where: str, el) -> Any:
+    """The value of an ssv:Parameter's typed child, with its type."""
+    for kind in _SSV_TYPES:
+        v = el.find(f"ssv:{kind}", NAMESPACES)
+        if v is None:
+            continue
+        text = v.get("value")
+        if text is None:
+            raise ConfigurationError(f"{where}: ssv:{kind} of {el.get('name')!r} has no value")
+        try:
+            if kind == "Real":
+                return float(text)
+            if kind == "Integer":
+                return int(text)
+            if kind == "Boolean":
+                if text not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                return text in ("true", "1")
+        except ValueError:
+            raise ConfigurationError(f"{where}: parameter {el.get('name')!r}: {text!r} is not a valid "
+                                     f"ssv:{kind} value") from None
+        return text
+    raise ConfigurationError(f"{where}: parameter {el.get('name')!r} has none of the value types "
+                             f"{', '.join('ssv:' + k for k in _SSV_TYPES)}")
+
+
+def _parameter_set(where: str, root) -> list[tuple[str, Any]]:
+    if root.tag != _q("ssv", "ParameterSet"):
+        raise ConfigurationError(f"{where}: not an ssv:ParameterSet (root element {etree.QName(root).localname})")
+    return [(p.get("name"), _ssv_value(where, p)) for p in root.findall("ssv:Parameters/ssv:Parameter", NAMESPACES)]
+
+
+def _bindings(archive: zipfile.ZipFile, owner: str, el, prefix_owner: str | None) -> dict[str, Any]:
+    """The parameter values bound on an element (SSV files or inline ParameterValues): ``{"Comp.name": v}``.
+
+    On a component, names are the component's variables (a binding's ``prefix`` is removed); on the
+    system, names are ``Component.variable`` (the system's own name in front is allowed).
+    """
+    out: dict[str, Any] = {}
+    for b in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NAMESPACES):
+        if b.find("ssd:ParameterMapping", NAMESPACES) is not None:
+            raise ConfigurationError(f"{owner}: a ParameterMapping is not supported: bind the values by the "
+                                     "variables' own names")
+        source = b.get("source")
+        if source:
+            name = source.split("#")[0]
+            try:
+                data = archive.read(name)
+            except KeyError:
+                raise ConfigurationError(f"{owner}: the parameter binding's source {source!r} is not in the "
+                                         "archive") from None
+            items = _parameter_set(f"{owner}: {name}", etree.fromstring(data))
+        else:
+            inline = b.find("ssd:ParameterValues/ssv:ParameterSet", NAMESPACES)
+            if inline is None:
+                raise ConfigurationError(f"{owner}: a ParameterBinding has neither a source nor ParameterValues")
+            items = _parameter_set(f"{owner}: inline ParameterValues", inline)
+        prefix = b.get("prefix") or ""
+        for pname, value in items:
+            if prefix and pname.startswith(prefix):
+                pname = pname[len(prefix):]
+            if prefix_owner is not None:
+                qname = f"{prefix_owner}.{pname}"
+            else:
+                qname = pname
+            out[qname] = value
+    return out
+
+
+def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | str | None = None) -> Experiment:
+    """Any SSP 1.0 archive as an :class:`Experiment` for our master.
+
+    Reads the system's components (their FMUs, extracted from the archive), connections,
+    parameter bindings (SSV files and inline ParameterValues, on components or on the system
+    with ``Component.variable`` names), the DefaultExperiment's start and stop time, and the step
+    from an OSP ``FixedStepAlgorithm`` or OpenModelica ``FixedStepMaster`` annotation, else
+    ``step`` (which also overrides them). The stepping order is the components' order in the SSD
+    (what :func:`export_ssp` wrote there is the experiment's), or the one its experiment
+    annotation keeps. The FMUs are extracted into ``extract_to`` (default: a folder per archive
+    content under the user's cache). ConfigurationError names what the archive lacks.
+    """
+    import hashlib
+    import os
+    import tempfile
+
+    from cosim.experiments import experiment_from_dict
+
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise ConfigurationError(f"{where}: no such SSP archive")
+    check_archive(path, kind="SSP archive")
+    try:
+        archive = zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        raise ConfigurationError(f"{where}: not an SSP archive (not a zip file)") from None
+    with archive:
+        try:
+            root = etree.fromstring(archive.read("SystemStructure.ssd"))
+        except KeyError:
+            raise ConfigurationError(f"{where}: no SystemStructure.ssd in the archive") from None
+        system = root.find("ssd:System", NAMESPACES)
+        if system is None:
+            raise ConfigurationError(f"{where}: SystemStructure.ssd has no ssd:System")
+        elements = system.findall("ssd:Elements/*", NAMESPACES)
+        nested = [e.get("name") for e in elements if etree.QName(e).localname != "Component"]
+        if nested:
+            raise ConfigurationError(f"{where}: element {nested[0]!r} is a sub-system or signal dictionary: "
+                                     "only components (FMUs) directly in the system are supported")
+        if extract_to is None:
+            digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+            cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+            extract_to = cache / "sliding-mode-neuro-fmi" / "ssp" / digest
+        extract_to = Path(extract_to)
+        fmus: dict[str, str] = {}
+        parameters: dict[str, Any] = {}
+        for comp in elements:
+            name, source = comp.get("name"), comp.get("source")
+            kind = comp.get("type", "application/x-fmu-sharedlibrary")
+            if kind != "application/x-fmu-sharedlibrary":
+                raise ConfigurationError(f"{where}: component {name!r} is of type {kind!r}: only FMUs "
+                                         "(application/x-fmu-sharedlibrary) are supported")
+            if not source or source.startswith(("/", "http:", "https:", "file:")) or ".." in source.split("/"):
+                raise ConfigurationError(f"{where}: component {name!r} has source {source!r}: give the FMU "
+                                         "inside the archive (resources/NAME.fmu)")
+            target = extract_to / source
+            if not target.is_file():
+                try:
+                    data = archive.read(source)
+                except KeyError:
+                    raise ConfigurationError(f"{where}: component {name!r}: its FMU {source!r} is not in "
+                                             "the archive") from None
+                target.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".part")
+                with os.fdopen(fd, "wb") as f:
+                    f.write(data)
+                os.replace(tmp, target)
+            fmus[name] = str(target.resolve())
+            parameters.update(_bindings(archive, f"{where}: component {name!r}", comp, name))
+        system_values = _bindings(archive, f"{where}: system", system, None)
+        sys_name = system.get("name") or ""
+        for qname, value in system_values.items():
+            if sys_name and qname.startswith(sys_name + ".") and qname.count(".") >= 2:
+                qname = qname[len(sys_name) + 1:]
+            if qname.partition(".")[0] not in fmus:
+                raise ConfigurationError(f"{where}: system parameter {qname!r} names no component "
+                                         f"(components: {', '.join(fmus)})")
+            parameters[qname] = value
+        connections = []
+        for c in system.findall("ssd:Connections/ssd:Connection", NAMESPACES):
+            a, b = c.get("startElement"), c.get("endElement")
+            if not a or not b:
+                raise ConfigurationError(f"{where}: connection {c.get('startConnector')} -> {c.get('endConnector')} "
+                                         "goes to the system's own connector: only component-to-component "
+                                         "connections are supported")
+            connections.append([f"{a}.{c.get('startConnector')}", f"{b}.{c.get('endConnector')}"])
+        de = root.find("ssd:DefaultExperiment", NAMESPACES)
+        start = float(de.get("startTime", 0.0)) if de is not None else 0.0
+        stop = de.get("stopTime") if de is not None else None
+        found_step = None
+        for xpath in ("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm",
+                      "ssd:System/ssd:Annotations/ssc:Annotation/oms:Annotations/oms:SimulationInformation/"
+                      "oms:FixedStepMaster"):
+            el = root.find(xpath, NAMESPACES)
+            if el is not None:
+                found_step = float(el.get("baseStepSize") or el.get("stepSize"))
+                break
+        ours = system.find(f"ssd:Annotations/ssc:Annotation[@type='{EXPERIMENT_ANNOTATION}']", NAMESPACES)
+    if step is None and found_step is None:
+        raise ConfigurationError(f"{where}: the archive gives no fixed step (no osp:FixedStepAlgorithm or "
+                                 "oms:FixedStepMaster annotation): give --step-size")
+    if stop is None:
+        raise ConfigurationError(f"{where}: the archive's DefaultExperiment gives no stopTime: give --stop-time")
+    data: dict[str, Any] = {"name": ssp_name(path.stem), "description": f"SSP archive {path.name}",
+                            "stop_time": float(stop), "step": float(step if step is not None else found_step),
+                            "components": fmus, "connections": connections, "parameters": parameters}
+    if ours is not None and len(ours):
+        data.update(json.loads(ours[0].text))
+    if start != 0.0:
+        data["start_time"] = start
+    return experiment_from_dict(data, where=where, source=str(path.resolve()), default_name=path.stem)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -170,7 +171,7 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
 
 def apply_controller(experiment: Experiment | str, choice: str) -> Experiment:
     """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``)."""
-    exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     if choice not in CONTROLLERS:
         raise KeyError(f"unknown controller {choice!r}: choices are {', '.join(CONTROLLERS)}")
     _, family = controller_component(exp)

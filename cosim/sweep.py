@@ -232,6 +232,14 @@ def _ship_key(blobs: dict[str, tuple[str, bytes]]) -> str:
     return hashlib.sha256("".join(f"{n}:{h}" for n, (h, _) in sorted(blobs.items())).encode()).hexdigest()[:16]
 
 
+def shipped_name(fmu: str) -> str:
+    """The file name an experiment's FMU value gets in a worker's folder: ``NAME.fmu`` for a project
+    FMU, the file's own name behind a hash of its path for an FMU given by path."""
+    if not fmu.endswith(".fmu"):
+        return f"{fmu}.fmu"
+    return f"{hashlib.sha256(fmu.encode()).hexdigest()[:12]}-{Path(fmu).name}"
+
+
 def _materialise(blobs: dict[str, tuple[str, bytes]]) -> Path:
     """The folder holding this process's copy of the FMUs (each written once per process).
 
@@ -248,7 +256,7 @@ def _materialise(blobs: dict[str, tuple[str, bytes]]) -> Path:
     for name, (digest, data) in blobs.items():
         if hashlib.sha256(data).hexdigest() != digest:
             raise RuntimeError(f"FMU {name} arrived corrupted (SHA-256 mismatch)")
-        (folder / f"{name}.fmu").write_bytes(data)
+        (folder / shipped_name(name)).write_bytes(data)
     _WORKER_FMUS[key] = str(folder)
     return folder
 
@@ -267,13 +275,13 @@ def execute_task(task: Task, blobs: dict[str, tuple[str, bytes]] | None = None,
             if shipped is not None and shipped not in _WORKER_FMUS:
                 raise FileNotFoundError("the FMUs were not shipped to this worker")
             folder = Path(_WORKER_FMUS[shipped]) if shipped is not None else _materialise(blobs)
-            paths = {f: folder / f"{f}.fmu" for f in set(task.experiment.fmus.values())}
+            paths = {f: folder / shipped_name(f) for f in set(task.experiment.fmus.values())}
             missing = sorted(f for f, p in paths.items() if not p.is_file())
             if missing:
                 raise FileNotFoundError(f"FMUs not shipped to the worker: {', '.join(missing)}")
         else:
-            from cosim.build import DEFAULT_OUT, ensure_built
-            paths = ensure_built(sorted(set(task.experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
+            from cosim.build import DEFAULT_OUT, resolve_fmus
+            paths = resolve_fmus(sorted(set(task.experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
         deadline = _Deadline(task.timeout) if task.timeout is not None else None
         run = _run(task, paths, deadline)
         series = None
@@ -298,10 +306,10 @@ def _run(task: Task, paths: dict, deadline: _Deadline | None = None):
 
 
 def fmu_blobs(names: Iterable[str], fmu_dir=None) -> dict[str, tuple[str, bytes]]:
-    """Build (if stale) and read the named FMUs: ``{name: (sha256, bytes)}``."""
-    from cosim.build import DEFAULT_OUT, ensure_built
+    """Build (if stale) and read the named FMUs (or FMU paths): ``{name: (sha256, bytes)}``."""
+    from cosim.build import DEFAULT_OUT, resolve_fmus
 
-    paths = ensure_built(sorted(set(names)), fmu_dir or DEFAULT_OUT)
+    paths = resolve_fmus(sorted(set(names)), fmu_dir or DEFAULT_OUT)
     out = {}
     for name, path in paths.items():
         data = Path(path).read_bytes()
@@ -589,7 +597,7 @@ def local_cluster_options(workers: int, scratch: str | None = None) -> dict:
 
 
 # --- a sweep of one experiment -----------------------------------------------------------
-def sweep(experiment: Experiment, points: Sequence[dict], *, fixed: dict | None = None,
+def sweep(experiment: Experiment | str | os.PathLike, points: Sequence[dict], *, fixed: dict | None = None,
           stop_time: float | None = None, workers: int = 2, scheduler: str | None = None,
           fmu_dir=None, progress=True, timeout: float | None = None, record_every: int = 1,
           stream: str | os.PathLike | None = None, connect_timeout: float | None = None) -> list[dict]:
@@ -598,7 +606,11 @@ def sweep(experiment: Experiment, points: Sequence[dict], *, fixed: dict | None 
     ``timeout`` [s] limits each run (a row with status ``timeout``, the sweep goes on);
     ``record_every`` decimates each run's recording. With ``stream``, each row is written to
     that CSV file as its run finishes (finishing order), so an interrupted sweep keeps them.
+    ``experiment`` is an :class:`Experiment`, a built-in name or an experiment file.
     """
+    if isinstance(experiment, (str, os.PathLike)):
+        from cosim.experiments import get_experiment
+        experiment = get_experiment(experiment)
     if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
         raise SweepError(f"--timeout {timeout!r}: must be a number of seconds > 0")
     fixed = dict(fixed or {})
@@ -710,12 +722,15 @@ def check_names(experiment: Experiment, names: Iterable[str], fmu_dir=None) -> N
     """Raise SweepError if a name is not a parameter (or input) of the experiment's components."""
     from fmpy import read_model_description
 
-    from cosim.build import DEFAULT_OUT, ensure_built
+    from cosim.build import DEFAULT_OUT, resolve_fmus
 
     names = list(names)
     if not names:
         return
-    paths = ensure_built(sorted(set(experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
+    try:
+        paths = resolve_fmus(sorted(set(experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
+    except KeyError as exc:
+        raise SweepError(exc.args[0]) from None
     cache: dict[str, dict] = {}
     for qname in names:
         comp, _, var = qname.partition(".")

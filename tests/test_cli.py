@@ -108,10 +108,11 @@ def test_list_names_every_experiment_with_its_stop_time_and_description():
     proc = cosim("list")
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
-    assert len(lines) == len(EXPERIMENTS)
+    assert len(lines) == len(EXPERIMENTS) + 1
     for line, (name, exp) in zip(lines, EXPERIMENTS.items()):
         assert line.split()[0] == name
         assert f"  {exp.stop_time:g} s  {exp.description}" in line
+    assert lines[-1].startswith("(built-in experiment files: ") and "cosim run FILE.toml" in lines[-1]
 
 
 def test_run_profile_prints_the_breakdown(fmus, tmp_path):
