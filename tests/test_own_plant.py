@@ -1,0 +1,218 @@
+"""Bring your own plant: a plant FMU written in C, under the project's AdalineSmc, in our master and in libcosim.
+
+The plant (tests/c_plant/carriage.c, a hand-written modelDescription.xml) is compiled with gcc
+and zipped in the test's folder: a DC motor driving a carriage with stiction and viscous friction,
+``m v' = Kf u - b v - F_c sign(v)``, input gain ``GB = Kf / m`` = 10 m/(A s^2) at its defaults.
+The controller's gains are chosen as a user would (cosim.tuning): GB identified from two open-loop
+steps, then the belt experiment's loop moved to that GB (the same bias-path PID per unit of plant
+gain, i.e. the same nominal closed loop: C, D unchanged, eta scaled by (63/GB)^2).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from cosim.experiments import BELT_ADDITIONS, BELT_SIGMOID, Channel, Experiment
+from cosim.hosts import System
+from cosim.master import CoSimulationError, Master, _convert
+from cosim.ssp import _component_names, _ssd, _ssv
+from cosim.tuning import SmcGains, estimate_gb, pid_from_smc, smc_from_pid
+from tests.clean_venvs import run
+from tests.fmu_helpers import C_PLANT, build_c_plant
+from tests.test_portability import HOSTS, libcosim_python  # noqa: F401  (the libcosim venv fixture)
+
+GUID = "{5b1c6f0e-3d2a-4c8e-9a41-7f0c2e6d9b13}"
+M, KF, F_C, B = 2.0, 20.0, 4.0, 10.0            # the C plant's defaults: kg, N/A, N, N.s/m
+GB_TRUE = KF / M                                  # m/(A s^2)
+BELT = {k.split(".")[1]: BELT_SIGMOID.parameters[k] for k in
+        ("AdalineSmc.C", "AdalineSmc.D", "AdalineSmc.eta", "AdalineSmc.GB", "AdalineSmc.Ts")}
+
+# Tracking bounds of the belt's 0.2 m sigmoid on the carriage, gains from the identified GB
+# (measured: e_rms 11.2 um, e_max 28.9 um, |e(3 s)| 1.8 nm, Gauss-Seidel and Jacobi alike).
+# e_rms and e_max: 1.8x and 2.1x the measured values; the belt's gains left unchanged give
+# 24.9 um and 83 um, so the e_max bound tells a plant-fitted loop from the belt's.
+# The final error: at rest the carriage is held by stiction at a few nm (exact sensor); 1e-8 m
+# is 5x the measured value and 400x below one belt encoder count.
+E_RMS_BOUND, E_MAX_BOUND, E_FINAL_BOUND = 2.0e-5, 6.0e-5, 1.0e-8
+
+
+@pytest.fixture(scope="module")
+def carriage(tmp_path_factory):
+    """The C plant, compiled and zipped as Carriage.fmu."""
+    return build_c_plant(tmp_path_factory.mktemp("c_plant"))
+
+
+def belt_loop_for(GB: float):
+    """The belt experiment's gains moved to a plant of input gain GB: same PID per unit of plant gain."""
+    pid = pid_from_smc(**BELT)
+    scale = BELT["GB"] / GB
+    return smc_from_pid(pid.Kp * scale, pid.Ki * scale, pid.Kd * scale, GB, pid.Ts)
+
+
+def carriage_experiment(gains) -> Experiment:
+    """The belt-sigmoid wiring (cosim.experiments) with the carriage in the belt's place."""
+    parameters = {"AdalineSmc.C": gains.C, "AdalineSmc.D": gains.D, "AdalineSmc.eta": gains.eta,
+                  "AdalineSmc.GB": gains.GB, "AdalineSmc.Ts": gains.Ts, "AdalineSmc.u_max": 6.6, **BELT_ADDITIONS,
+                  **{k: v for k, v in BELT_SIGMOID.parameters.items() if k.startswith("Trajectory.")}}
+    connections = tuple((a.replace("BeltDrive.", "Carriage."), b.replace("BeltDrive.i_ref", "Carriage.u"))
+                        for a, b in BELT_SIGMOID.connections)
+    return Experiment(
+        name="carriage-sigmoid", description="AdalineSmc on a C plant of the user's own: the belt's sigmoid",
+        fmus={"AdalineSmc": "AdalineSmc", "Carriage": "Carriage", "Trajectory": "Trajectory"},
+        connections=connections, parameters=parameters, stop_time=BELT_SIGMOID.stop_time,
+        order=("AdalineSmc", "Carriage", "Trajectory"),
+        channels=(Channel("e", "Trajectory.y", "Carriage.y", "m"),), controls=(("u", "AdalineSmc.u"),),
+        weights=(), figures="belt")
+
+
+def _paths(fmus, carriage) -> dict[str, Path]:
+    return {"AdalineSmc": fmus["AdalineSmc"], "Carriage": carriage, "Trajectory": fmus["Trajectory"]}
+
+
+def _master(exp: Experiment, paths, algorithm: str, record) -> Master:
+    return Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
+                  step=exp.step, algorithm=algorithm, order=exp.order, record=record)
+
+
+def _errors(t, ref, y) -> dict[str, float]:
+    e = np.asarray(ref) - np.asarray(y)
+    return {"e_rms": float(np.sqrt(np.mean(e ** 2))), "e_max": float(np.max(np.abs(e))), "e_final": float(abs(e[-1])),
+            "moved": float(np.max(np.abs(y)))}
+
+
+def _within_bounds(m: dict) -> None:
+    assert m["moved"] > 0.19                      # it went the 0.2 m
+    assert m["e_rms"] < E_RMS_BOUND, m
+    assert m["e_max"] < E_MAX_BOUND, m
+    assert m["e_final"] < E_FINAL_BOUND, m
+
+
+# --- the plant itself ------------------------------------------------------------------------
+def test_the_c_plant_is_a_valid_fmu_with_its_fixed_guid(carriage):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(carriage)) == []
+    md = read_model_description(str(carriage))
+    assert md.guid == GUID and md.coSimulation.modelIdentifier == "Carriage"
+    with zipfile.ZipFile(carriage) as z:
+        assert {"modelDescription.xml", "binaries/linux64/Carriage.so", "sources/carriage.c"} <= set(z.namelist())
+    assert GUID in (C_PLANT / "carriage.c").read_text()     # the binary checks the same GUID
+
+
+def test_the_c_plant_follows_its_equations_and_sticks_below_breakaway(carriage):
+    r = Master({"P": carriage}, (), parameters={"P.u": 1.0}, step=1e-4, record=["P.y", "P.v"]).run(0.2)
+    # v = v_inf (1 - exp(-t/tau)), v_inf = (Kf u - F_c)/b, tau = m/b: Euler at 1e-5 s is within 1e-4
+    tau, v_inf = M / B, (KF * 1.0 - F_C) / B
+    v = v_inf * (1.0 - np.exp(-r.time / tau))
+    y = v_inf * (r.time - tau * (1.0 - np.exp(-r.time / tau)))
+    assert np.max(np.abs(r["P.v"] - v)) < 1e-4 * v_inf
+    assert np.max(np.abs(r["P.y"] - y)) < 1e-3 * y[-1]
+    held = Master({"P": carriage}, (), parameters={"P.u": 0.9 * F_C / KF}, step=1e-4, record=["P.y"]).run(0.05)
+    assert np.all(held["P.y"] == 0.0)             # |Kf u| < F_c: static friction holds it
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("m", -1.0, "m = -1 kg is out of range"),
+    ("Kf", 0.0, "Kf = 0 N/A is out of range"),
+    ("b", -1.0, "b = -1 N.s/m is out of range"),
+    ("F_c", -0.5, "F_c = -0.5 N is out of range"),
+    ("substeps", 0, "substeps = 0 is out of range"),
+])
+def test_the_c_plant_refuses_a_bad_parameter_by_name(carriage, name, value, message):
+    with pytest.raises(CoSimulationError, match=message):
+        Master({"P": carriage}, (), parameters={f"P.{name}": value}).run(0.01)
+
+
+# --- the user's gains ------------------------------------------------------------------------
+def test_gb_of_the_c_plant_is_identified_within_10_percent(carriage):
+    est = estimate_gb(carriage, "u", "y")
+    assert est.GB == pytest.approx(GB_TRUE, rel=0.10)      # measured 9.92 (-0.8 %)
+    # Coulomb friction cancels between the two amplitudes: each acceleration alone carries -F_c/m
+    assert est.accelerations[0] == pytest.approx(GB_TRUE * 1.0 - F_C / M, rel=0.10)
+
+
+def test_the_belts_loop_moved_to_the_identified_gb_keeps_c_d_and_the_loop_gain(carriage):
+    GB = estimate_gb(carriage, "u", "y").GB
+    gains = belt_loop_for(GB)
+    assert gains.C == pytest.approx(BELT["C"], rel=1e-12) and gains.D == pytest.approx(BELT["D"], rel=1e-12)
+    # the nominal loop gain GB K = eta GB^2 / Ts [1/s] is the belt's
+    assert gains.eta * GB ** 2 / gains.Ts == pytest.approx(BELT["eta"] * BELT["GB"] ** 2 / BELT["Ts"], rel=1e-12)
+
+
+# --- closed loop, our master -----------------------------------------------------------------
+RECORD = ["Trajectory.y", "Carriage.y", "AdalineSmc.u"]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_adaline_smc_tracks_the_c_plant_with_gains_from_its_identified_gb(fmus, carriage, algorithm):
+    exp = carriage_experiment(belt_loop_for(estimate_gb(carriage, "u", "y").GB))
+    r = _master(exp, _paths(fmus, carriage), algorithm, RECORD).run(exp.stop_time)
+    _within_bounds(_errors(r.time, r["Trajectory.y"], r["Carriage.y"]))
+    assert np.max(np.abs(r["AdalineSmc.u"])) < 6.6           # inside the current limit
+
+
+def test_the_belts_gains_unchanged_miss_the_bound_on_the_c_plant(fmus, carriage):
+    """The e_max bound above is one a plant-fitted loop meets and the belt's own gains do not."""
+    exp = carriage_experiment(SmcGains(**BELT))
+    r = _master(exp, _paths(fmus, carriage), "gauss-seidel", RECORD).run(exp.stop_time)
+    m = _errors(r.time, r["Trajectory.y"], r["Carriage.y"])
+    assert m["e_max"] > E_MAX_BOUND, m                      # measured 83 um
+
+
+# --- closed loop, libcosim in a venv of its own ------------------------------------------------
+def write_ssp(exp: Experiment, paths: dict[str, Path], path: Path) -> Path:
+    """``exp`` as an SSP 1.0 archive with the FMUs from ``paths`` (FMU name -> file), via cosim.ssp's writers.
+
+    :func:`cosim.ssp.export_ssp` takes the project's FMUs by name; a plant of one's own is a file.
+    """
+    comp_paths = {c: Path(paths[f]) for c, f in exp.fmus.items()}
+    models = {c: read_model_description(str(p)) for c, p in comp_paths.items()}
+    tables = {c: {v.name: v for v in md.modelVariables} for c, md in models.items()}
+
+    def var(qname):
+        comp, _, name = qname.partition(".")
+        return comp, tables[comp][name]
+
+    parameters = [(c, sv, _convert(q, sv, value, models[c].modelName))
+                  for q, value in exp.parameters.items() for c, sv in [var(q)]]
+    connections = [(var(a), var(b)) for a, b in exp.connections]
+    outputs = [f"{c}.{v.name}" for c, md in models.items() for v in md.modelVariables
+               if v.causality == "output" and v.type == "Real"]
+    system = System(exp, comp_paths, models, parameters, connections, outputs)
+    names = _component_names(exp.fmus)
+    by_component: dict[str, list] = {}
+    for comp, sv, value in parameters:
+        by_component.setdefault(comp, []).append((sv, value))
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", _ssd(system, dict(exp.fmus), names))
+        for comp, params in by_component.items():
+            z.writestr(f"resources/{names[comp]}.ssv", _ssv(names[comp], params))
+        for fmu, file in paths.items():
+            z.write(file, f"resources/{fmu}.fmu")
+    return path
+
+
+def test_libcosim_runs_the_c_plant_loop_like_our_master(fmus, carriage, libcosim_python, tmp_path):  # noqa: F811
+    exp = carriage_experiment(belt_loop_for(estimate_gb(carriage, "u", "y").GB))
+    paths = _paths(fmus, carriage)
+    archive = write_ssp(exp, paths, tmp_path / "carriage-sigmoid.ssp")
+    steps = round(exp.stop_time / exp.step)
+    proc = run(libcosim_python, [str(HOSTS / "libcosim_ssp.py"), str(archive), repr(exp.step), str(steps), *RECORD],
+               cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = np.array(json.loads(proc.stdout)["rows"])
+    assert rows.shape == (steps + 1, len(RECORD) + 1)
+    theirs = {name: rows[:, j + 1] for j, name in enumerate(RECORD)}
+    _within_bounds(_errors(rows[:, 0], theirs["Trajectory.y"], theirs["Carriage.y"]))
+    ours = _master(exp, paths, "jacobi", RECORD).run(exp.stop_time)   # libcosim steps Jacobi
+    for name in RECORD:
+        scale = np.max(np.abs(ours[name]))
+        assert scale > 0, name
+        # libcosim's clock counts integer nanoseconds, ours t = k h: the same sampled loop, to rounding
+        assert np.max(np.abs(theirs[name] - ours[name])) <= 1e-6 * scale, name
