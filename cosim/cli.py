@@ -356,6 +356,14 @@ def main(argv=None) -> int:
     p.add_argument("target", help="an experiment, a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     sub.add_parser("host-env", help="print the environment a C host needs for these FMUs")
+    p = sub.add_parser("identify", help="input gain GB of a plant FMU from two open-loop steps (cosim.tuning)")
+    p.add_argument("fmu", metavar="FMU_OR_PATH", help="a project FMU's name or a path to a .fmu file")
+    p.add_argument("--input", required=True, help="the plant's input (held at U, then U/2)")
+    p.add_argument("--output", required=True, help="the plant's position output")
+    p.add_argument("--amplitude", type=float, default=1.0, metavar="U", help="held input U (default 1)")
+    p.add_argument("--duration", type=float, default=0.05, metavar="T", help="length of each run [s] (default 0.05)")
+    from cosim.tuning import identify_command
+    p.set_defaults(run=identify_command)
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
@@ -368,7 +376,7 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env}[args.command](args)
+                "host-env": _cmd_host_env}.get(args.command, getattr(args, "run", None))(args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

@@ -48,17 +48,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from numbers import Real
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
-__all__ = ["PidGains", "SmcGains", "GbEstimate", "pid_from_smc", "smc_from_pid", "estimate_gb"]
+__all__ = ["PidGains", "SmcGains", "GbEstimate", "pid_from_smc", "smc_from_pid", "estimate_gb", "identify_command"]
 
 
 def _finite(name: str, value, unit: str, *, positive: bool = True, allow_zero: bool = False) -> float:
     """``value`` as a float, or ValueError naming the argument."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, bool) or not isinstance(value, Real):
         raise ValueError(f"{name} = {value!r} must be a number [{unit}]")
     x = float(value)
     ok = math.isfinite(x) and (not positive or x > 0 or (allow_zero and x == 0))
@@ -205,16 +204,22 @@ class GbEstimate:
         The fitted accelerations at t = 0 of the two runs [output unit/s^2].
     window : tuple of float
         The fitted time window [s].
+    unit : str
+        GB's unit from the model description, ``"m/(A.s2)"`` (``"?"`` for a variable without one).
     """
 
     GB: float
     amplitudes: tuple[float, float]
     accelerations: tuple[float, float]
     window: tuple[float, float]
+    unit: str = "?"
 
 
 def _open_loop(fmu: Path, input: str, output: str, value: float, duration: float, step: float,
-               parameters: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+               parameters: Mapping[str, Any]):
+    """Time [s] and ``output`` of one run of the plant alone with ``input`` held at ``value``."""
+    import numpy as np
+
     from cosim.master import Master
 
     params = {f"Plant.{k}": v for k, v in parameters.items()}
@@ -257,6 +262,7 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
         For a bad argument, a name that is not an input or output of the FMU, or a plant
         that did not accelerate with its input (stuck, or the wrong output).
     """
+    import numpy as np
     from fmpy import read_model_description
 
     from cosim.build import FMU_SOURCES, ensure_built
@@ -279,6 +285,8 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
             raise ValueError(f"{str(fmu)!r} is neither an FMU file nor a project FMU ({', '.join(FMU_SOURCES)})")
     md = read_model_description(str(path))
     kinds = {v.name: (v.causality, v.type) for v in md.modelVariables}
+    units = {v.name: getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
+             for v in md.modelVariables}
     for name, kind in ((input, "input"), (output, "output")):
         if kinds.get(name, (None, None))[0] != kind or kinds[name][1] != "Real":
             valid = sorted(n for n, (c, t) in kinds.items() if c == kind and t == "Real")
@@ -299,5 +307,27 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
         raise ValueError(f"GB = {GB:.4g}: the acceleration did not grow with the input ({accelerations[0]:.4g} at "
                          f"{amplitudes[0]!r}, {accelerations[1]:.4g} at {amplitudes[1]!r}); try a larger amplitude "
                          "or a shorter duration")
+    unit = f"{units[output] or '?'}/({units[input] or '?'}.s2)"
     return GbEstimate(GB=float(GB), amplitudes=amplitudes, accelerations=tuple(accelerations),
-                      window=(float(skip), float(duration)))
+                      window=(float(skip), float(duration)), unit=unit)
+
+
+def identify_command(args) -> int:
+    """``cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]``: print GB.
+
+    ``args`` has ``fmu``, ``input``, ``output``, ``amplitude``, ``duration``; returns the exit
+    code (2 for bad input, with one line on stderr).
+    """
+    import sys
+
+    input, output = args.input, args.output
+    try:
+        est = estimate_gb(args.fmu, input, output, amplitude=args.amplitude, duration=args.duration)
+    except ValueError as exc:
+        print(f"cosim: error: {exc}", file=sys.stderr)
+        return 2
+    (u1, u2), (a1, a2), (t0, t1) = est.amplitudes, est.accelerations, est.window
+    print(f"GB = {est.GB:.6g} {est.unit}")
+    print(f"  from {output} with {input} held at {u1:g} and {u2:g}: accelerations {a1:.6g} and {a2:.6g}, "
+          f"fitted over {t0:g} to {t1:g} s")
+    return 0
