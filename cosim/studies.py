@@ -15,8 +15,10 @@ paper           AdalineSmc, the experiment's     MadalineSmc, the experiment's d
 paper-raw       the law exactly as printed: raw backward-difference speed, SI inputs, no
                 leakage, no anti-windup (:data:`RAW`)
 frozen          the defaults with adapt_e_weights=false (the bias path only: a fixed PID on e)
-pid             Pid (triple pole, anti-windup)   PidMimo (SIMC PI per channel)
-bl-smc          BoundaryLayerSmc                 BoundaryLayerSmcMimo
+pid             Pid (triple pole, anti-windup),  PidMimo (SIMC PI per channel),
+                gains from the experiment's GB   gains from GB_x, GB_F, Ts
+bl-smc          BoundaryLayerSmc (its GB the     BoundaryLayerSmcMimo (GB_x, GB_F, the
+                experiment's)                    experiment's)
 paper-leak      paper-raw + leak = 10 1/s on the e-weights (leakage alone, raw speed)
 paper-dead-zone paper-raw + dead zone on s (one sensor resolution of error, see DEAD_ZONE)
 =============== ================================ =====================================
@@ -42,6 +44,7 @@ import numpy as np
 
 from cosim.experiments import EXPERIMENTS, Experiment, get_experiment
 from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
+from cosim.tuning import baseline_gains
 from plant_models.belt_drive import BeltDriveParameters
 
 __all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
@@ -168,14 +171,40 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
     )
 
 
+#: what the law knows of the plant, from which the baselines take their gains (cosim.tuning.baseline_gains)
+NOMINAL = ("GB", "GB_x", "GB_F", "C", "Ts")
+
+
+def _nominal(experiment: Experiment, component: str) -> dict:
+    """The :data:`NOMINAL` values of the experiment's controller: its parameters, else the FMU's defaults."""
+    from cosim.build import FMU_SOURCES
+
+    fmu = experiment.fmus[component]
+    module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
+    defaults = {v.name: v.start for v in getattr(module, fmu).variables}
+    values = {n: experiment.parameters.get(f"{component}.{n}", defaults[n]) for n in NOMINAL if n in defaults}
+    for n, v in values.items():
+        try:
+            values[n] = float(v)                    # an override may be the text of a number
+        except (TypeError, ValueError):
+            raise ValueError(f"{component}.{n} = {v!r}: must be a number") from None
+    return values
+
+
 def apply_controller(experiment: Experiment | str, choice: str) -> Experiment:
-    """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``)."""
+    """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``).
+
+    The baselines' gains come from the plant knowledge the experiment gives its law (GB, C, Ts:
+    :func:`cosim.tuning.baseline_gains`), so an experiment on another plant gets baselines tuned
+    to it; for the belt and the piezo pair these are the baseline FMUs' defaults.
+    """
     exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
     if choice not in CONTROLLERS:
         raise KeyError(f"unknown controller {choice!r}: choices are {', '.join(CONTROLLERS)}")
-    _, family = controller_component(exp)
+    old, family = controller_component(exp)
     fmu, params = CONTROLLERS[choice][family]
-    swapped = with_controller(exp, fmu, params)
+    derived = baseline_gains(fmu, _nominal(exp, old)) if fmu != exp.fmus[old] else {}
+    swapped = with_controller(exp, fmu, {**derived, **params})
     return replace(swapped, name=f"{exp.name}+{choice}",
                    description=f"{exp.description} [controller: {choice}, {fmu}]")
 

@@ -42,6 +42,10 @@ current loop) and the fit over many periods averages a fast resonance out. What 
 the rigid-body gain of the whole moving mass: for the belt drive ``Kt r / (J_M + r^2 M_L)``
 (15.2 m/(A s^2) with the 2 kg load), not the motor-side ``Kt r / J_M`` = 63 the paper's
 experiments give the controller.
+
+**Baselines for the experiment's plant.** :func:`baseline_gains` gives the fixed baselines of
+:mod:`cosim.studies` their gains from the nominal plant knowledge the experiment gives the law
+(GB, GB_x, GB_F, C, Ts), with the baselines' own design rules and constants unchanged.
 """
 
 from __future__ import annotations
@@ -52,7 +56,8 @@ from numbers import Real
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["PidGains", "SmcGains", "GbEstimate", "pid_from_smc", "smc_from_pid", "estimate_gb", "identify_command"]
+__all__ = ["PidGains", "SmcGains", "GbEstimate", "pid_from_smc", "smc_from_pid", "estimate_gb", "identify_command",
+           "baseline_gains"]
 
 
 def _finite(name: str, value, unit: str, *, positive: bool = True, allow_zero: bool = False) -> float:
@@ -331,3 +336,48 @@ def identify_command(args) -> int:
     print(f"  from {output} with {input} held at {u1:g} and {u2:g}: accelerations {a1:.6g} and {a2:.6g}, "
           f"fitted over {t0:g} to {t1:g} s")
     return 0
+
+
+def baseline_gains(fmu: str, nominal: Mapping[str, float]) -> dict[str, float]:
+    """Parameters of the baseline controller ``fmu`` for the plant described by ``nominal``.
+
+    - ``Pid``: all three poles of ``y'' = GB u`` at ``-omega``, omega = 250 rad/s
+      (:func:`controller_fmu.baselines.triple_pole_pid`): ``Kp``, ``Ki``, ``Kd``, ``Tt`` from
+      ``GB`` [m/(A s^2)]; ``C`` [1/s] of the reported sigma from the law's C.
+    - ``PidMimo``: SIMC PI per channel (:func:`controller_fmu.baselines.simc_pi`) on
+      ``g e^(-theta s)/(tau s + 1)`` with g = ``GB_x`` [m/V], ``GB_F`` [N/V], the amplifier lag
+      tau = 0.159 ms, theta = Ts/2 and tau_c = 1/(1500 rad/s): ``Kp_x``, ``Ki_x``, ``Tt_x``,
+      ``Kp_F``, ``Ki_F``, ``Tt_F``.
+    - ``BoundaryLayerSmc``, ``BoundaryLayerSmcMimo``: nothing; they take ``GB`` (``GB_x``,
+      ``GB_F``, couplings) as shared parameters, and their switching gains are disturbance
+      bounds in the plant's acceleration (rate) units, which GB does not give.
+
+    Parameters
+    ----------
+    fmu : str
+        The baseline's FMU name.
+    nominal : mapping
+        ``GB`` and ``C`` (SISO), ``GB_x``, ``GB_F`` and ``Ts`` (MIMO), as the experiment's law has them.
+
+    Returns
+    -------
+    dict
+        Parameter name -> value, for :func:`cosim.studies.with_controller`.
+    """
+    from controller_fmu.baselines import simc_pi, triple_pole_pid
+
+    if fmu == "Pid":
+        from controller_fmu.pid_fmu import OMEGA
+
+        GB, C = _finite("GB", nominal["GB"], "m/(A.s2)"), _finite("C", nominal["C"], "1/s")
+        return {**triple_pole_pid(GB, OMEGA), "C": C}
+    if fmu == "PidMimo":
+        from controller_fmu.pid_mimo_fmu import LAMBDA, TAU_A
+
+        Ts = _finite("Ts", nominal["Ts"], "s")
+        out = {}
+        for ch, name, unit in (("x", "GB_x", "m/V"), ("F", "GB_F", "N/V")):
+            g = simc_pi(_finite(name, nominal[name], unit), TAU_A, Ts / 2, 1.0 / LAMBDA)
+            out.update({f"Kp_{ch}": g["Kp"], f"Ki_{ch}": g["Ki"], f"Tt_{ch}": g["Tt"]})
+        return out
+    return {}

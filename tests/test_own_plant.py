@@ -216,3 +216,27 @@ def test_libcosim_runs_the_c_plant_loop_like_our_master(fmus, carriage, libcosim
         assert scale > 0, name
         # libcosim's clock counts integer nanoseconds, ours t = k h: the same sampled loop, to rounding
         assert np.max(np.abs(theirs[name] - ours[name])) <= 1e-6 * scale, name
+
+
+# --- the baselines on a plant of one's own ----------------------------------------------------
+# Pid from the experiment's GB (cosim.tuning.baseline_gains via apply_controller), measured on the
+# carriage: e_rms 0.39 um, e_max 3.9 um. Bounds 2.5x and 2.6x; the Pid FMU's defaults (tuned on the
+# belt's GB = 63) give 2.2 um and 13.7 um and miss both.
+PID_E_RMS_BOUND, PID_E_MAX_BOUND = 1.0e-6, 1.0e-5
+
+
+def test_the_pid_baseline_takes_its_gains_from_the_experiments_gb(fmus, carriage):
+    from cosim.studies import apply_controller, with_controller
+
+    exp = carriage_experiment(belt_loop_for(estimate_gb(carriage, "u", "y").GB))
+    paths = {**_paths(fmus, carriage), "Pid": fmus["Pid"]}
+    record = ["Trajectory.y", "Carriage.y", "Pid.u"]
+    derived = apply_controller(exp, "pid")
+    assert derived.parameters["Pid.Kp"] == pytest.approx(3 * 250.0 ** 2 / exp.parameters["AdalineSmc.GB"], rel=1e-15)
+    r = _master(derived, paths, "gauss-seidel", record).run(exp.stop_time)
+    m = _errors(r.time, r["Trajectory.y"], r["Carriage.y"])
+    assert m["moved"] > 0.19 and m["e_rms"] < PID_E_RMS_BOUND and m["e_max"] < PID_E_MAX_BOUND, m
+    fixed = with_controller(exp, "Pid")                       # the FMU's defaults: the belt's GB = 63
+    r = _master(fixed, paths, "gauss-seidel", record).run(exp.stop_time)
+    m = _errors(r.time, r["Trajectory.y"], r["Carriage.y"])
+    assert m["e_rms"] > PID_E_RMS_BOUND and m["e_max"] > PID_E_MAX_BOUND, m

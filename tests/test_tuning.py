@@ -243,3 +243,53 @@ def test_cosim_identify_bad_input_is_one_line_and_exit_2(carriage, capsys, argv,
     assert main(["identify", str(carriage), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith(message) and err.count("\n") == 1, err
+
+
+# --- the baselines' gains from the experiment's GB -----------------------------------------------
+def _of(exp, comp):
+    return {k.split(".", 1)[1]: v for k, v in exp.parameters.items() if k.startswith(comp + ".")}
+
+
+def test_the_belt_and_piezo_baselines_keep_the_fmus_default_gains_exactly():
+    """The studies' numbers are unchanged: the gains derived from GB = 63 (GB_x, GB_F, Ts) are the defaults."""
+    from controller_fmu import pid_fmu, pid_mimo_fmu
+    from cosim.studies import apply_controller
+
+    for name in ("belt-sigmoid", "belt-pulse"):
+        pid = _of(apply_controller(name, "pid"), "Pid")
+        assert {k: pid[k] for k in ("Kp", "Ki", "Kd", "Tt")} == pid_fmu._GAINS and pid["C"] == 10.0
+        assert _of(apply_controller(name, "bl-smc"), "BoundaryLayerSmc")["GB"] == 63.0
+    for name in ("piezo-sigmoid", "piezo-sine"):
+        mimo = _of(apply_controller(name, "pid"), "PidMimo")
+        for ch, want in (("x", pid_mimo_fmu._X), ("F", pid_mimo_fmu._F)):
+            assert {k: mimo[f"{k}_{ch}"] for k in ("Kp", "Ki", "Tt")} == want
+        bl = _of(apply_controller(name, "bl-smc"), "BoundaryLayerSmcMimo")
+        assert (bl["GB_x"], bl["GB_F"]) == (0.35e-6, 1.8)
+
+
+def test_an_experiment_with_another_gb_gets_baselines_tuned_to_it():
+    from controller_fmu.baselines import simc_pi
+    from cosim.experiments import get_experiment
+    from cosim.studies import apply_controller
+
+    belt = get_experiment("belt-sigmoid").with_parameters({"AdalineSmc.GB": "10", "AdalineSmc.C": 5.0})
+    pid = _of(apply_controller(belt, "pid"), "Pid")
+    assert {k: pid[k] for k in ("Kp", "Ki", "Kd", "Tt", "C")} == pytest.approx(
+        {**triple_pole_pid(10.0, 250.0), "C": 5.0}, rel=1e-15)
+    assert _of(apply_controller(belt, "bl-smc"), "BoundaryLayerSmc")["GB"] == "10"   # shared, as given
+    piezo = get_experiment("piezo-sine").with_parameters({"MadalineSmc.GB_x": 0.7e-6, "MadalineSmc.Ts": 2e-4})
+    mimo = _of(apply_controller(piezo, "pid"), "PidMimo")
+    want = simc_pi(0.7e-6, 0.159e-3, 1e-4, 1.0 / 1500.0)
+    assert (mimo["Kp_x"], mimo["Ki_x"], mimo["Tt_x"]) == pytest.approx((want["Kp"], want["Ki"], want["Tt"]),
+                                                                       rel=1e-15)
+    assert mimo["Kp_F"] == pytest.approx(simc_pi(1.8, 0.159e-3, 1e-4, 1.0 / 1500.0)["Kp"], rel=1e-15)
+
+
+def test_a_gb_that_is_no_number_is_refused_by_name():
+    from cosim.experiments import get_experiment
+    from cosim.studies import apply_controller
+
+    with pytest.raises(ValueError, match=r"AdalineSmc.GB = 'fast': must be a number"):
+        apply_controller(get_experiment("belt-sigmoid").with_parameters({"AdalineSmc.GB": "fast"}), "pid")
+    with pytest.raises(ValueError, match=r"GB = -63.0 m/\(A.s2\) is out of range"):
+        apply_controller(get_experiment("belt-sigmoid").with_parameters({"AdalineSmc.GB": -63.0}), "pid")
