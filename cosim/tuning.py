@@ -288,7 +288,10 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
             path = Path(ensure_built([str(fmu)])[str(fmu)])
         else:
             raise ValueError(f"{str(fmu)!r} is neither an FMU file nor a project FMU ({', '.join(FMU_SOURCES)})")
-    md = read_model_description(str(path))
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:                      # not a zip, no modelDescription.xml, bad XML
+        raise ValueError(f"{str(path)!r} is not an FMU: {exc}") from None
     kinds = {v.name: (v.causality, v.type) for v in md.modelVariables}
     units = {v.name: getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
              for v in md.modelVariables}

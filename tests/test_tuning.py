@@ -216,6 +216,10 @@ def test_estimate_gb_refuses_bad_input_clearly(carriage, kwargs, message):
 def test_estimate_gb_refuses_what_is_no_fmu(tmp_path):
     with pytest.raises(ValueError, match=r"'NoSuchPlant' is neither an FMU file nor a project FMU"):
         estimate_gb("NoSuchPlant", "u", "y")
+    text = tmp_path / "plant.fmu"
+    text.write_text("not a zip")
+    with pytest.raises(ValueError, match=r"plant.fmu' is not an FMU: "):
+        estimate_gb(text, "u", "y")
 
 
 # --- cosim identify ------------------------------------------------------------------------------
