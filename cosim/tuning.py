@@ -23,8 +23,8 @@ e(k) - e(0) + Ts e_dot(0)`` and this is exactly the discrete PID of
 
 and the integral started at ``I(-1) = w_0(0) - Kp e(0) - Kd (1 - D Ts) e_dot(0)`` (0 from
 rest; :meth:`PidGains.integral_start`). With an analytic reference speed ``e_dot`` is not
-exactly the difference of e, and the two laws differ by ``K D (Ts sum e_dot - (e(k) - e(0)))``,
-the integral of that mismatch. The two laws limit u differently (the PID by back-calculation,
+exactly the difference of e, and the law exceeds the PID by
+``K D (Ts sum_{j=1..k} e_dot(j) - (e(k) - e(0)))``, the integral of that mismatch. The two laws limit u differently (the PID by back-calculation,
 the law by skipping the weight step), so they agree only while u is inside its limits.
 
 Conversely the PID has real zeros ``-C`` and ``-D``, the roots of ``z^2 - (Kp/Kd) z + Ki/Kd``:
@@ -67,8 +67,8 @@ def _finite(name: str, value, unit: str, *, positive: bool = True, allow_zero: b
     x = float(value)
     ok = math.isfinite(x) and (not positive or x > 0 or (allow_zero and x == 0))
     if not ok:
-        rel = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} = {value!r} {unit} is out of range: must be finite{' and ' + rel if positive else ''}")
+        rel = (" and >= 0" if allow_zero else " and > 0") if positive else ""
+        raise ValueError(f"{name} = {value!r} {unit} is out of range: must be finite{rel}")
     return x
 
 

@@ -93,7 +93,7 @@ def test_the_frozen_law_and_pid_law_give_the_same_u_for_the_same_errors(g, from_
 
 
 def test_with_an_analytic_e_dot_the_laws_differ_by_the_integral_of_the_mismatch():
-    """The docstring's formula: u_smc - u_pid = K D (Ts sum e_dot - (e(k) - e(0))) - K D Ts e_dot(0)."""
+    """The docstring's formula: u_smc - u_pid = K D (Ts sum_{j=1..k} e_dot(j) - (e(k) - e(0)))."""
     g = BELT
     e, de = _errors(3000, g["Ts"], seed=3)
     de = de + np.random.default_rng(4).normal(scale=0.05, size=de.size)   # not the difference of e
@@ -166,8 +166,9 @@ def test_the_gains_are_frozen_dataclasses():
 
 
 # --- GB from open-loop steps -------------------------------------------------------------------
-def belt_rigid_body_gb(p: BeltDriveParameters = BeltDriveParameters()) -> float:
+def belt_rigid_body_gb(p: BeltDriveParameters | None = None) -> float:
     """Kt r / (J_M + r^2 M_L) [m/(A s^2)]: the motor, the belt and the load as one rigid body."""
+    p = p or BeltDriveParameters()
     return p.Kt * p.r / (p.J_M + p.r ** 2 * p.M_L)
 
 
