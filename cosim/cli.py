@@ -11,6 +11,7 @@
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
+    cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
     cosim host-env
 
 Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
@@ -332,6 +333,20 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_identify(args) -> int:
+    """``cosim identify``: a plant FMU's input gain GB from two open-loop runs (cosim.tuning.estimate_gb)."""
+    from cosim.tuning import estimate_gb
+    try:
+        est = estimate_gb(args.fmu, args.input, args.output, amplitude=args.amplitude, duration=args.duration)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    (u1, u2), (a1, a2), (t0, t1) = est.amplitudes, est.accelerations, est.window
+    print(f"GB = {est.GB:.6g} {est.unit}")
+    print(f"  from {args.output} with {args.input} held at {u1:g} and {u2:g}: accelerations {a1:.6g} and "
+          f"{a2:.6g}, fitted over {t0:g} to {t1:g} s")
+    return 0
+
+
 def _cmd_host_env(args) -> int:
     from cosim.hosts import host_env_command
     return host_env_command()
@@ -411,9 +426,15 @@ def main(argv=None) -> int:
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
-    p.add_argument("target", help="an experiment, a project FMU's name, or a path to a .fmu file")
+    p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     command("host-env", help="print the environment a C host needs for these FMUs")
+    p = command("identify", help="input gain GB of a plant FMU from two open-loop steps (cosim.tuning)")
+    p.add_argument("fmu", metavar="FMU_OR_PATH", help="a project FMU's name or a path to a .fmu file")
+    p.add_argument("--input", required=True, help="the plant's input (held at U, then U/2)")
+    p.add_argument("--output", required=True, help="the plant's position output")
+    p.add_argument("--amplitude", type=float, default=1.0, metavar="U", help="held input U (default 1)")
+    p.add_argument("--duration", type=float, default=0.05, metavar="T", help="length of each run [s] (default 0.05)")
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
@@ -426,7 +447,7 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env}[args.command](args)
+                "host-env": _cmd_host_env, "identify": _cmd_identify}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

@@ -77,6 +77,20 @@ def _component_names(components) -> dict[str, str]:
     return names
 
 
+def _archive_fmu_names(fmus: Mapping[str, str]) -> dict[str, str]:
+    """Component -> the FMU's name in the archive (``resources/NAME.fmu``): a project FMU's name, or
+    the stem of an FMU given by path; ConfigurationError if two different files would share one."""
+    out: dict[str, str] = {}
+    owner: dict[str, str] = {}
+    for comp, value in fmus.items():
+        name = ssp_name(Path(value).stem) if value.endswith(".fmu") else value
+        if owner.setdefault(name, value) != value:
+            raise ConfigurationError(f"the FMUs {owner[name]!r} and {value!r} would both be resources/{name}.fmu "
+                                     "in the SSP: give them different file names")
+        out[comp] = name
+    return out
+
+
 def _connector_name(component: str, name: str) -> str:
     """An FMU variable's name as a connector (it must stay the variable's name): refused unless an identifier."""
     if not _IDENT.fullmatch(name):
@@ -189,7 +203,7 @@ def export_ssp(experiment: Experiment | str, path: Path | str, overrides: Mappin
     path = Path(path)
     if path.suffix != ".ssp":
         raise ConfigurationError(f"{str(path)!r}: an SSP archive must end in .ssp")
-    fmu_names = dict(system.experiment.fmus)
+    fmu_names = _archive_fmu_names(system.experiment.fmus)
     names = _component_names(fmu_names)
     by_component: dict[str, list] = {}
     for comp, sv, value in system.parameters:

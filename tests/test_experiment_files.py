@@ -4,7 +4,6 @@ plant FMU given by path, and every refusal naming the file, the key and what is 
 from __future__ import annotations
 
 import json
-import shutil
 import textwrap
 
 import numpy as np
@@ -16,9 +15,11 @@ from cosim.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, ge
 from cosim.result import Result
 from cosim.runner import run_experiment
 from cosim.sweep import sweep
+from tests.fmu_helpers import build_linear_stage
 
-#: a user's experiment: the controller in front of "LinearStage", an FMU file of the user's (here a
-#: copy of the belt drive under another name, in a folder of its own), with a reference of 0.02 m
+#: a user's experiment: the controller in front of "LinearStage", a plant FMU of the tests' own
+#: (tests/linear_stage_fmu.py, GB = 10) in a folder of its own, the belt's loop moved to its GB
+#: (eta = 1e-5 (63/GB)^2), with a 20 mm sigmoid
 STAGE = """
 name = "my-stage"
 description = "AdalineSmc on a linear stage of my own"
@@ -28,7 +29,7 @@ connections = [
     ["Reference.y", "AdalineSmc.y_ref"],
     ["Reference.dy", "AdalineSmc.dy_ref"],
     ["Stage.y", "AdalineSmc.y"],
-    ["AdalineSmc.u", "Stage.i_ref"],
+    ["AdalineSmc.u", "Stage.u"],
 ]
 
 [components]
@@ -39,8 +40,8 @@ Reference = "Trajectory"
 [parameters.AdalineSmc]
 C = 10.0
 D = 200.0
-eta = 1e-5
-GB = 63.0
+eta = 3.969e-4
+GB = 10.0
 u_max = 6.6
 f_velocity = 500.0
 
@@ -53,7 +54,7 @@ f_velocity = 500.0
 [[channels]]
 label = "e"
 reference = "Reference.y"
-output = "Stage.y_true"
+output = "Stage.y"
 unit = "m"
 
 [controls]
@@ -67,8 +68,7 @@ w_0 = "AdalineSmc.w_0"
 @pytest.fixture
 def stage(fmus, tmp_path):
     """The experiment file, with its plant FMU beside it under plants/."""
-    (tmp_path / "plants").mkdir()
-    shutil.copy(fmus["BeltDrive"], tmp_path / "plants" / "LinearStage.fmu")
+    build_linear_stage(tmp_path / "plants")
     path = tmp_path / "my-stage.toml"
     path.write_text(STAGE)
     return path
@@ -94,8 +94,9 @@ def test_a_users_file_runs_a_plant_fmu_given_by_path(stage, tmp_path):
     assert exp.figures == "generic" and exp.step == 1e-4
     run = run_experiment(stage)
     assert run.error is None
-    # a 20 mm move in 0.15 s tracked to 0.11 mm rms, 0.19 mm at most (measured): bounds at about 2x
-    assert 0 < run.metrics["e_rms"] < 2e-4 and run.metrics["e_max"] < 4e-4
+    # the 20 mm sigmoid tracked to 23 um rms, 56 um at most (measured): bounds at about 2x
+    assert 0 < run.metrics["e_rms"] < 5e-5 and run.metrics["e_max"] < 1.2e-4
+    assert 0.0199 < run.result["Stage.y"][-1] < 0.0201
     assert run.provenance["experiment_source"] == str(stage.resolve())
     assert run.provenance["fmus"]["Stage"]["path"] == str(tmp_path / "plants" / "LinearStage.fmu")
 
@@ -119,11 +120,18 @@ def test_cosim_run_list_info_and_figures_take_the_file(stage, tmp_path, capsys):
 
 
 def test_a_sweep_over_the_users_plant(stage, tmp_path):
-    rows = sweep(stage, [{"Stage.m_load": 1.0}, {"Stage.m_load": 8.0}], workers=0, stop_time=0.1,
+    rows = sweep(stage, [{"Stage.m": 1.0}, {"Stage.m": 8.0}], workers=0, stop_time=0.1,
                  progress=False)
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert rows[0]["e_rms"] != rows[1]["e_rms"]                 # the plant's parameter took effect
-    single = run_experiment(stage, {"Stage.m_load": 8.0}, stop_time=0.1)
+    single = run_experiment(stage, {"Stage.m": 8.0}, stop_time=0.1)
+    assert rows[1]["e_rms"] == single.metrics["e_rms"]
+
+
+def test_a_dask_sweep_ships_an_fmu_given_by_path_to_its_workers(stage):
+    rows = sweep(stage, [{"Stage.m": 1.0}, {"Stage.m": 8.0}], workers=1, stop_time=0.1, progress=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"], rows
+    single = run_experiment(stage, {"Stage.m": 8.0}, stop_time=0.1)
     assert rows[1]["e_rms"] == single.metrics["e_rms"]
 
 

@@ -1,5 +1,6 @@
 """`cosim run FILE.ssp`: our master runs any SSP 1.0 archive (cosim.ssp.load_ssp): one written by
-hand around a plant FMU of the test's own, and the round trip of `cosim export-ssp`."""
+hand around a plant FMU of the tests' own (tests/linear_stage_fmu.py), and the round trip of
+`cosim export-ssp`."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from cosim.master import ConfigurationError
 from cosim.result import Result
 from cosim.runner import run_experiment
 from cosim.ssp import export_ssp, load_ssp
+from tests.fmu_helpers import build_linear_stage
 
 SSD_NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
           'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
@@ -35,7 +37,8 @@ SSD = f"""<?xml version="1.0" encoding="UTF-8"?>
             <ssd:ParameterValues>
               <ssv:ParameterSet version="1.0" name="gains">
                 <ssv:Parameters>
-                  <ssv:Parameter name="GB"><ssv:Real value="63.0"/></ssv:Parameter>
+                  <ssv:Parameter name="GB"><ssv:Real value="10.0"/></ssv:Parameter>
+                  <ssv:Parameter name="eta"><ssv:Real value="3.969e-4"/></ssv:Parameter>
                   <ssv:Parameter name="f_velocity"><ssv:Real value="500"/></ssv:Parameter>
                   <ssv:Parameter name="anti_windup"><ssv:Boolean value="true"/></ssv:Parameter>
                 </ssv:Parameters>
@@ -55,7 +58,7 @@ SSD = f"""<?xml version="1.0" encoding="UTF-8"?>
       <ssd:Connection startElement="Reference" startConnector="y" endElement="Controller" endConnector="y_ref"/>
       <ssd:Connection startElement="Reference" startConnector="dy" endElement="Controller" endConnector="dy_ref"/>
       <ssd:Connection startElement="Stage" startConnector="y" endElement="Controller" endConnector="y"/>
-      <ssd:Connection startElement="Controller" startConnector="u" endElement="Stage" endConnector="i_ref"/>
+      <ssd:Connection startElement="Controller" startConnector="u" endElement="Stage" endConnector="u"/>
     </ssd:Connections>
     <ssd:ParameterBindings>
       <ssd:ParameterBinding>
@@ -78,44 +81,49 @@ SSD = f"""<?xml version="1.0" encoding="UTF-8"?>
 SSV = f"""<?xml version="1.0" encoding="UTF-8"?>
 <ssv:ParameterSet {SSD_NS} version="1.0" name="stage">
   <ssv:Parameters>
-    <ssv:Parameter name="Stage.m_load"><ssv:Real value="4.0"/></ssv:Parameter>
+    <ssv:Parameter name="Stage.m"><ssv:Real value="2.0"/></ssv:Parameter>
   </ssv:Parameters>
 </ssv:ParameterSet>
 """
 
 
-def _archive(path, fmus, ssd=SSD, extra=None):
+@pytest.fixture(scope="module")
+def stage_fmu(tmp_path_factory):
+    return build_linear_stage(tmp_path_factory.mktemp("stage"))
+
+
+def _archive(path, fmus, stage, ssd=SSD, extra=None):
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("SystemStructure.ssd", ssd)
         z.writestr("resources/stage.ssv", SSV)
         z.write(fmus["AdalineSmc"], "resources/AdalineSmc.fmu")
-        z.write(fmus["BeltDrive"], "resources/LinearStage.fmu")      # the test's own plant file
+        z.write(stage, "resources/LinearStage.fmu")
         z.write(fmus["Trajectory"], "resources/Trajectory.fmu")
         for name, data in (extra or {}).items():
             z.writestr(name, data)
     return path
 
 
-def test_a_hand_written_archive_runs_in_our_master(fmus, tmp_path, capsys):
-    ssp = _archive(tmp_path / "stage.ssp", fmus)
+def test_a_hand_written_archive_runs_in_our_master(fmus, stage_fmu, tmp_path, capsys):
+    ssp = _archive(tmp_path / "stage.ssp", fmus, stage_fmu)
     exp = load_ssp(ssp, step=1e-4, extract_to=tmp_path / "x")
     assert exp.order == ("Controller", "Stage", "Reference")              # the SSD's order
-    assert exp.parameters["Stage.m_load"] == 4.0                           # SSV file, prefix removed
+    assert exp.parameters["Stage.m"] == 2.0                                # SSV file, prefix removed
     assert exp.parameters["Controller.anti_windup"] is True                # inline, with its type
     assert exp.parameters["Reference.A"] == 0.02                           # system level, system name dropped
     assert exp.start_time == 0.0 and exp.stop_time == 0.3
     out = tmp_path / "out"
     assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(out)]) == 0
     r = Result.from_csv(out / "result.csv")
-    e = r["Reference.y"] - r["Stage.y_true"]
+    e = r["Reference.y"] - r["Stage.y"]
     assert len(r) == 3001
-    # the controller tracks the 20 mm sigmoid on the 4 kg stage: 0.156 mm rms, 0.063 mm at the end
-    # (measured); bounds about 2x and 3x
-    assert np.sqrt(np.mean(e ** 2)) < 3e-4 and abs(e[-1]) < 2e-4
-    assert np.max(np.abs(r["Stage.y_true"])) > 0.019                       # it did move
+    # the controller tracks the 20 mm sigmoid on the 2 kg stage: 40 um rms, 22 um at the end
+    # (measured); bounds 2x and 2.2x
+    assert np.sqrt(np.mean(e ** 2)) < 8e-5 and abs(e[-1]) < 5e-5
+    assert np.max(np.abs(r["Stage.y"])) > 0.019                            # it did move
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["provenance"]["experiment_source"] == str(ssp.resolve())
-    assert summary["parameters"]["Stage.m_load"] == 4.0
+    assert summary["parameters"]["Stage.m"] == 2.0
     # the same with another algorithm and order, as a user asks for them
     assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(tmp_path / "j"), "--algorithm", "jacobi",
                  "--stop-time", "0.05"]) == 0
@@ -144,10 +152,10 @@ def test_the_export_round_trip_is_the_experiment_bit_for_bit(fmus, tmp_path):
     (lambda s: s.replace('<ssd:Component name="Reference" source="resources/Trajectory.fmu"/>',
                          '<ssd:System name="inner"/>'), "element 'inner' is a sub-system"),
     (lambda s: s.replace('"Reference.a"', '"Ref.a"'), "system parameter 'Ref.a' names no component"),
-    (lambda s: s.replace('<ssv:Real value="63.0"/>', '<ssv:Real value="much"/>'), "'much' is not a valid ssv:Real value"),
+    (lambda s: s.replace('<ssv:Real value="10.0"/>', '<ssv:Real value="much"/>'), "'much' is not a valid ssv:Real value"),
 ])
-def test_what_an_archive_lacks_is_named(fmus, tmp_path, capsys, change, message):
-    ssp = _archive(tmp_path / "bad.ssp", fmus, ssd=change(SSD))
+def test_what_an_archive_lacks_is_named(fmus, stage_fmu, tmp_path, capsys, change, message):
+    ssp = _archive(tmp_path / "bad.ssp", fmus, stage_fmu, ssd=change(SSD))
     args = ["run", str(ssp), "--out", str(tmp_path / "o")] + ([] if "step-size" in message else
                                                                ["--step-size", "1e-4"])
     assert main(args) == 2
@@ -155,7 +163,8 @@ def test_what_an_archive_lacks_is_named(fmus, tmp_path, capsys, change, message)
     assert len(err) == 1 and message in err[0] and str(ssp) in err[0], err
 
 
-def test_an_archive_with_a_wrong_connector_is_refused_by_the_master(fmus, tmp_path, capsys):
-    ssp = _archive(tmp_path / "c.ssp", fmus, ssd=SSD.replace('endConnector="i_ref"', 'endConnector="current"'))
+def test_an_archive_with_a_wrong_connector_is_refused_by_the_master(fmus, stage_fmu, tmp_path, capsys):
+    ssp = _archive(tmp_path / "c.ssp", fmus, stage_fmu,
+                   ssd=SSD.replace('endConnector="u"', 'endConnector="current"'))
     with pytest.raises(ConfigurationError, match="current"):
         run_experiment(load_ssp(ssp, step=1e-4, extract_to=tmp_path / "x"))
