@@ -1,24 +1,39 @@
 """Speed of the co-simulation, measured side by side in one run.
 
-    python benchmarks/bench.py [--repeat 5] [--stop-time 1.0] [EXPERIMENT ...]
+    python benchmarks/bench.py [--repeat 5] [--stop-time 1.0] [--quick] [--skip PART] [EXPERIMENT ...]
 
-For each experiment (default belt-sigmoid and piezo-sine) it times, per macro step:
+One table per experiment (default belt-sigmoid and piezo-sine), medians [min, max] per 0.1 ms step,
+each row's ratio to the model-code floor and its real-time factor. The whole loop:
 
-(a) our master over the built FMUs, recording every step as ``cosim run`` does;
-(b) the same FMU classes called directly in one Python loop, no FMI: the floor
-    for this model code (their ``do_step`` and attributes, nothing recorded);
-(c) the loop a user writes first: fmpy's FMU2Slave with list-based getReal/setReal
-    per variable, recording every output into a list;
-(d) libcosimpy (libcosim, C++) over the same FMUs and connections, if installed.
+(a)  our master over the built FMUs, recording every step as ``cosim run`` does;
+(a') the same recording every 10th step (``--output-interval 1e-3``);
+(b)  the same FMU classes called directly in one Python loop, no FMI: the floor for this model
+     code (their ``do_step`` and attributes, nothing recorded);
+(c)  the loop a user writes first: fmpy's FMU2Slave with list-based getReal/setReal per variable,
+     recording every output into a list;
+(d)  libcosimpy (libcosim, C++) over the same FMUs and connections, if installed;
+(e)  a C host (tests/c_host/timing_host.c, only ``cosim host-env``'s environment) making our
+     master's calls;
+(g)  ``python -m cosim.cli run`` as whole processes, the full stop time and a short one: the
+     difference over the simulated-time difference, so start-up is left out;
+(h)  OMSimulator's Python API on ``cosim export-ssp``'s archive, if a Python with the
+     OMSimulator package is given (``--omsimulator PYTHON``) or this one has it.
 
-It prints medians with min and max over the repetitions, ratios to (b), the
-real-time factor, and a breakdown of (a): FMI calls per component, the time the
-model code takes inside each FMU (from (b)), recording and the master's own
-overhead. Then the time to make, initialise, step once and free the belt loop's
-three FMUs, with the same instance names every time (the status shim hands back
-parked instances) and with new names (real fmi2Instantiate calls), and the peak
-memory of a 60 s belt run with decimated recording against a 3 s run recorded
-every step (fresh processes).
+The plant alone, its inputs held at 0.1 (floor (b'): its model code inside run (b)): (f) the
+C host, (f') our master, (i) one ``fmpy.simulate_fmu`` call of 1 s (extraction and instantiation
+included) and, for BeltDrive, (p) a C host reading every Real variable (all causalities, as the
+FMU Compliance Checker does) with one fmi2GetReal each after every step, 30,000 steps
+(tests/c_host/pervar_host.c). Then C host / our master per call (get, set, doStep; our master's
+from a profiled run) and per step, and a breakdown of (a): FMI calls per component, the model
+code inside each FMU, recording and the master's own overhead.
+
+After the tables: the time to make, initialise, step once and free the belt loop's three FMUs,
+with the same instance names every time (the status shim hands back parked instances) and with
+new names (real fmi2Instantiate calls), and the peak memory of a 60 s belt run with decimated
+recording against a 3 s run recorded every step (fresh processes).
+
+The full run takes 3 to 4.5 minutes on 2 cores; ``--quick`` (2 repetitions, one of each process,
+no breakdown, instantiation or memory) about a minute; ``--skip`` leaves out one part.
 """
 
 from __future__ import annotations
@@ -29,6 +44,7 @@ import json
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -186,109 +202,352 @@ def instantiation(rounds=4, per_round=50):
     return statistics.median(times["same"]), statistics.median(times["new"])
 
 
-def c_host_calls(reps=9, steps=2000):
-    """Per-call cost [us] of get, set and doStep from a C host (tests/c_host/timing_host.c) with only
-    ``cosim host-env``'s environment: the belt loop on the main thread, and BeltDrive alone.
-    None when no C compiler is installed."""
-    import re
-    import shutil
-    import tempfile
+def plant(exp) -> str:
+    """The plant's component: the experiments step the controller, then the plant, then the references."""
+    return exp.order[1]
 
-    from tests.test_c_host_loop import _bare_env, write_system
 
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if not gcc:
-        return None
-    exp = get_experiment("belt-sigmoid")
-    paths = ensure_built(sorted(set(exp.fmus.values())))
-    with tempfile.TemporaryDirectory(prefix="bench_c_host_") as tmp:
-        work = Path(tmp)
-        exe = work / "timing_host"
-        subprocess.run([gcc, "-O2", "-o", str(exe), str(ROOT / "tests" / "c_host" / "timing_host.c"), "-ldl",
-                        "-lpthread"], check=True, capture_output=True)
-        system = work / "belt.txt"
-        write_system(replace(exp, stop_time=0.01), paths, work / "fmus", system, ["BeltDrive.y_true"])
+class CHosts:
+    """The C hosts of tests/c_host/, compiled once, with their system files for one experiment; they
+    run with only ``cosim host-env``'s environment. ``CHosts.make`` gives None without a C compiler."""
+
+    def __init__(self, work: Path, gcc: str, name: str):
+        from tests.test_c_host_loop import write_system
+
+        self.work, self.exp = work, get_experiment(name)
+        self.paths = ensure_built(sorted(set(self.exp.fmus.values())))
+        self.exe = {}
+        for source in ("timing_host.c", "pervar_host.c"):
+            exe = self.exe[source] = work / Path(source).stem
+            subprocess.run([gcc, "-O2", "-o", str(exe), str(ROOT / "tests" / "c_host" / source), "-ldl",
+                            "-lpthread"], check=True, capture_output=True)
+        self.system = work / "system.txt"
+        write_system(replace(self.exp, stop_time=0.01), self.paths, work / "fmus", self.system, [])
+
+    @classmethod
+    def make(cls, work: Path, name: str):
+        import shutil
+
+        gcc = shutil.which("gcc") or shutil.which("cc")
+        return cls(work, gcc, name) if gcc else None
+
+    def calls(self, reps=9, steps=2000):
+        """Maps "loop" and "PLANT alone" (inputs held at 0.1) to per-call get, set, doStep and the whole
+        loop per step [us], medians of ``reps`` x ``steps`` steps on the main thread (timing_host.c)."""
+        import re
+
+        from tests.test_c_host_loop import _bare_env
+
         out = {}
-        for label, extra in (("belt loop", []), ("BeltDrive alone", ["BeltDrive"])):
-            done = subprocess.run([str(exe), str(system), str(reps), str(steps), "main", *extra], env=_bare_env(),
-                                  capture_output=True, text=True, check=True)
-            m = re.search(r"get +([0-9.]+) +set +([0-9.]+) +doStep +([0-9.]+)", done.stdout)
+        for label, extra in (("loop", []), (f"{plant(self.exp)} alone", [plant(self.exp)])):
+            done = subprocess.run([str(self.exe["timing_host.c"]), str(self.system), str(reps), str(steps), "main",
+                                   *extra], env=_bare_env(), capture_output=True, text=True, check=True)
+            m = re.search(r"get +([0-9.]+) +set +([0-9.]+) +doStep +([0-9.]+) us/call +loop +([0-9.]+) us/step",
+                          done.stdout)
             out[label] = tuple(float(x) for x in m.groups())
-    return out
+        return out
+
+    def pervar(self, runs=1, steps=30000, comp="BeltDrive"):
+        """((median, min, max) seconds, number of variables) for ``steps`` steps of ``comp`` alone
+        (inputs held at 0.1), every Real variable read with one fmi2GetReal each after every step
+        (pervar_host.c)."""
+        from tests.test_c_host_loop import write_system
+        from tests.test_c_host_pervar import alone, real_variables, run_pervar
+
+        one = alone(self.exp, comp, self.paths, stop_time=steps * self.exp.step)
+        names = real_variables(self.paths[self.exp.fmus[comp]], comp)
+        system = self.work / f"pervar_{comp}.txt"
+        write_system(one, self.paths, self.work / "fmus", system, names)
+        summary, _ = run_pervar(self.exe["pervar_host.c"], system, runs, rows=False)
+        return tuple(float(x) for x in summary.groups()[2:]), len(names)
+
+
+def c_host_calls(reps=9, steps=2000, name="belt-sigmoid"):
+    """:meth:`CHosts.calls` for the experiment; None when no C compiler is installed."""
+    with tempfile.TemporaryDirectory(prefix="bench_c_host_") as tmp:
+        hosts = CHosts.make(Path(tmp), name)
+        return hosts.calls(reps, steps) if hosts else None
+
+
+def pervar_host(runs=3, steps=30000, comp="BeltDrive", name="belt-sigmoid"):
+    """:meth:`CHosts.pervar` for the experiment; None when no C compiler is installed."""
+    with tempfile.TemporaryDirectory(prefix="bench_pervar_") as tmp:
+        hosts = CHosts.make(Path(tmp), name)
+        return hosts.pervar(runs, steps, comp) if hosts else None
+
+
+def master_calls(exp, paths):
+    """Our master's mean cost [us] per fmi2GetReal, fmi2SetReal and fmi2DoStep call (profiled run,
+    recording every output), counting the components that make each call."""
+    _, r = run_master(exp, paths, profile=True)
+    prof, k = r.profile, r.profile["steps"]
+    out = []
+    for call in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"):
+        times = [prof[f"{c}.{call}"] for c in exp.order if prof.get(f"{c}.{call}", 0.0) > 0]
+        out.append(sum(times) / (k * len(times)) * 1e6 if times else float("nan"))
+    return tuple(out)
+
+
+def run_master_alone(exp, paths, comp, stop_time):
+    """Seconds for our master running ``comp`` alone, inputs held at 0.1, recording every output."""
+    from tests.test_c_host_pervar import alone
+
+    one = alone(exp, comp, paths, stop_time=stop_time)
+    return run_master(one, paths)[0]
+
+
+def run_simulate_fmu(exp, paths, comp, stop_time=1.0):
+    """Seconds for one ``fmpy.simulate_fmu`` call of ``comp`` alone (inputs held at 0.1, the
+    experiment's parameters of it), output every step: extraction and instantiation included."""
+    from fmpy import simulate_fmu
+
+    from tests.test_c_host_pervar import alone
+
+    one = alone(exp, comp, paths, stop_time=stop_time)
+    m = Master({comp: paths[exp.fmus[comp]]}, parameters=one.parameters, step=exp.step)
+    start = {v.name: value for _, v, value in m.parameters}
+    t0 = time.perf_counter()
+    simulate_fmu(str(paths[exp.fmus[comp]]), stop_time=stop_time, step_size=exp.step, output_interval=exp.step,
+                 start_values=start, fmi_type="CoSimulation")
+    return time.perf_counter() - t0
+
+
+def run_cli(name, stop_time):
+    """Seconds for ``python -m cosim.cli run NAME --out DIR --stop-time T`` as a whole process."""
+    with tempfile.TemporaryDirectory(prefix="bench_cli_") as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cosim.cli", "run", name, "--out", str(Path(tmp) / "out"),
+                        "--stop-time", repr(stop_time)], cwd=ROOT, check=True, capture_output=True)
+        return time.perf_counter() - t0
+
+
+_OMS_SCRIPT = r"""
+import sys, time
+from OMSimulator import OMSimulator
+oms = OMSimulator()
+path, stop, step = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+t0 = time.perf_counter()
+model, status = oms.importFile(path)
+assert status == 0, status
+oms.setResultFile(model, "")
+oms.setStopTime(model, stop)
+oms.setFixedStepSize(model + ".root", step)
+for call in (oms.instantiate, oms.initialize, oms.simulate, oms.terminate, oms.delete):
+    assert call(model) == 0, call
+print(time.perf_counter() - t0)
+"""
+
+
+def omsimulator_python(python=None):
+    """A Python interpreter that imports OMSimulator (``python``, else this one), or None."""
+    for exe in ([python] if python else []) + [sys.executable]:
+        if subprocess.run([exe, "-c", "import OMSimulator"], capture_output=True).returncode == 0:
+            return exe
+    return None
+
+
+def run_omsimulator(python, name, stop_time):
+    """Seconds (import, instantiate, simulate, no result file) for OMSimulator's Python API on the
+    experiment's SSP archive (``cosim export-ssp``)."""
+    exp = get_experiment(name)
+    with tempfile.TemporaryDirectory(prefix="bench_oms_") as tmp:
+        ssp = Path(tmp) / f"{name}.ssp"
+        subprocess.run([sys.executable, "-m", "cosim.cli", "export-ssp", name, str(ssp), "--stop-time",
+                        repr(stop_time)], cwd=ROOT, check=True, capture_output=True)
+        done = subprocess.run([python, "-c", _OMS_SCRIPT, str(ssp), repr(stop_time), repr(exp.step)], cwd=tmp,
+                              check=True, capture_output=True, text=True)
+        return float(done.stdout.strip().splitlines()[-1])
+
+
+SECTIONS = ("chost", "pervar", "fmpy", "cli", "oms", "breakdown", "instantiation", "memory")
+CLI_SHORT = {"belt-sigmoid": 0.3, "piezo-sine": 0.4}     # the short `cosim run` of the end-to-end rows
+
+
+def _row(label, seconds, steps, floor, h, note=""):
+    """One table line: us/step median [min, max], ratio to the floor, real-time factor."""
+    if seconds is None:
+        return f"  {label:50s} {note or 'not installed':>22s}"
+    med, lo, hi = (x / steps * 1e6 for x in (seconds if isinstance(seconds, tuple) else (seconds,) * 3))
+    rt = h * 1e6 / med
+    return f"  {label:50s} {med:7.2f} [{lo:6.2f}, {hi:6.2f}] {med / floor:7.2f} {rt:9.2f}  {note}".rstrip()
+
+
+def experiment_table(name, args, oms_python):
+    """Every row of one experiment, timed and printed."""
+    from tests.test_c_host_pervar import alone
+
+    exp = replace(get_experiment(name), stop_time=args.stop_time)
+    full = get_experiment(name).stop_time
+    paths = ensure_built(sorted(set(exp.fmus.values())))
+    n, h, comp = round(exp.stop_time / exp.step), exp.step, plant(exp)
+    skip = set(args.skip)
+    keys = ("a", "a10", "b", "b1", "c", "d", "f1", "i", "p")
+    times = {k: [] for k in keys}
+    work = tempfile.TemporaryDirectory(prefix="bench_c_hosts_")
+    hosts = CHosts.make(Path(work.name), name) if "chost" not in skip or "pervar" not in skip else None
+    c_runs, m_calls, m_alone = [], [], []
+    for _ in range(args.repeat):                      # interleaved, so drifts in load hit all alike
+        times["a"].append(run_master(exp, paths)[0])
+        m = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
+                   step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=10)
+        t0 = time.perf_counter()
+        m.run(exp.stop_time)
+        times["a10"].append(time.perf_counter() - t0)
+        times["b"].append(run_floor(exp))
+        inside = {}
+        run_floor(exp, inside)
+        times["b1"].append(inside[comp])
+        times["c"].append(run_naive(exp, paths))
+        d = run_libcosim(exp)
+        if d is not None:
+            times["d"].append(d)
+        times["f1"].append(run_master_alone(exp, paths, comp, exp.stop_time))
+        if "fmpy" not in skip:
+            times["i"].append(run_simulate_fmu(exp, paths, comp, 1.0))
+        if hosts and "chost" not in skip:
+            c_runs.append(hosts.calls(args.c_reps))
+            m_calls.append(master_calls(exp, paths))
+            m_alone.append(master_calls(alone(exp, comp, paths, stop_time=exp.stop_time), paths))
+        if hosts and comp == "BeltDrive" and "pervar" not in skip:
+            (seconds, _, _), n_vars = hosts.pervar(1)
+            times["p"].append(seconds)
+    work.cleanup()
+    med = {k: stats(v) if v else None for k, v in times.items()}
+    floor, floor1 = med["b"][0] / n * 1e6, med["b1"][0] / n * 1e6
+    chost = calls = calls_alone = None
+    if c_runs:                                        # medians over the repetitions, value by value
+        chost = {label: tuple(statistics.median(r[label][j] for r in c_runs) for j in range(4))
+                 for label in c_runs[0]}
+        chost_range = {label: stats([r[label][3] for r in c_runs]) for label in c_runs[0]}
+        calls = tuple(statistics.median(r[j] for r in m_calls) for j in range(3))
+        calls_alone = tuple(statistics.median(r[j] for r in m_alone) for j in range(3))
+    cli = None
+    if "cli" not in skip and name in CLI_SHORT:
+        runs = {"full": [], "short": []}
+        for _ in range(args.cli_repeat):
+            runs["full"].append(run_cli(name, full))
+            runs["short"].append(run_cli(name, CLI_SHORT[name]))
+        cli = {k: statistics.median(v) for k, v in runs.items()}
+    oms = None
+    if "oms" not in skip and oms_python:
+        oms = [run_omsimulator(oms_python, name, full) for _ in range(args.cli_repeat)]
+
+    print(f"\n{name}: {exp.step * 1e3:g} ms steps, {n} steps a run unless said, medians of {args.repeat} "
+          f"[min, max]")
+    print(f"  {'':50s} {'us/step':>22s} {'/floor':>7s} {'x real':>9s}")
+    print("  the whole loop (floor: (b))")
+    print(_row("(a)  our master, recording every step", med["a"], n, floor, h))
+    print(_row("(a') our master, recording every 10th step", med["a10"], n, floor, h, "--output-interval 1e-3"))
+    print(_row("(b)  model code, no FMI", med["b"], n, floor, h))
+    print(_row("(c)  fmpy, per-variable lists", med["c"], n, floor, h))
+    print(_row("(d)  libcosimpy", med["d"], n, floor, h))
+    if chost:
+        print(_row("(e)  C host (timing_host.c)", tuple(x * 1e-6 * n for x in chost_range["loop"]), n, floor, h,
+                   f"each run: median of {args.c_reps} x 2000 steps"))
+    else:
+        print(_row("(e)  C host (timing_host.c)", None, n, floor, h, "skipped" if "chost" in skip else "no gcc"))
+    if cli:
+        d_sim = full - CLI_SHORT[name]
+        d_wall = cli["full"] - cli["short"]
+        d_steps = round(d_sim / exp.step)
+        print(_row(f"(g)  cosim run, {full:g} s minus {CLI_SHORT[name]:g} s", d_wall, d_steps, floor, h,
+                   f"whole processes: {cli['full']:.2f} s and {cli['short']:.2f} s, median of {args.cli_repeat}"))
+    else:
+        print(_row("(g)  cosim run, whole processes", None, n, floor, h, "skipped"))
+    if oms:
+        steps_full = round(full / exp.step)
+        print(_row(f"(h)  OMSimulator, Python API, {full:g} s", stats(oms), steps_full, floor, h,
+                   "SSP from cosim export-ssp, no result file"))
+    else:
+        print(_row("(h)  OMSimulator", None, n, floor, h, "skipped" if "oms" in skip else "not installed"))
+    print(f"  {comp} alone, inputs held at 0.1 (floor: (b'))")
+    print(_row(f"(b') model code of {comp}, in the loop's run (b)", med["b1"], n, floor1, h))
+    if chost:
+        print(_row("(f)  C host (timing_host.c)", tuple(x * 1e-6 * n for x in chost_range[f"{comp} alone"]), n,
+                   floor1, h, "also one fmi2SetReal a step"))
+    print(_row("(f') our master, recording every output", med["f1"], n, floor1, h))
+    if times["i"]:
+        print(_row("(i)  fmpy.simulate_fmu, 1 s, output every step", med["i"], round(1.0 / exp.step), floor1, h,
+                   "the whole call"))
+    if times["p"]:
+        s_med, s_lo, s_hi = med["p"]
+        print(_row(f"(p)  C host, {n_vars} fmi2GetReal (one per Real) a step", med["p"], 30000, floor1, h,
+                   f"30,000 steps: {s_med:.3f} s [{s_lo:.3f}, {s_hi:.3f}] (target <= 1.5 s)"))
+    if chost:
+        mg, ms, md = calls
+        cg, cs, cd, cl = chost["loop"]
+        a_step = med["a"][0] / n * 1e6
+        print(f"  C host / our master (target <= 1.5), us per call: get {cg:.2f} / {mg:.2f} = {cg / mg:.2f}, "
+              f"set {cs:.2f} / {ms:.2f} = {cs / ms:.2f}, doStep {cd:.2f} / {md:.2f} = {cd / md:.2f}")
+        one = chost[f"{comp} alone"]
+        f1 = med["f1"][0] / n * 1e6
+        ag, _, ad = calls_alone
+        print(f"    {comp} alone, us per call: get {one[0]:.2f} / {ag:.2f} = {one[0] / ag:.2f}, set {one[1]:.2f} / -, "
+              f"doStep {one[2]:.2f} / {ad:.2f} = {one[2] / ad:.2f} (our master reads every output, "
+              f"the C host one)")
+        print(f"    us per step: loop {cl:.2f} / {a_step:.2f} = {cl / a_step:.2f}; {comp} alone {one[3]:.2f} / "
+              f"{f1:.2f} = {one[3] / f1:.2f}")
+        print(f"    the C host's loop: {h * 1e6 / cl:.2f}x real time (target >= 3, <= 33 us a step)")
+    if "breakdown" not in skip:
+        breakdown(exp, paths)
+
+
+def breakdown(exp, paths):
+    """Where (a)'s time goes: FMI calls per component, the model code inside them, the rest."""
+    _, r = run_master(exp, paths, profile=True)
+    inside = {}
+    run_floor(exp, inside)
+    prof = r.profile
+    k = prof["steps"]
+    fmi = sum(v for key, v in prof.items() if "." in key)
+    print("  breakdown of (a), profiled run (timing adds its own cost), us/step:")
+    for comp in exp.order:
+        calls = {c: prof[f"{comp}.{c}"] / k * 1e6 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}
+        model = inside[comp] / k * 1e6
+        print(f"    {comp:14s} set {calls['fmi2SetReal']:5.2f}  doStep {calls['fmi2DoStep']:6.2f} "
+              f"(model code {model:5.2f}, FMI {calls['fmi2DoStep'] - model:5.2f})  get {calls['fmi2GetReal']:5.2f}")
+    loop = prof["loop"] / k * 1e6
+    overhead = loop - fmi / k * 1e6 - prof["recording"] / k * 1e6
+    print(f"    FMI calls {fmi / k * 1e6:.2f}, recording {prof['recording'] / k * 1e6:.2f}, "
+          f"master overhead {overhead:.2f} ({100 * overhead / loop:.1f} % of the loop {loop:.2f})")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiments", nargs="*", default=["belt-sigmoid", "piezo-sine"])
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--stop-time", type=float, default=1.0, help="simulated seconds per run (default 1)")
-    ap.add_argument("--no-memory", action="store_true", help="skip the 60 s memory probe")
+    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the in-process rows (default 5)")
+    ap.add_argument("--stop-time", type=float, default=1.0, help="simulated seconds per in-process run (default 1)")
+    ap.add_argument("--cli-repeat", type=int, default=3, help="repetitions of each whole process (default 3)")
+    ap.add_argument("--c-reps", type=int, default=5,
+                    help="repetitions of 2000 steps in each C-host run, one run a repetition (default 5)")
+    ap.add_argument("--skip", action="append", default=[], choices=SECTIONS, help="leave a part out (repeatable)")
+    ap.add_argument("--quick", action="store_true",
+                    help="2 repetitions, 1 of each process, 3 C-host reps; no breakdown, instantiation or memory")
+    ap.add_argument("--no-memory", action="store_true", help="skip the 60 s memory probe (as --skip memory)")
+    ap.add_argument("--omsimulator", metavar="PYTHON", default=None,
+                    help="a Python interpreter with the OMSimulator package (default: this one, if it has it)")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.repeat, args.cli_repeat, args.c_reps = 2, 1, 3
+        args.skip += ["breakdown", "instantiation", "memory"]
+    if args.no_memory:
+        args.skip.append("memory")
+    oms_python = omsimulator_python(args.omsimulator) if "oms" not in args.skip else None
+    t_start = time.perf_counter()
     for name in args.experiments:
         if name not in EXPERIMENTS:
             print(f"{name}: not an experiment here (known: {', '.join(EXPERIMENTS)}), skipped")
             continue
-        exp = replace(get_experiment(name), stop_time=args.stop_time)
-        paths = ensure_built(sorted(set(exp.fmus.values())))
-        n = round(exp.stop_time / exp.step)
-        times = {"a": [], "b": [], "c": [], "d": []}
-        for _ in range(args.repeat):                  # interleaved, so drifts in load hit all alike
-            times["a"].append(run_master(exp, paths)[0])
-            times["b"].append(run_floor(exp))
-            times["c"].append(run_naive(exp, paths))
-            d = run_libcosim(exp)
-            if d is not None:
-                times["d"].append(d)
-        labels = {"a": "(a) our master, recording", "b": "(b) model code, no FMI", "c": "(c) fmpy, per-variable lists",
-                  "d": "(d) libcosimpy"}
-        floor = statistics.median(times["b"])
-        print(f"\n{name}: {n} steps of {exp.step * 1e3:g} ms, {args.repeat} repetitions, "
-              f"median [min, max] per step")
-        print(f"  {'':32s} {'us/step':>22s} {'÷(b)':>6s} {'real-time factor':>17s}")
-        for key, label in labels.items():
-            if not times[key]:
-                print(f"  {label:32s} {'not installed':>22s}")
-                continue
-            med, lo, hi = (x / n * 1e6 for x in stats(times[key]))
-            print(f"  {label:32s} {med:7.1f} [{lo:6.1f}, {hi:6.1f}] {med / (floor / n * 1e6):6.2f} "
-                  f"{exp.stop_time / (med * n * 1e-6):17.2f}")
-        a = statistics.median(times["a"])
-        print(f"  (a) vs (c): {statistics.median(times['c']) / a:.2f}x faster", end="")
-        if times["d"]:
-            print(f"; (a) vs (d): {statistics.median(times['d']) / a:.2f}x faster")
-        else:
-            print()
-        _, r = run_master(exp, paths, profile=True)
-        inside = {}
-        run_floor(exp, inside)
-        prof = r.profile
-        k = prof["steps"]
-        fmi = sum(v for key, v in prof.items() if "." in key)
-        print("  breakdown of (a), profiled run (timing adds its own cost), us/step:")
-        for comp in exp.order:
-            calls = {c: prof[f"{comp}.{c}"] / k * 1e6 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}
-            model = inside[comp] / k * 1e6
-            print(f"    {comp:14s} set {calls['fmi2SetReal']:5.2f}  doStep {calls['fmi2DoStep']:6.2f} "
-                  f"(model code {model:5.2f}, FMI {calls['fmi2DoStep'] - model:5.2f})  get {calls['fmi2GetReal']:5.2f}")
-        loop = prof["loop"] / k * 1e6
-        overhead = loop - fmi / k * 1e6 - prof["recording"] / k * 1e6
-        print(f"    FMI calls {fmi / k * 1e6:.2f}, recording {prof['recording'] / k * 1e6:.2f}, "
-              f"master overhead {overhead:.2f} ({100 * overhead / loop:.1f} % of the loop {loop:.2f})")
-    same, new = instantiation()
-    print(f"\ninstantiation: belt loop (3 FMUs) made, initialised, stepped once and freed, median of 200: "
-          f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
-    calls = c_host_calls()
-    if calls is None:
-        print("\nC host: no C compiler (gcc) on PATH, skipped")
-    else:
-        print("\nC host (tests/c_host/timing_host.c, only `cosim host-env`'s environment), median of 9 x 2000 "
-              "steps, us per call:")
-        for label, (get, set_, step) in calls.items():
-            print(f"  {label:16s} get {get:5.2f}  set {set_:5.2f}  doStep {step:6.2f}")
-    if not args.no_memory:
+        experiment_table(name, args, oms_python)
+    if "instantiation" not in args.skip:
+        same, new = instantiation()
+        print(f"\ninstantiation: belt loop (3 FMUs) made, initialised, stepped once and freed, median of 200: "
+              f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
+    if "memory" not in args.skip:
         short, long = memory_probe()
         print(f"\nmemory: 3 s belt run recorded every step: peak RSS {short['peak_rss_mib']:.1f} MiB; "
               f"60 s run (600,000 steps) recorded every 100th: {long['peak_rss_mib']:.1f} MiB")
+    print(f"\nbench: {time.perf_counter() - t_start:.0f} s")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@
  * SYSTEM: the file tests/test_c_host_loop.py's write_system writes (FMUs, starts, connections, order).
  * MODE: main (all reps on the main thread), fresh (each rep on a new pthread, joined),
  *       conc (4 threads at once, each with its own instances, results compared)
- * ONLY: restrict to one component (its inputs set to constants). */
+ * ONLY: restrict to one component (its inputs set to 0.1 at every step).
+ * Prints the median per call of each function and of the whole loop per step (the calls, the timer
+ * reads around them and the copying of connected values). At most 64 reps. */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <pthread.h>
@@ -44,7 +46,7 @@ static void load(void) {
     }
 }
 
-typedef struct { void *c[8]; double val[8][64]; double tget, tset, tstep; long nget, nset, nstep; double last; int tag; } Sys;
+typedef struct { void *c[8]; double val[8][64]; double tget, tset, tstep; long nget, nset, nstep; double last; int tag; double tloop; } Sys;
 
 static void make(Sys *s, int tag) {
     for (int i = 0; i < nf; i++) {
@@ -77,12 +79,14 @@ static void drop(Sys *s) { for (int i = 0; i < nf; i++) if (s->c[i]) { CK(F[i].t
 
 static int cmpd(const void *a, const void *b) { double x = *(double *)a, y = *(double *)b; return (x > y) - (x < y); }
 static Sys MAIN; static int rep_i;
-static void *one_rep(void *p) { (void)p; run(&MAIN, steps, 50 + (long)(rep_i - 1) * steps); return NULL; }
+static void *one_rep(void *p) { (void)p; double a = now(); run(&MAIN, steps, 50 + (long)(rep_i - 1) * steps);
+    MAIN.tloop = now() - a; return NULL; }
 static void *conc(void *p) { Sys *s = p; make(s, s->tag); run(s, steps * reps, 0); drop(s); return NULL; }
 
 int main(int argc, char **argv) {
     if (argc < 5) return 2;
     FILE *f = fopen(argv[1], "r"); reps = atoi(argv[2]); steps = atoi(argv[3]); const char *mode = argv[4];
+    if (!f || reps < 1 || reps > 64 || steps < 1) return 2;
     char line[8192], a[600], b[600], c2[600], d[600];
     while (fgets(line, sizeof line, f)) {
         if (sscanf(line, "fmu %63s %511s %127s %127s", F[nf].name, F[nf].dir, F[nf].id, F[nf].guid) == 4) nf++;
@@ -108,17 +112,19 @@ int main(int argc, char **argv) {
     }
     make(&MAIN, 0);
     run(&MAIN, 50, 0); memset(&MAIN.tget, 0, 6 * sizeof(double));   /* warm-up; zero the counters */
-    double g[64], st[64], dst[64];
+    double g[64], st[64], dst[64], lp[64];
     for (rep_i = 1; rep_i <= reps; rep_i++) {
         MAIN.tget = MAIN.tset = MAIN.tstep = 0; MAIN.nget = MAIN.nset = MAIN.nstep = 0;
         if (!strcmp(mode, "fresh")) { pthread_t t; pthread_create(&t, NULL, one_rep, NULL); pthread_join(t, NULL); }
         else one_rep(NULL);
         g[rep_i - 1] = 1e6 * MAIN.tget / MAIN.nget; st[rep_i - 1] = MAIN.nset ? 1e6 * MAIN.tset / MAIN.nset : 0;
-        dst[rep_i - 1] = 1e6 * MAIN.tstep / MAIN.nstep;
+        dst[rep_i - 1] = 1e6 * MAIN.tstep / MAIN.nstep; lp[rep_i - 1] = 1e6 * MAIN.tloop / steps;
     }
     drop(&MAIN);
     qsort(g, reps, sizeof *g, cmpd); qsort(st, reps, sizeof *st, cmpd); qsort(dst, reps, sizeof *dst, cmpd);
-    printf("%-6s %-10s get %6.2f  set %6.2f  doStep %6.2f us/call (median of %d reps x %d steps) last %.17g\n", mode,
-           only >= 0 ? F[only].name : "belt-loop", g[reps / 2], st[reps / 2], dst[reps / 2], reps, steps, MAIN.last);
+    qsort(lp, reps, sizeof *lp, cmpd);
+    printf("%-6s %-10s get %6.2f  set %6.2f  doStep %6.2f us/call  loop %7.2f us/step (median of %d reps x %d steps) "
+           "last %.17g\n", mode, only >= 0 ? F[only].name : "loop", g[reps / 2], st[reps / 2], dst[reps / 2],
+           lp[reps / 2], reps, steps, MAIN.last);
     return 0;
 }
