@@ -9,6 +9,7 @@
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
+    cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp [--out DIR] [--workers N]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
@@ -286,6 +287,17 @@ def _cmd_study(args) -> int:
         kw["stop_time"] = stop
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
+    if (args.study == "controllers") != (args.experiment is not None):
+        raise UsageError("cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp: the controllers "
+                         "study needs --experiment, and only it takes one")
+    if args.study == "controllers":
+        exp = _experiment(args.experiment, None)
+        rows = studies.controllers_study(exp, out, **kw)
+        bad = sum(r["status"] != "ok" for r in rows)
+        print(f"controllers: {out / 'controllers.md'} ({len(rows)} runs, {bad} failed)")
+        if bad:
+            print(f"error: {bad} of {len(rows)} study runs failed (the table says which and why)", file=sys.stderr)
+        return 1 if bad else 0
     names = ("belt", "hold", "piezo") if args.study == "all" else (args.study,)
     runs = failed = 0
     for name in names:
@@ -410,7 +422,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = command("study", help="robustness studies: paper's law against the baselines")
-    p.add_argument("study", choices=("belt", "hold", "piezo", "all"))
+    p.add_argument("study", choices=("belt", "hold", "piezo", "all", "controllers"))
+    p.add_argument("--experiment", default=None, metavar="EXPERIMENT",
+                   help="controllers study: the experiment (built-in, FILE.toml or FILE.ssp) every controller runs")
     p.add_argument("--rig", action="append", choices=("belt", "piezo"),
                    help="hold study: this rig only (repeatable; default both)")
     p.add_argument("--stop-time", type=float, default=None,

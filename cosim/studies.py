@@ -48,7 +48,7 @@ from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
 from cosim.tuning import baseline_gains
 from plant_models.belt_drive import BeltDriveParameters
 
-__all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
+__all__ = ["controllers_study", "CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
            "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
            "draw_run_figures", "hold_metrics", "RAW", "eta_for_gain"]
 
@@ -274,10 +274,10 @@ PIEZO_SHOWN = (("x_rms", "x_rms [um]", 1e6), ("x_max", "x_max [um]", 1e6), ("F_r
                ("F_max", "F_max [N]", 1.0), ("V2_tv", "V2 total variation [V]", 1.0))
 
 
-def _grid_tasks(experiment: str, variants: Sequence[Variant], controllers: Sequence[str],
+def _grid_tasks(experiment: str | Experiment, variants: Sequence[Variant], controllers: Sequence[str],
                 stop_time: float | None, key_prefix: tuple = ()) -> list[Task]:
     tasks = []
-    base = get_experiment(experiment)
+    base = experiment if isinstance(experiment, Experiment) else get_experiment(experiment)
     for v in variants:
         for c in controllers:
             if v.controllers is not None and c not in v.controllers:
@@ -383,6 +383,37 @@ def belt_study(out: str | Path, *, variants: Sequence[Variant] = BELT_VARIANTS,
                 title="belt-sigmoid: RMS tracking error")
     _bar_figure(rows, "u_tv", 1.0, "total variation of u [A]", controllers, out / "belt-u_tv.png",
                 title="belt-sigmoid: control activity")
+    return rows
+
+
+def controllers_study(experiment: str | os.PathLike | Experiment, out: str | Path, *,
+                      controllers: Sequence[str] = BASELINE_CHOICES, stop_time: float | None = None,
+                      workers: int = 2, scheduler: str | None = None, fmu_dir=None, progress=True) -> list[dict]:
+    """Any experiment (built-in, file, SSP archive or object) run by every controller of ``controllers``:
+    ``controllers.csv`` and ``controllers.md`` in ``out``, one row per controller.
+
+    The baselines take their gains from the experiment's GB (:func:`apply_controller`); the table
+    shows each channel's RMS, maximum and final error and each control's total variation.
+    """
+    exp = experiment if isinstance(experiment, Experiment) else get_experiment(experiment)
+    out = Path(out)
+    tasks = _grid_tasks(exp, (Variant("nominal"),), controllers, stop_time)
+    results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
+    rows = _rows(tasks, results, ("variant", "controller"))
+    write_table(rows, out, "controllers")
+    shown = [m for ch in exp.channels for m in ((f"{ch.label}_rms", f"{ch.label}_rms [{ch.unit}]", 1.0),
+                                                (f"{ch.label}_max", f"{ch.label}_max [{ch.unit}]", 1.0),
+                                                (f"{ch.label}_ss", f"{ch.label}_ss [{ch.unit}]", 1.0))]
+    shown += [(f"{label}_tv", f"{label} total variation", 1.0) for label, _ in exp.controls]
+    lines = [f"# {exp.name}: every controller", "", f"{exp.description} ({exp.source}); stop time "
+             f"{stop_time if stop_time is not None else exp.stop_time:g} s.", "",
+             "| controller | status | " + " | ".join(h for _, h, _ in shown) + " |",
+             "|---|---|" + "---:|" * len(shown)]
+    for r in rows:
+        cells = [f"{r[m] * k:.4g}" if isinstance(r.get(m), float) else "—" for m, _, k in shown]
+        lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "controllers.md").write_text("\n".join(lines) + "\n")
     return rows
 
 

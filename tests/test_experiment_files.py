@@ -3,6 +3,7 @@ plant FMU given by path, and every refusal naming the file, the key and what is 
 
 from __future__ import annotations
 
+import csv
 import json
 import textwrap
 
@@ -181,3 +182,17 @@ def test_a_missing_plant_file_or_experiment_file_is_named(tmp_path, capsys):
     assert f"unknown FMU '{tmp_path / 'gone.fmu'}' (no such file)" in err
     assert main(["run", str(tmp_path / "none.toml")]) == 2
     assert "experiment file" in capsys.readouterr().err
+
+
+def test_the_controllers_study_runs_every_controller_on_a_users_file(stage, tmp_path, capsys):
+    out = tmp_path / "study"
+    assert main(["study", "controllers", "--experiment", str(stage), "--workers", "0", "--stop-time", "0.2",
+                 "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "controllers.csv").open()))
+    assert [r["controller"] for r in rows] == ["paper", "paper-raw", "frozen", "pid", "bl-smc"]
+    assert all(r["status"] == "ok" for r in rows)
+    assert len({r["e_rms"] for r in rows}) >= 4                  # different controllers, different runs
+    table = (out / "controllers.md").read_text()
+    assert "| controller | status | e_rms [m] |" in table and "| pid | ok |" in table
+    assert main(["study", "controllers", "--out", str(out)]) == 2
+    assert "needs --experiment" in capsys.readouterr().err
