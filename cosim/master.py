@@ -13,6 +13,18 @@ ctypes arrays through fmpy's raw function pointers; every status is checked.
 On an error or discard the run stops with :class:`CoSimulationError`, which
 names the component, the call, the time and the FMU's own log messages, and
 carries the result recorded up to that point.
+
+The stepping loop runs in C by default (the native loop, ``cosim/stepper.c``): the
+same calls in the same order through the same function pointers, with the same time
+grid, so the results are bit-identical to the Python loop's; only the interpreter's
+work per step is gone. The C source is compiled with the system C compiler (``$CC``,
+else ``gcc`` or ``cc``) on first use into ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi``
+(default ``~/.cache/...``), keyed by a hash of the source and the compiler. Without a
+compiler the master steps in Python. ``Master(loop=...)`` chooses: ``"auto"`` (native
+when it can be compiled, else Python), ``"native"`` or ``"python"``; the environment
+variable ``COSIM_LOOP`` (``auto``, ``native`` or ``python``) sets the default, e.g.
+``COSIM_LOOP=python`` for a machine without a C compiler. A profiled run
+(``run(profile=True)``) always steps in Python, which times each call.
 """
 
 from __future__ import annotations
@@ -21,9 +33,12 @@ import atexit
 import ctypes
 import hashlib
 import itertools
+import logging
 import math
 import os
+import shlex
 import shutil
+import subprocess
 import sys
 import tempfile
 import time as _time
@@ -42,10 +57,13 @@ from cosim.archives import check_archive
 from cosim.result import Result
 from plant_models.trajectory import SHAPES
 
-__all__ = ["Master", "CoSimulationError", "ConfigurationError", "ALGORITHMS", "VALUE_NAMES", "record_every_for",
-           "recording_budget"]
+__all__ = ["Master", "CoSimulationError", "ConfigurationError", "ALGORITHMS", "LOOPS", "VALUE_NAMES",
+           "record_every_for", "recording_budget", "native_stepper"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: the stepping loops: native (C) when it can be compiled else Python, native only, Python only
+LOOPS = ("auto", "native", "python")
+_LOG = logging.getLogger(__name__)
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
@@ -68,8 +86,115 @@ class CoSimulationError(RuntimeError):
 #: wall-clock seconds between two calls of a run's progress callback
 _PROGRESS_EVERY = 0.1
 
+#: the most wall-clock seconds one call of the native loop runs (a whole number of rows, at least one)
+_CHUNK_SECONDS = 0.1
+
 #: the most memory a run's recording may take [bytes]; None: half of the available memory
 RECORDING_BUDGET: int | None = None
+
+STEPPER_SOURCE = Path(__file__).with_name("stepper.c")
+_STEPPER_FLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-std=c99", "-ffp-contract=off", "-fno-fast-math")
+
+
+class _Plan(ctypes.Structure):
+    """One component of the native loop's plan (``cosim_component`` in cosim/stepper.c)."""
+    _fields_ = [("handle", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("get_real", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("in_val", ctypes.c_void_p),
+                ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t), ("out_vr", ctypes.c_void_p),
+                ("out_val", ctypes.c_void_p), ("n_out", ctypes.c_size_t)]
+
+
+class _Failure(ctypes.Structure):
+    """Where the native loop stopped (``cosim_failure``): plan index, call (0 set, 1 step, 2 get), status."""
+    _fields_ = [("component", ctypes.c_int64), ("call", ctypes.c_int64), ("status", ctypes.c_int64)]
+
+
+_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+_NATIVE: list = []                      # [(the loaded function or None, why not)] once tried in this process
+
+
+def _compiler() -> list[str] | None:
+    """The C compiler command: ``$CC`` if set (split as a shell would), else gcc or cc; None if not found."""
+    cc = shlex.split(os.environ.get("CC", ""))
+    if cc:
+        found = shutil.which(cc[0])
+        return [found, *cc[1:]] if found else None
+    found = shutil.which("gcc") or shutil.which("cc")
+    return [found] if found else None
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "sliding-mode-neuro-fmi"
+
+
+def _compile_stepper(cc: list[str], folder: Path) -> Path:
+    """``stepper-HASH.so`` in ``folder``, compiled from :data:`STEPPER_SOURCE` by the command ``cc``
+    unless it is there.
+
+    HASH covers the source, the flags, the machine and the compiler (the command, and the
+    resolved executable's path, size and time).
+    The library is compiled into a temporary file and renamed into place, so processes
+    compiling at once each rename a whole library. RuntimeError if the compiler fails.
+    """
+    source = STEPPER_SOURCE.read_bytes()
+    real = os.path.realpath(cc[0])
+    st = os.stat(real)
+    key = hashlib.sha256(b"\0".join([source, " ".join([*cc, *_STEPPER_FLAGS]).encode(), real.encode(),
+                                     f"{st.st_size}:{st.st_mtime_ns}:{os.uname().machine}".encode()])
+                         ).hexdigest()[:16]
+    target = folder / f"stepper-{key}.so"
+    if target.is_file():
+        return target
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".stepper-", suffix=".so", dir=folder)
+    os.close(fd)
+    try:
+        done = subprocess.run([*cc, *_STEPPER_FLAGS, "-o", tmp, str(STEPPER_SOURCE)], capture_output=True,
+                              text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"compiling {STEPPER_SOURCE.name} with {shlex.join(cc)} failed: "
+                               f"{done.stderr.strip() or f'exit status {done.returncode}'}")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def _load_stepper():
+    """The native loop's C function, compiled if need be; raises OSError or RuntimeError with the reason."""
+    cc = _compiler()
+    if cc is None:
+        wanted = f"$CC = {os.environ['CC']!r} is not found" if shlex.split(os.environ.get("CC", "")) else \
+            "no C compiler (gcc or cc) on PATH"
+        raise RuntimeError(wanted)
+    try:
+        path = _compile_stepper(cc, _cache_dir())
+    except OSError:                                     # no writable cache: a folder for this process
+        folder = Path(tempfile.mkdtemp(prefix="cosim_stepper_"))
+        atexit.register(shutil.rmtree, str(folder), True)
+        path = _compile_stepper(cc, folder)
+    fn = ctypes.CDLL(str(path)).cosim_run_rows          # CDLL: the GIL is released while it runs
+    i64, ptr = ctypes.c_int64, ctypes.c_void_p
+    fn.argtypes = [ptr, i64, ctypes.c_int, ptr, ctypes.c_double, ctypes.c_double, ctypes.POINTER(i64), i64, i64,
+                   i64, i64, ptr, i64, ptr, ctypes.POINTER(_Failure)]
+    fn.restype = i64
+    return fn
+
+
+def native_stepper():
+    """The native loop's C function ``cosim_run_rows`` and None, or None and why it is not available.
+
+    Compiled and loaded once per process (see the module docstring).
+    """
+    if not _NATIVE:
+        try:
+            _NATIVE.append((_load_stepper(), None))
+        except (OSError, RuntimeError, AttributeError) as exc:
+            _NATIVE.append((None, str(exc)))
+            _LOG.debug("the native stepping loop is not available, stepping in Python: %s", exc)
+    return _NATIVE[0]
 
 
 def recording_budget() -> tuple[int, str]:
@@ -224,14 +349,30 @@ class Master:
         Variables to record (default: every output of every component).
     record_every : int
         Record every k-th step (and the start).
+    echo_log : bool
+        Print the FMUs' warnings and errors to stderr as they come.
+    loop : {"auto", "native", "python"}, optional
+        The stepping loop: native (C) if it can be compiled, else Python; native only
+        (ConfigurationError at :meth:`run` without it); Python only. Default: the
+        environment variable ``COSIM_LOOP``, else ``"auto"``. After a run,
+        ``used_loop`` says which one ran.
     """
 
     def __init__(self, fmus: Mapping[str, str | os.PathLike], connections: Sequence[tuple[str, str]] = (),
                  *, parameters: Mapping[str, Any] | None = None, step: float = 1e-4,
                  algorithm: str = "gauss-seidel", order: Sequence[str] | None = None,
-                 record: Sequence[str] | None = None, record_every: int = 1, echo_log: bool = False):
+                 record: Sequence[str] | None = None, record_every: int = 1, echo_log: bool = False,
+                 loop: str | None = None):
         if not fmus:
             raise ConfigurationError("no FMUs given")
+        if loop is None:
+            loop = os.environ.get("COSIM_LOOP", "").strip().lower() or "auto"
+            if loop not in LOOPS:
+                raise ConfigurationError(f"COSIM_LOOP = {os.environ['COSIM_LOOP']!r} is unknown: use one of "
+                                         f"{', '.join(LOOPS)}")
+        if loop not in LOOPS:
+            raise ConfigurationError(f"loop {loop!r} is unknown: use one of {', '.join(LOOPS)}")
+        self.loop, self.used_loop = loop, None
         if algorithm not in ALGORITHMS:
             raise ConfigurationError(f"algorithm {algorithm!r} is unknown: use one of {', '.join(ALGORITHMS)}")
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
@@ -296,10 +437,13 @@ class Master:
         :class:`ConfigurationError` before anything is instantiated. ``progress(t, stop_time)``
         is called about every 0.1 s of wall time (between recorded rows) and at the end; a
         :class:`CoSimulationError` it raises stops the run like an FMU's, with the rows so far.
+        The native loop steps in calls of whole rows that end about when progress is due
+        (at most about 0.1 s each), and progress runs between them.
 
         With ``profile``, every FMI call and the recording are timed: ``result.profile``
         maps ``"Component.fmi2DoStep"`` (and SetReal, GetReal), ``"recording"`` and
-        ``"loop"`` (the whole stepping loop) to seconds. Timing adds its own overhead.
+        ``"loop"`` (the whole stepping loop) to seconds. Timing adds its own overhead,
+        and a profiled run steps in Python.
         """
         h = self.step
         if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > start_time):
@@ -314,6 +458,13 @@ class Master:
         # multiple: row r is at step min(r * every, n_steps)
         n_rows = n_steps // every + 1 + (n_steps % every != 0)
         self._check_recording(n_rows, stop_time)           # before anything is allocated or instantiated
+        stepper = None
+        if not profile and self.loop != "python":
+            stepper, why = native_stepper()
+            if stepper is None and self.loop == "native":
+                raise ConfigurationError(f"the native stepping loop is not available: {why} "
+                                         f"(loop='auto' or COSIM_LOOP=python steps in Python)")
+        self.used_loop = "python" if stepper is None else "native"
         wall0 = _time.perf_counter()
         try:
             self._instantiate(start_time)
@@ -341,23 +492,45 @@ class Master:
             loop0 = clock()
             report = loop0 + _PROGRESS_EVERY
             try:
-                for row in range(1, n_rows):
-                    end = row * every
-                    for _ in range((end if end < n_steps else n_steps) - k):
-                        step(plan, start_time + k * h, h)
-                        k += 1
-                    if profile:
-                        r0 = clock()
-                        np.take(view, keep, out=data[row])
-                        recording += clock() - r0
-                    elif whole:
-                        data[row] = view
-                    else:
-                        np.take(view, keep, out=data[row])
-                    done = row + 1
-                    if progress is not None and clock() >= report:
-                        progress(start_time + k * h, stop_time)
-                        report = clock() + _PROGRESS_EVERY
+                if stepper is not None:
+                    native = self._native_plan(plan, buffer, keep, data)
+                    rows, row_seconds = 1, None                # rows in the next call, seconds per row
+                    while done < n_rows:
+                        rows = min(rows, n_rows - done)
+                        c0 = clock()
+                        got, k, failed = self._native_rows(stepper, native, plan, start_time, h, k, n_steps,
+                                                           every, done, done + rows)
+                        now = clock()
+                        done += got
+                        if failed is not None:
+                            self._check(*failed)
+                        if got:
+                            row_seconds = max(now - c0, 1e-9) / got
+                        if progress is not None and now >= report:
+                            progress(start_time + k * h, stop_time)
+                            now = clock()
+                            report = now + _PROGRESS_EVERY
+                        # the next call ends about when progress is due, and within _CHUNK_SECONDS
+                        budget = _CHUNK_SECONDS if progress is None else min(_CHUNK_SECONDS, report - now)
+                        rows = max(1, min(4 * rows, int(budget / row_seconds))) if row_seconds else 1
+                else:
+                    for row in range(1, n_rows):
+                        end = row * every
+                        for _ in range((end if end < n_steps else n_steps) - k):
+                            step(plan, start_time + k * h, h)
+                            k += 1
+                        if profile:
+                            r0 = clock()
+                            np.take(view, keep, out=data[row])
+                            recording += clock() - r0
+                        elif whole:
+                            data[row] = view
+                        else:
+                            np.take(view, keep, out=data[row])
+                        done = row + 1
+                        if progress is not None and clock() >= report:
+                            progress(start_time + k * h, stop_time)
+                            report = clock() + _PROGRESS_EVERY
                 if progress is not None:
                     progress(start_time + k * h, stop_time)
             except CoSimulationError as exc:
@@ -372,6 +545,48 @@ class Master:
             return result
         finally:
             self._free()
+
+    def _native_rows(self, stepper, native, plan, start_time, h, k, n_steps, every, row0, row1):
+        """Step from step count ``k`` through rows ``row0 .. row1 - 1`` in C (see cosim/stepper.c).
+
+        Returns the rows recorded, the step count reached, and None, or after a call that
+        returned more than fmi2Warning the arguments of :meth:`_check` that report it: the
+        component, the call and its time (the step's start, its end for fmi2GetReal), the status.
+        """
+        reached, failure = ctypes.c_int64(k), _Failure()
+        got = stepper(*native["head"], start_time, h, ctypes.byref(reached), n_steps, every, row0, row1,
+                      *native["tail"], ctypes.byref(failure))
+        k = reached.value
+        if got == row1 - row0:
+            return got, k, None
+        call = _CALLS[failure.call]
+        t = start_time + k * h
+        return got, k, (plan[failure.component], call, t + h if call == "fmi2GetReal" else t, failure.status)
+
+    def _native_plan(self, plan, buffer, keep, data) -> dict:
+        """The native loop's arguments before and after the time ones, and the arrays they point to.
+
+        ``head``: the plan (one :class:`_Plan` per component, in stepping order), its length, Jacobi
+        or not, the output buffer; ``tail``: the recorded columns' buffer indices, their number and
+        the result array (C order, a row per record).
+        """
+        structs = (_Plan * len(plan))()
+        sources = []
+        address = ctypes.addressof
+        for s, c in zip(structs, plan):
+            src = (ctypes.c_int64 * max(c.n_in, 1))(*[j for _, j in sorted(c.copies)])
+            sources.append(src)
+            s.handle = c.handle
+            s.set_real, s.do_step, s.get_real = (ctypes.cast(f, ctypes.c_void_p).value
+                                                 for f in (c.set_real, c.do_step, c.get_real))
+            s.in_vr, s.in_val, s.in_src, s.n_in = address(c.in_vr), address(c.in_val), address(src), c.n_in
+            s.out_vr, s.out_val, s.n_out = address(c.out_vr), address(c.out_val), c.n_out
+        columns = np.ascontiguousarray(keep, dtype=np.int64)
+        if not (data.flags.c_contiguous and data.flags.writeable and data.dtype == np.float64):
+            raise ValueError("the result array must be a writeable C-ordered float64 array")
+        return {"head": (address(structs), len(plan), int(self.algorithm == "jacobi"), address(buffer)),
+                "tail": (columns.ctypes.data, len(columns), data.ctypes.data),
+                "keep": (structs, sources, columns, buffer, data)}
 
     def _check_recording(self, n_rows: int, stop_time: float) -> None:
         """ConfigurationError if ``n_rows`` rows of the recorded columns would not fit in the budget."""
