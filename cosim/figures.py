@@ -60,7 +60,8 @@ def overrides(experiment) -> dict:
     its parameters as overrides. Parameters of the built-in one that the run dropped (a
     controller swap drops the old controller's) are not listed: the name says ``+controller``;
     nor are ones a swap carried unchanged from the old controller to the new one
-    (``AdalineSmc.Ts`` -> ``Pid.Ts``, same value).
+    (``AdalineSmc.Ts`` -> ``Pid.Ts``, same value), nor a new controller's parameters that have
+    the value the plain swap gives them (a baseline's gains derived from the experiment's GB).
     """
     from cosim.experiments import EXPERIMENTS
 
@@ -70,8 +71,19 @@ def overrides(experiment) -> dict:
     ref = base.parameters
     dropped = set(base.fmus) - set(experiment.fmus)
     carried = {(k.partition(".")[2], repr(v)) for k, v in ref.items() if k.partition(".")[0] in dropped}
+    swap = _plain_swap(experiment, base)
     return {k: v for k, v in experiment.parameters.items()
-            if (ref[k] != v if k in ref else (k.partition(".")[2], repr(v)) not in carried)}
+            if (ref[k] != v if k in ref else (k.partition(".")[2], repr(v)) not in carried
+                and not (k.partition(".")[0] not in base.fmus and k in swap and repr(swap[k]) == repr(v)))}
+
+
+def _plain_swap(experiment, base) -> dict:
+    """The parameters of ``base+choice`` as :func:`cosim.studies.apply_controller` makes it (the
+    baseline's gains derived from the experiment's GB), for a name ``base+choice``; else empty."""
+    from cosim.studies import CONTROLLERS, apply_controller
+
+    choice = experiment.name.partition("+")[2]
+    return dict(apply_controller(base, choice).parameters) if choice in CONTROLLERS else {}
 
 
 def _value(v) -> str:

@@ -39,13 +39,17 @@ def probe(*args, timeout=600):
 
 
 # --- row 3: the recording of a long run ----------------------------------------------------
-def test_a_120_s_belt_run_recorded_every_10_ms_peaks_under_120_MB(fmus, tmp_path):
-    """1.2 million steps, a row every 100th: 12,001 rows. Measured: 58 MB peak, where a 60 s run
-    recorded at every step (the only way before ``--output-interval``) peaked at 668 MB."""
+def test_a_120_s_belt_run_recorded_every_10_ms_needs_no_more_memory_than_a_1_s_one(fmus, tmp_path):
+    """1.2 million steps, a row every 100th: 12,001 rows. Measured: 124 MiB peak against 117 MiB for
+    the same run of 1 s (of which about 47 MiB are polars' library, loaded to write result.csv), where
+    a 60 s run recorded at every step (the only way before ``--output-interval``) peaked at 668 MB."""
+    short, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "1", "--output-interval", "0.01",
+                     "--out", str(tmp_path / "short"))
     out, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "120", "--output-interval", "0.01",
                    "--out", str(tmp_path / "run"))
-    assert out["rc"] == 0
-    assert out["peak_rss_mib"] < 120, out
+    assert short["rc"] == 0 and out["rc"] == 0
+    assert out["peak_rss_mib"] - short["peak_rss_mib"] < 25, (short, out)
+    assert out["peak_rss_mib"] < 200, out
     with open(tmp_path / "run" / "result.csv") as f:
         times = [float(row[0]) for row in list(csv.reader(f))[1:]]
     assert len(times) == 12001 and times[-1] == 120.0
