@@ -67,8 +67,9 @@ class AdalineSmc(SampledControllerShell):
 
     def sample(self):
         """One controller sample from the current inputs."""
-        e = self.y_ref - self.y
-        de = self.dy_ref - self.velocity.step(self.y)
+        y = self.y
+        e = self.y_ref - y
+        de = self.dy_ref - self.velocity.step(y)
         law = self.law
         self.u = law.step((e, de))[0]
         self.e, self.de = e, de

@@ -91,8 +91,9 @@ class MadalineSmc(SampledControllerShell):
 
     def sample(self):
         """One controller sample from the current inputs."""
-        e_x = self.x_ref - self.x
-        de_x = self.dx_ref - self.velocity.step(self.x)
+        x = self.x
+        e_x = self.x_ref - x
+        de_x = self.dx_ref - self.velocity.step(x)
         law = self.law
         if self.m == 2:
             e_F = self.F_ref - self.F

@@ -165,6 +165,9 @@ class SlidingModeNeuroController:
         u_min or u_max) and the step would push it further out (default
         False, the paper's law). Leakage still applies. With the ``tanh``
         activation the output never reaches the limits; g' is its own brake.
+
+    The parameters are read at construction (the fast paths' constants are computed
+    once): build a new law to change them.
     """
 
     def __init__(self, G, GB, D, eta, Ts, *, mu=0.0, activation="linear",
@@ -196,6 +199,7 @@ class SlidingModeNeuroController:
             [[float(x) for x in row] for row in w_init]
         self._w0_init = [0.0] * m if w0_init is None else _vector(w0_init, m, "w0_init")
         self.validate()
+        self._prepare()
         self.reset()
 
     def validate(self) -> None:
@@ -252,6 +256,27 @@ class SlidingModeNeuroController:
         self.E = 0.0
         self.k = 0
 
+    def _prepare(self) -> None:
+        """The fast paths' constants, computed once (the same values the general path computes)."""
+        self._inv_Ts = 1.0 / self.Ts
+        self._lk = [x * self.Ts for x in self.leak]                  # leak_i Ts
+        self._lk_bias = [x * self.Ts for x in self.leak_bias]        # leak_bias_i Ts
+        self._options = (self.mu, self.activation == "tanh", self.anti_windup, self._robust, self.adapt_e_weights)
+        # per output i: eta_i, u_min_i, u_max_i, dead_zone_i, leak_i Ts, leak_bias_i Ts
+        per_output = [(self.eta[i], self.u_min[i], self.u_max[i], self.dead_zone[i], self._lk[i], self._lk_bias[i])
+                      for i in range(self.m)]
+        m, n = self.m, self.n
+        if m == 1 and n == 2:
+            self._fast = self._step_siso
+            self._siso_constants = (*self.G[0], self.D[0][0], self.GB[0][0], *per_output[0], *self._inv_N2)
+        elif m == 2 and n == 3:
+            self._fast = self._step_pair
+            GB = self.GB
+            self._pair_constants = (*self.G[0], *self.G[1], *self.D[0], *self.D[1], *self._inv_N2,
+                                    ((0, GB[0][0], GB[1][0], *per_output[0]), (1, GB[0][1], GB[1][1], *per_output[1])))
+        else:
+            self._fast = self._step_general
+
     def step(self, e_t: Sequence[float]) -> list[float]:
         """One sample: update the weights from ``e_t(k)`` and return ``u(k)``.
 
@@ -264,50 +289,132 @@ class SlidingModeNeuroController:
         -------
         list of m floats
             The control ``u(k)``, computed with the weights after the update.
+
+        One output over ``[e, e_dot]`` and two outputs over ``[e_x, e_x_dot, e_F]`` take a
+        fast path (:meth:`_step_siso`, :meth:`_step_pair`), anything else
+        :meth:`_step_general`: the same operations in the same order, the same numbers.
         """
-        if self.m == 1:
-            return self._step_siso(e_t)
-        return self._step_general(e_t)
+        return self._fast(e_t)
 
     def _step_siso(self, e_t: Sequence[float]) -> list[float]:
-        """:meth:`_step_general` for one output, the same operations in the same order."""
-        G0, W0 = self.G[0], self.W[0]
-        sigma = 0
-        for g, e in zip(G0, e_t):
-            sigma += g * e
-        sigma_dot = 0.0 if self.k == 0 else (sigma - self.sigma[0]) * (1.0 / self.Ts)
-        s = sigma_dot + (0 + self.D[0][0] * sigma)
-        if self.mu and sigma != 0.0:
-            s = s + self.mu * sigma / sqrt(0 + sigma * sigma)
-        grad = self.eta[0] * (0 + s * self.GB[0][0])
-        u_max = self.u_max[0]
-        tanh_act = self.activation == "tanh"
-        if tanh_act:
-            net = 0
-            for w, e in zip(W0, e_t):
-                net += w * e
-            t = tanh((net + self.w0[0]) / u_max)
+        """:meth:`_step_general` for one output and ``e_t = [e, e_dot]``, written out.
+
+        The same operations in the same order (sums start at 0 and run left to right),
+        so the same numbers to the last bit.
+        """
+        e0, e1 = e_t
+        g0, g1, D, GB, eta, u_min, u_max, dead_zone, lk, lk_bias, inv_N0, inv_N1 = self._siso_constants
+        mu, tanh_act, anti_windup, robust, adapt = self._options
+        W0 = self.W[0]
+        w_e, w_de = W0
+        sigma = (0 + g0 * e0) + g1 * e1                            # sigma = G e_t
+        sigma_dot = 0.0 if self.k == 0 else (sigma - self.sigma[0]) * self._inv_Ts
+        s = sigma_dot + (0 + D * sigma)                             # s = sigma_dot + D sigma
+        if mu:
+            norm = sqrt(0 + sigma * sigma)
+            if norm > 0.0:
+                s = s + mu * sigma / norm
+        grad = eta * (0 + s * GB)                                   # eta s GB
+        w0 = self.w0[0]
+        if tanh_act:                                                # g' at the net input before the update
+            t = tanh(((0 + w_e * e0) + w_de * e1 + w0) / u_max)
             grad *= 1.0 - t * t
-        elif self.anti_windup:
-            grad = self._unwound(0, W0, e_t, grad)
-        if self._robust:
-            w0 = self._robust_update(0, W0, e_t, grad, s)
+        elif anti_windup:                                           # _unwound
+            net = (0 + w_e * e0) + w_de * e1 + w0
+            if (grad > 0.0 and net >= u_max) or (grad < 0.0 and net <= u_min):
+                grad = 0.0
+        if robust:                                                  # _robust_update
+            if not abs(s) < dead_zone:
+                if adapt:
+                    w_e += grad * e0 * inv_N0 - lk * w_e
+                    w_de += grad * e1 * inv_N1 - lk * w_de
+                    W0[0], W0[1] = w_e, w_de
+                w0 = w0 + grad - lk_bias * w0
+                self.w0[0] = w0
         else:
-            if self.adapt_e_weights:
-                for j, e in enumerate(e_t):
-                    W0[j] += grad * e * self._inv_N2[j]
-            w0 = self.w0[0] + grad
+            if adapt:
+                w_e += grad * e0 * inv_N0
+                w_de += grad * e1 * inv_N1
+                W0[0], W0[1] = w_e, w_de
+            w0 = w0 + grad
             self.w0[0] = w0
-        net = 0
-        for w, e in zip(W0, e_t):
-            net += w * e
-        net = net + w0
+        net = (0 + w_e * e0) + w_de * e1 + w0                       # u = g(W(k+1) e_t + w_0(k+1))
         u = u_max * tanh(net / u_max) if tanh_act else net
-        u = min(max(u, self.u_min[0]), u_max)
+        if u_min > u:                                               # min(max(u, u_min), u_max)
+            u = u_min
+        if u_max < u:
+            u = u_max
         self.sigma, self.sigma_dot, self.s, self.u = [sigma], [sigma_dot], [s], [u]
         self.E = 0.5 * (0 + s * s)
         self.k += 1
         return self.u
+
+    def _step_pair(self, e_t: Sequence[float]) -> list[float]:
+        """:meth:`_step_general` for two outputs and ``e_t = [e_x, e_x_dot, e_F]``, written out.
+
+        The same operations in the same order (sums start at 0 and run left to right),
+        so the same numbers to the last bit.
+        """
+        e0, e1, e2 = e_t
+        (G00, G01, G02, G10, G11, G12, D00, D01, D10, D11, inv_N0, inv_N1, inv_N2,
+         outputs) = self._pair_constants
+        mu, tanh_act, anti_windup, robust, adapt = self._options
+        sigma0 = ((0 + G00 * e0) + G01 * e1) + G02 * e2             # sigma = G e_t
+        sigma1 = ((0 + G10 * e0) + G11 * e1) + G12 * e2
+        if self.k == 0:
+            sd0 = sd1 = 0.0
+        else:
+            inv_Ts = self._inv_Ts
+            prev0, prev1 = self.sigma
+            sd0, sd1 = (sigma0 - prev0) * inv_Ts, (sigma1 - prev1) * inv_Ts
+        s0 = sd0 + ((0 + D00 * sigma0) + D01 * sigma1)              # s = sigma_dot + D sigma
+        s1 = sd1 + ((0 + D10 * sigma0) + D11 * sigma1)
+        if mu:
+            norm = sqrt((0 + sigma0 * sigma0) + sigma1 * sigma1)
+            if norm > 0.0:
+                s0, s1 = s0 + mu * sigma0 / norm, s1 + mu * sigma1 / norm
+        W, w0s = self.W, self.w0
+        u = [0.0, 0.0]
+        for i, GB0i, GB1i, eta, u_min, u_max, dead_zone, lk, lk_bias in outputs:
+            Wi = W[i]
+            wa, wb, wc = Wi
+            grad = eta * ((0 + s0 * GB0i) + s1 * GB1i)              # eta_i s^T GB_i
+            w0 = w0s[i]
+            if tanh_act:                                            # g' at the net input before the update
+                t = tanh((((0 + wa * e0) + wb * e1) + wc * e2 + w0) / u_max)
+                grad *= 1.0 - t * t
+            elif anti_windup:                                       # _unwound
+                net = ((0 + wa * e0) + wb * e1) + wc * e2 + w0
+                if (grad > 0.0 and net >= u_max) or (grad < 0.0 and net <= u_min):
+                    grad = 0.0
+            if robust:                                              # _robust_update
+                if not abs(s0 if i == 0 else s1) < dead_zone:
+                    if adapt:
+                        wa += grad * e0 * inv_N0 - lk * wa
+                        wb += grad * e1 * inv_N1 - lk * wb
+                        wc += grad * e2 * inv_N2 - lk * wc
+                        Wi[0], Wi[1], Wi[2] = wa, wb, wc
+                    w0 = w0 + grad - lk_bias * w0
+                    w0s[i] = w0
+            else:
+                if adapt:
+                    wa += grad * e0 * inv_N0
+                    wb += grad * e1 * inv_N1
+                    wc += grad * e2 * inv_N2
+                    Wi[0], Wi[1], Wi[2] = wa, wb, wc
+                w0 = w0 + grad
+                w0s[i] = w0
+            net = ((0 + wa * e0) + wb * e1) + wc * e2 + w0          # u_i = g(W_i(k+1) e_t + w_i0(k+1))
+            ui = u_max * tanh(net / u_max) if tanh_act else net
+            if u_min > ui:                                          # min(max(u_i, u_min), u_max)
+                ui = u_min
+            if u_max < ui:
+                ui = u_max
+            u[i] = ui
+        self.sigma, self.sigma_dot, self.s, self.u = [sigma0, sigma1], [sd0, sd1], [s0, s1], u
+        self.E = 0.5 * ((0 + s0 * s0) + s1 * s1)
+        self.k += 1
+        return u
 
     def _step_general(self, e_t: Sequence[float]) -> list[float]:
         # explicit loops (sums start at 0 and run left to right, as sum() would): no generators
@@ -445,6 +552,7 @@ class VelocityEstimator:
             raise ValueError(f"f_velocity = {f_c!r} Hz is out of range: must be >= 0 (0 = no filter)")
         self.Ts = float(Ts)
         self.a = math.exp(-2.0 * math.pi * f_c * Ts) if f_c > 0 else 0.0
+        self._one_minus_a = 1.0 - self.a
         self.reset()
 
     def reset(self) -> None:
@@ -455,7 +563,7 @@ class VelocityEstimator:
     def step(self, y: float) -> float:
         """Speed estimate at this sample [units of y per second]."""
         v_raw = (y - self.y_prev) / self.Ts if self.started else 0.0
-        self.v = self.a * self.v + (1.0 - self.a) * v_raw
+        self.v = self.a * self.v + self._one_minus_a * v_raw
         self.y_prev = y
         self.started = True
         return self.v

@@ -123,7 +123,7 @@ class BeltDrive:
     Parameters
     ----------
     params : BeltDriveParameters
-        Validated on construction.
+        Validated and read on construction (later changes to it have no effect).
     """
 
     def __init__(self, params: BeltDriveParameters | None = None):
@@ -137,33 +137,37 @@ class BeltDrive:
     def reset(self) -> None:
         """At rest, no current, belt unstretched."""
         self.theta = self.omega = self.x = self.v = self.i = 0.0
+        self._end = None
 
     # --- outputs -------------------------------------------------------------------
     @property
     def y_true(self) -> float:
         """Motor position in belt units r theta [m]."""
-        return self.params.r * self.theta
+        return self._r * self.theta
 
     @property
     def y(self) -> float:
         """Encoder reading of r theta [m] (whole counts, towards minus infinity)."""
-        y = self.params.r * self.theta
-        if self.params.quantize:
+        y = self._r * self.theta
+        if self._quantize:
             return math.floor(y / self.count) * self.count
         return y
 
     def stroke_violation(self) -> str | None:
         """A message if the carriage has left its stroke, else None."""
-        p = self.params
-        lo, hi = p.span_range()
-        span = p.xa0 + self.x
+        xa0, lo, hi = self._span
+        span = xa0 + self.x
         if lo <= span <= hi:
             return None
         return (f"carriage at x = {self.x:.4g} m has left its stroke: x must stay in "
-                f"[{lo - p.xa0:.4g}, {hi - p.xa0:.4g}] m (stroke {p.stroke:g} m)")
+                f"[{lo - xa0:.4g}, {hi - xa0:.4g}] m (stroke {self.params.stroke:g} m)")
 
     def belt_force(self) -> float:
         """Belt force F_b on the carriage [N]."""
+        end = self._end                                   # (theta, omega, x, v, F_b) after the last step
+        if end is not None and end[0] is self.theta and end[1] is self.omega and end[2] is self.x \
+                and end[3] is self.v:
+            return end[4]
         r, c_spec, L_lo, L_hi, cb_fac = self._belt_constants
         x = self.x
         L_A = max(L_lo + x, L_MIN)
@@ -171,8 +175,16 @@ class BeltDrive:
         k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
         return k_b * (r * self.theta - x) + cb_fac * sqrt(k_b) * (r * self.omega - self.v)
 
+    def outputs(self) -> tuple[float, float, float, float, float, float, float, float]:
+        """``(y, y_true, x, v, omega, r omega, i, F_b)`` of the current state, in one call [SI]."""
+        r, count = self._r, self.count
+        th, w = self.theta, self.omega
+        y_true = r * th
+        y = math.floor(y_true / count) * count if self._quantize else y_true
+        return y, y_true, self.x, self.v, w, r * w, self.i, self.belt_force()
+
     def _prepare(self) -> None:
-        """Constants of the right-hand side, computed once."""
+        """Constants of the right-hand side and of the outputs, computed once from the parameters."""
         p = self.params
         r = p.r
         inv_JM, inv_ML = 1.0 / p.J_M, 1.0 / p.M_L
@@ -182,7 +194,29 @@ class BeltDrive:
         self._belt_constants = (r, p.c_spec, L_lo, L_hi, cb_fac)
         self._rhs_constants = (r, p.Kt, inv_JM, inv_ML, p.c_spec, L_lo, L_hi, cb_fac, p.T_c, 1.0 / p.w_s,
                                p.b_m, p.F_c, p.F_s - p.F_c, 1.0 / p.v_st, 1.0 / p.v_eps, p.b_v)
+        self._r, self._quantize, self._i_max, self._tau_i = r, bool(p.quantize), p.i_max, p.tau_i
+        self._span = (p.xa0, *p.span_range())
         self._h = None
+
+    def accel(self, th: float, w: float, x: float, v: float, i: float) -> tuple[float, float]:
+        """``(domega/dt [rad/s2], dv/dt [m/s2])`` of the mechanics at a state and current i [A].
+
+        The right-hand side that :meth:`step` integrates (it writes this out inline in each
+        RK4 stage, the same operations in the same order).
+        """
+        (r, Kt, inv_JM, inv_ML, c_spec, L_lo, L_hi, cb_fac, T_c, inv_ws, b_m,
+         F_c, dF, inv_vst, inv_veps, b_v) = self._rhs_constants
+        L_A = L_lo + x
+        L_B = L_hi - x
+        if L_A < L_MIN:
+            L_A = L_MIN
+        if L_B < L_MIN:
+            L_B = L_MIN
+        k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+        F_b = k_b * (r * th - x) + cb_fac * sqrt(k_b) * (r * w - v)
+        vs = v * inv_vst
+        return ((Kt * i - r * F_b - (T_c * tanh(w * inv_ws) + b_m * w)) * inv_JM,
+                (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v * inv_veps) + b_v * v)) * inv_ML)
 
     # --- integration ---------------------------------------------------------------
     def step(self, u: float, h: float) -> None:
@@ -191,51 +225,103 @@ class BeltDrive:
         The current loop is linear and its input is held, so i(t) is exact:
         ``i = i_cmd + (i_0 - i_cmd) exp(-t / tau_i)``; the mechanics (theta, omega, x, v)
         are integrated by classic RK4 with ``substeps`` steps, fed the exact i(t) at the
-        stage times.
+        stage times. Each stage is :meth:`accel` written out inline (no calls, no tuples).
         """
         (r, Kt, inv_JM, inv_ML, c_spec, L_lo, L_hi, cb_fac, T_c, inv_ws, b_m,
          F_c, dF, inv_vst, inv_veps, b_v) = self._rhs_constants
-        n = self.substeps
-        dt = h / n
         if h != self._h:                                  # decay of the current over dt/2 and dt
-            tau = self.params.tau_i
-            self._h, self._decay = h, (exp(-0.5 * dt / tau), exp(-dt / tau))
-        d_half, d_full = self._decay
-        i_max = self.params.i_max
+            n = self.substeps
+            dt = h / n
+            tau = self._tau_i
+            self._h, self._steps = h, (n, dt, 0.5 * dt, dt / 6.0, exp(-0.5 * dt / tau), exp(-dt / tau))
+        n, dt, half, sixth, d_half, d_full = self._steps
+        i_max = self._i_max
         i_cmd = -i_max if u < -i_max else (i_max if u > i_max else u)
-        half, sixth = 0.5 * dt, dt / 6.0
 
-        def accel(th, w, x, v, i):
-            L_A = L_lo + x
-            L_B = L_hi - x
+        th, w, x, v, i = self.theta, self.omega, self.x, self.v, self.i
+        # the belt force at the start: the last step's end value while the state is untouched
+        end = self._end
+        F_b1 = end[4] if end is not None and end[0] is th and end[1] is w and end[2] is x and end[3] is v \
+            else None
+        for _ in range(n):
+            di = i - i_cmd
+            i_mid = i_cmd + di * d_half
+            i_end = i_cmd + di * d_full
+            # stage 1 at (th, w, x, v, i): the belt force F_b, then J_M domega/dt and M_L dv/dt
+            if F_b1 is None:
+                L_A = L_lo + x
+                L_B = L_hi - x
+                if L_A < L_MIN:
+                    L_A = L_MIN
+                if L_B < L_MIN:
+                    L_B = L_MIN
+                k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+                F_b = k_b * (r * th - x) + cb_fac * sqrt(k_b) * (r * w - v)
+            else:
+                F_b, F_b1 = F_b1, None
+            vs = v * inv_vst
+            a1w = (Kt * i - r * F_b - (T_c * tanh(w * inv_ws) + b_m * w)) * inv_JM
+            a1v = (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v * inv_veps) + b_v * v)) * inv_ML
+            # stage 2 at the midpoint along stage 1's slopes, current i_mid
+            w2, v2 = w + half * a1w, v + half * a1v
+            xs = x + half * v
+            L_A = L_lo + xs
+            L_B = L_hi - xs
             if L_A < L_MIN:
                 L_A = L_MIN
             if L_B < L_MIN:
                 L_B = L_MIN
             k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
-            F_b = k_b * (r * th - x) + cb_fac * sqrt(k_b) * (r * w - v)
-            vs = v * inv_vst
-            return ((Kt * i - r * F_b - (T_c * tanh(w * inv_ws) + b_m * w)) * inv_JM,
-                    (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v * inv_veps) + b_v * v)) * inv_ML)
-
-        th, w, x, v, i = self.theta, self.omega, self.x, self.v, self.i
-        for _ in range(n):
-            di = i - i_cmd
-            i_mid = i_cmd + di * d_half
-            i_end = i_cmd + di * d_full
-            a1w, a1v = accel(th, w, x, v, i)
-            w2, v2 = w + half * a1w, v + half * a1v
-            a2w, a2v = accel(th + half * w, w2, x + half * v, v2, i_mid)
+            F_b = k_b * (r * (th + half * w) - xs) + cb_fac * sqrt(k_b) * (r * w2 - v2)
+            vs = v2 * inv_vst
+            Kt_i = Kt * i_mid
+            a2w = (Kt_i - r * F_b - (T_c * tanh(w2 * inv_ws) + b_m * w2)) * inv_JM
+            a2v = (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v2 * inv_veps) + b_v * v2)) * inv_ML
+            # stage 3 at the midpoint along stage 2's slopes, current i_mid
             w3, v3 = w + half * a2w, v + half * a2v
-            a3w, a3v = accel(th + half * w2, w3, x + half * v2, v3, i_mid)
+            xs = x + half * v2
+            L_A = L_lo + xs
+            L_B = L_hi - xs
+            if L_A < L_MIN:
+                L_A = L_MIN
+            if L_B < L_MIN:
+                L_B = L_MIN
+            k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+            F_b = k_b * (r * (th + half * w2) - xs) + cb_fac * sqrt(k_b) * (r * w3 - v3)
+            vs = v3 * inv_vst
+            a3w = (Kt_i - r * F_b - (T_c * tanh(w3 * inv_ws) + b_m * w3)) * inv_JM
+            a3v = (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v3 * inv_veps) + b_v * v3)) * inv_ML
+            # stage 4 at the end along stage 3's slopes, current i_end
             w4, v4 = w + dt * a3w, v + dt * a3v
-            a4w, a4v = accel(th + dt * w3, w4, x + dt * v3, v4, i_end)
+            xs = x + dt * v3
+            L_A = L_lo + xs
+            L_B = L_hi - xs
+            if L_A < L_MIN:
+                L_A = L_MIN
+            if L_B < L_MIN:
+                L_B = L_MIN
+            k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+            F_b = k_b * (r * (th + dt * w3) - xs) + cb_fac * sqrt(k_b) * (r * w4 - v4)
+            vs = v4 * inv_vst
+            a4w = (Kt * i_end - r * F_b - (T_c * tanh(w4 * inv_ws) + b_m * w4)) * inv_JM
+            a4v = (F_b - ((F_c + dF * exp(-vs * vs)) * tanh(v4 * inv_veps) + b_v * v4)) * inv_ML
+            # the RK4 combination
             th += sixth * (w + 2.0 * (w2 + w3) + w4)
             x += sixth * (v + 2.0 * (v2 + v3) + v4)
             w += sixth * (a1w + 2.0 * (a2w + a3w) + a4w)
             v += sixth * (a1v + 2.0 * (a2v + a3v) + a4v)
             i = i_end
+        # the belt force at the end state: the output belt_force() and stage 1 of the next step
+        L_A = L_lo + x
+        L_B = L_hi - x
+        if L_A < L_MIN:
+            L_A = L_MIN
+        if L_B < L_MIN:
+            L_B = L_MIN
+        k_b = c_spec * (1.0 / L_A + 1.0 / L_B)
+        F_b = k_b * (r * th - x) + cb_fac * sqrt(k_b) * (r * w - v)
         self.theta, self.omega, self.x, self.v, self.i = th, w, x, v, i
+        self._end = (th, w, x, v, F_b)
 
     def get_state(self) -> list[float]:
         """[theta, omega, x, v, i]."""
@@ -243,3 +329,4 @@ class BeltDrive:
 
     def set_state(self, state) -> None:
         self.theta, self.omega, self.x, self.v, self.i = (float(s) for s in state)
+        self._end = None

@@ -60,16 +60,14 @@ class BeltDrive(PlantShell):
     )
 
     def step(self, t, h):
-        self.model.step(self.i_ref, h)
+        m = self.model
+        m.step(self.i_ref, h)
         self.publish()
-        problem = self.model.stroke_violation()
+        problem = m.stroke_violation()
         if problem:
             raise ValueError(problem)
 
     def publish(self):
         """Outputs from the model state."""
-        m = self.model
-        self.y, self.y_true = m.y, m.y_true
-        self.x_load, self.v_load, self.omega, self.current = m.x, m.v, m.omega, m.i
-        self.dy_true = m.params.r * m.omega
-        self.belt_force = m.belt_force()
+        (self.y, self.y_true, self.x_load, self.v_load, self.omega, self.dy_true, self.current,
+         self.belt_force) = self.model.outputs()

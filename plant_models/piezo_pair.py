@@ -61,6 +61,8 @@ __all__ = ["PiezoPairParameters", "PiezoPair", "STATE_SIZE"]
 
 _exp = math.exp
 _log = math.log
+_sqrt, _cos, _sin = math.sqrt, math.cos, math.sin
+_TWOPI = 2.0 * math.pi
 
 # Layout of the get_state() tuple: 11 physical/sensor floats, then the random.Random state
 # (version, 625 ints of the Mersenne Twister state, has_gauss_next, gauss_next).
@@ -330,6 +332,13 @@ class PiezoPair:
         self._Fc = _phi(kc, bc, me, dt)  # s-mode in contact
         self._Ed = _exp(-dt / self._tau)
         self._h_cached = h
+        # everything step() reads, in one tuple: unpacked once per step
+        self._step_constants = (
+            n, dt, *self._Ff, *self._Fc, kp, bp, kc, bc,
+            1.0 / me, 1.0 / kp, bp / kp, 1.0 / kc, bc / kc, 1.0 / (dt * kp), 1.0 / (dt * kc),
+            self._kd1, self._kd2, self._f2kg0, self._kL, self._cL, self._g0,
+            self._slew, self._slew_tau, self._Ed, self._inv_tau, self._slew * dt,
+            *self._bw1, self._bw2[0], self._bw2[2], self._bw2[4], self._vmin, self._vmax)
 
     def reset(self) -> None:
         """Initial state: t = 0, stacks at rest at zero voltage, apart (gap g0 open), h = 0.
@@ -545,25 +554,13 @@ class PiezoPair:
             raise ValueError(f"h = {h!r} s is out of range: must be finite and >= 0")
         if h != self._h_cached:
             self._prepare(h)
-        n = self._n
-        dt = self._dt
-        f11, f12, f21, f22 = self._Ff
-        c11, c12, c21, c22 = self._Fc
-        kp, bp, kc, bc = self._kp, self._bp, self._kc, self._bc
-        ime = 1.0 / self._me
-        ikp, bkp = 1.0 / kp, bp / kp
-        ikc, bkc = 1.0 / kc, bc / kc
-        idtkp, idtkc = 1.0 / (dt * kp), 1.0 / (dt * kc)
-        kd1, kd2 = self._kd1, self._kd2
-        f2kg0 = self._f2kg0
-        kL, cL, g0 = self._kL, self._cL, self._g0
-        S, St, Ed, itau = self._slew, self._slew_tau, self._Ed, self._inv_tau
-        Sdt = S * dt
+        (n, dt, f11, f12, f21, f22, c11, c12, c21, c22, kp, bp, kc, bc,
+         ime, ikp, bkp, ikc, bkc, idtkp, idtkc,
+         kd1, kd2, f2kg0, kL, cL, g0,
+         S, St, Ed, itau, Sdt,
+         ad1, lp, gp1, lm, gm1, ad2, gp2, gm2, vmin, vmax) = self._step_constants
         bw = _bouc_wen
-        ad1, lp, gp1, lm, gm1 = self._bw1
-        ad2, _, gp2, _, gm2 = self._bw2
 
-        vmin, vmax = self._vmin, self._vmax
         Vc1 = vmin if V1_cmd < vmin else (vmax if V1_cmd > vmax else float(V1_cmd))
         Vc2 = vmin if V2_cmd < vmin else (vmax if V2_cmd > vmax else float(V2_cmd))
         if Vc1 != Vc1 or Vc2 != Vc2:
@@ -578,8 +575,12 @@ class PiezoPair:
         contact = d > 0.0 and phi > 0.0
         U1 = kd1 * V1 - kp * h1
         U2 = kd2 * V2 - kp * h2
+        Uq, Us = U1 - U2, U1 + U2  # forcing of the q and s modes at the substep start [N]
+        Uq_k = Uq * ikp  # its static deflection [m]
         sg1 = 1.0 if Vc1 > V1 else -1.0
         sg2 = 1.0 if Vc2 > V2 else -1.0
+        neg_lp = -lp
+        gd_next = None  # d(phi)/dt at the end of a contact substep: the next one's gd0 [N/s]
 
         for _ in range(n):
             # amplifier PD-1 (exact: slew ramp, then exponential) and its hysteresis
@@ -594,7 +595,11 @@ class PiezoPair:
             else:
                 V1 = Vc1 - e * Ed
             if V1 != V1a:
-                h1 = sg1 * bw(sg1 * h1, sg1 * (V1 - V1a), ad1, lp, gp1, lm, gm1)
+                g = sg1 * h1
+                if lp > 0.0 and not g < 0.0:  # _bouc_wen's last branch, inline
+                    h1 = sg1 * (gp1 + (g - gp1) * _exp(neg_lp * (sg1 * (V1 - V1a))))
+                else:
+                    h1 = sg1 * bw(g, sg1 * (V1 - V1a), ad1, lp, gp1, lm, gm1)
             # amplifier PD-2 and its hysteresis
             V2a = V2
             e = Vc2 - V2
@@ -607,51 +612,64 @@ class PiezoPair:
             else:
                 V2 = Vc2 - e * Ed
             if V2 != V2a:
-                h2 = sg2 * bw(sg2 * h2, sg2 * (V2 - V2a), ad2, lp, gp2, lm, gm2)
+                g = sg2 * h2
+                if lp > 0.0 and not g < 0.0:
+                    h2 = sg2 * (gp2 + (g - gp2) * _exp(neg_lp * (sg2 * (V2 - V2a))))
+                else:
+                    h2 = sg2 * bw(g, sg2 * (V2 - V2a), ad2, lp, gp2, lm, gm2)
 
-            U1a, U2a = U1, U2
             U1 = kd1 * V1 - kp * h1
             U2 = kd2 * V2 - kp * h2
 
-            # q = x1 - x2: free mode always (the load-cell force cancels)
-            Ua = U1a - U2a
-            Ub = U1 - U2
+            # q = x1 - x2: free mode always (the load-cell force cancels); forcing Ua -> Ub, and
+            # the particular solution p0 + p1*tau of the first-order hold
+            Ua, Ua_k = Uq, Uq_k
+            Uq = Ub = U1 - U2
+            Uq_k = Ub * ikp
             p1 = (Ub - Ua) * idtkp
-            p0 = Ua * ikp - bkp * p1
+            bp1 = bkp * p1
+            p0 = Ua_k - bp1
             z, w = q - p0, qd - p1
-            q = Ub * ikp - bkp * p1 + f11 * z + f12 * w
+            q = Uq_k - bp1 + f11 * z + f12 * w
             qd = p1 + f21 * z + f22 * w
 
             # s = x1 + x2: free or contact mode
-            Ua = U1a + U2a
-            Ub = U1 + U2
+            Ua = Us
+            Us = Ub = U1 + U2
             s0, sd0 = s, sd
             if contact:
+                Ubf = Ub + f2kg0
                 p1 = (Ub - Ua) * idtkc
-                p0 = (Ua + f2kg0) * ikc - bkc * p1
+                bp1 = bkc * p1
+                p0 = (Ua + f2kg0) * ikc - bp1
                 z, w = s - p0, sd - p1
-                s = (Ub + f2kg0) * ikc - bkc * p1 + c11 * z + c12 * w
+                s = Ubf * ikc - bp1 + c11 * z + c12 * w
                 sd = p1 + c21 * z + c22 * w
             else:
                 p1 = (Ub - Ua) * idtkp
-                p0 = Ua * ikp - bkp * p1
+                bp1 = bkp * p1
+                p0 = Ua * ikp - bp1
                 z, w = s - p0, sd - p1
-                s = Ub * ikp - bkp * p1 + f11 * z + f12 * w
+                s = Ub * ikp - bp1 + f11 * z + f12 * w
                 sd = p1 + f21 * z + f22 * w
             d = kL * (s - g0)
             phi = d + cL * sd
+            gd0, gd_next = gd_next, None
             if (d > 0.0 and phi > 0.0) != contact:
                 slow = True
             elif contact:
                 # phi may dip through 0 inside the substep: its slope turns from - to +
                 # and the tangents at the ends intersect below 0.5*min(phi0, phi1)
-                gd0 = kL * sd0 + cL * ((Ua + f2kg0 - kc * s0 - bc * sd0) * ime)
-                gd1 = kL * sd + cL * ((Ub + f2kg0 - kc * s - bc * sd) * ime)
+                if gd0 is None:  # else the last substep's gd1, at the same state and forcing
+                    gd0 = kL * sd0 + cL * ((Ua + f2kg0 - kc * s0 - bc * sd0) * ime)
+                gd1 = kL * sd + cL * ((Ubf - kc * s - bc * sd) * ime)
                 slow = False
                 if gd0 < 0.0 < gd1:
                     phi0 = kL * (s0 - g0) + cL * sd0
                     tx = (phi - phi0 - gd1 * dt) / (gd0 - gd1)
                     slow = phi0 + gd0 * tx < 0.5 * (phi0 if phi0 < phi else phi)
+                if not slow:
+                    gd_next = gd1
             elif s0 > g0 or s > g0:
                 slow = True  # overlapping without force (just released): rare, careful path
             else:
@@ -665,11 +683,33 @@ class PiezoPair:
                 s, sd, contact = self._substep_with_events(
                     s0, sd0, Ua, (Ub - Ua) / dt, contact, dt)
 
-        self._x1 = 0.5 * (s + q)
-        self._x2 = 0.5 * (s - q)
-        self._v1 = 0.5 * (sd + qd)
-        self._v2 = 0.5 * (sd - qd)
+        self._x1 = x1 = 0.5 * (s + q)
+        self._x2 = x2 = 0.5 * (s - q)
+        self._v1 = v1 = 0.5 * (sd + qd)
+        self._v2 = v2 = 0.5 * (sd - qd)
         self._V1, self._V2, self._h1, self._h2 = V1, V2, h1, h2
-        self._t += h
-        self._update_force()
-        self._measure()
+        self._t = t = self._t + h
+        # _update_force and _measure, inline
+        d = kL * ((x1 + x2) - g0)
+        phi = d + cL * (v1 + v2)
+        self._F = F = phi if (d > 0.0 and phi > 0.0) else 0.0
+        if self._noise:
+            rng = self._rng
+            if rng.gauss_next is None:
+                # rng.gauss() twice, inline: one Box-Muller pair, as random.Random.gauss draws it
+                # (mu + z*sigma with mu = 0, sigma = 1); the generator's state ends the same
+                x2pi = rng.random() * _TWOPI
+                g2rad = _sqrt(-2.0 * _log(1.0 - rng.random()))
+                n_x = 0.0 + _cos(x2pi) * g2rad
+                n_F = 0.0 + _sin(x2pi) * g2rad
+            else:
+                n_x, n_F = rng.gauss(), rng.gauss()
+            self._x1m = x1 + self._sx * n_x
+            self._Fm = F + self._fd * t + self._sF * n_F
+        else:
+            self._x1m = x1
+            self._Fm = F
+
+    def readings(self) -> tuple[float, float, float, float, float, float, float, float, float]:
+        """``(x1_meas [m], F_meas [N], x1 [m], x2 [m], F [N], V1 [V], V2 [V], h1 [m], h2 [m])`` in one call."""
+        return (self._x1m, self._Fm, self._x1, self._x2, self._F, self._V1, self._V2, self._h1, self._h2)

@@ -65,7 +65,5 @@ class PiezoPair(PlantShell):
 
     def publish(self):
         """Outputs from the model state."""
-        m = self.model
-        self.x1, self.F = m.x1_meas, m.F_meas
-        self.x1_true, self.x2_true, self.F_true = m.x1, m.x2, m.F
-        self.V1, self.V2, self.h1, self.h2 = m.V1, m.V2, m.h1, m.h2
+        (self.x1, self.F, self.x1_true, self.x2_true, self.F_true,
+         self.V1, self.V2, self.h1, self.h2) = self.model.readings()

@@ -71,42 +71,71 @@ class TrajectoryParameters:
 
 
 class Trajectory:
-    """Evaluate a reference and its derivatives at time t."""
+    """Evaluate a reference and its derivatives at time t.
+
+    The parameters are read at construction: each shape's constants are computed once
+    and :attr:`evaluate` is the shape's own evaluation (what :meth:`__call__` calls).
+    """
 
     def __init__(self, params: TrajectoryParameters | None = None):
         self.params = p = params or TrajectoryParameters()
         p.validate()
         self._S0 = 1.0 / (1.0 + exp(p.a * p.t0)) if p.shape == SIGMOID else 0.0
+        if p.shape == SIGMOID:
+            self._constants = (p.t_hold, p.offset, p.a, -p.a, p.t0, self._S0, p.A / (1.0 - self._S0))
+            self.evaluate = self._sigmoid
+        elif p.shape == PULSE:
+            self._constants = (p.t_hold, p.offset, p.offset + p.A, p.t_on, p.t_off)
+            self.evaluate = self._pulse
+        else:
+            k = pi / p.t_ramp if p.t_ramp > 0.0 else 0.0
+            self._constants = (p.t_hold, p.offset, p.A, 2.0 * pi * p.f, p.t_ramp, k, 0.5 * k, 0.5 * k * k)
+            self.evaluate = self._sine
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         """``(y, dy/dt, d2y/dt2)`` at time t [s]."""
-        p = self.params
-        tau = t - p.t_hold
+        return self.evaluate(t)
+
+    def _sigmoid(self, t: float) -> tuple[float, float, float]:
+        """``offset + A (S - S0) / (1 - S0)``, ``S = 1/(1 + exp(-a (tau - t0)))``, and its derivatives."""
+        t_hold, offset, a, neg_a, t0, S0, scale = self._constants      # scale = A / (1 - S0)
+        tau = t - t_hold
         if tau < 0.0:
-            return p.offset, 0.0, 0.0
-        if p.shape == SIGMOID:
-            z = -p.a * (tau - p.t0)
-            if z > 700.0:                       # S underflows to 0 long before the mid-point
-                S = 0.0
-            else:
-                S = 1.0 / (1.0 + exp(z))
-            scale = p.A / (1.0 - self._S0)
-            dS = p.a * S * (1.0 - S)
-            ddS = p.a * dS * (1.0 - 2.0 * S)
-            return p.offset + scale * (S - self._S0), scale * dS, scale * ddS
-        if p.shape == PULSE:
-            return (p.offset + p.A if p.t_on <= tau < p.t_off else p.offset), 0.0, 0.0
-        w = 2.0 * pi * p.f
-        sn, cs = sin(w * tau), cos(w * tau)
-        if p.t_ramp > 0.0 and tau < p.t_ramp:
-            k = pi / p.t_ramp
-            rho = 0.5 * (1.0 - cos(k * tau))
-            drho = 0.5 * k * sin(k * tau)
-            ddrho = 0.5 * k * k * cos(k * tau)
+            return offset, 0.0, 0.0
+        z = neg_a * (tau - t0)
+        if z > 700.0:                           # S underflows to 0 long before the mid-point
+            S = 0.0
+        else:
+            S = 1.0 / (1.0 + exp(z))
+        dS = a * S * (1.0 - S)
+        ddS = a * dS * (1.0 - 2.0 * S)
+        return offset + scale * (S - S0), scale * dS, scale * ddS
+
+    def _pulse(self, t: float) -> tuple[float, float, float]:
+        """``offset + A`` for ``t_on <= tau < t_off``, else offset; derivatives 0."""
+        t_hold, offset, on_value, t_on, t_off = self._constants        # on_value = offset + A
+        tau = t - t_hold
+        if tau < 0.0:
+            return offset, 0.0, 0.0
+        return (on_value if t_on <= tau < t_off else offset), 0.0, 0.0
+
+    def _sine(self, t: float) -> tuple[float, float, float]:
+        """``offset + A rho sin(w tau)``, ``w = 2 pi f``, ramp ``rho = (1 - cos(k tau))/2``, ``k = pi/t_ramp``."""
+        t_hold, offset, A, w, t_ramp, k, half_k, half_kk = self._constants   # half_k = k/2, half_kk = k^2/2
+        tau = t - t_hold
+        if tau < 0.0:
+            return offset, 0.0, 0.0
+        wt = w * tau
+        sn, cs = sin(wt), cos(wt)
+        if t_ramp > 0.0 and tau < t_ramp:
+            kt = k * tau
+            c = cos(kt)
+            rho = 0.5 * (1.0 - c)
+            drho = half_k * sin(kt)
+            ddrho = half_kk * c
         else:
             rho, drho, ddrho = 1.0, 0.0, 0.0
-        A = p.A
-        y = p.offset + A * rho * sn
+        y = offset + A * rho * sn
         dy = A * (drho * sn + rho * w * cs)
         ddy = A * (ddrho * sn + 2.0 * drho * w * cs - rho * w * w * sn)
         return y, dy, ddy

@@ -42,7 +42,8 @@ class Trajectory(FmuShell):
         self.publish(self._t0)
 
     def step(self, t, h):
-        self.publish(t + h)
+        self.y, self.dy, self.ddy = self.model.evaluate(t + h)
 
     def publish(self, t):
-        self.y, self.dy, self.ddy = self.model(t)
+        """Outputs at time t [s]."""
+        self.y, self.dy, self.ddy = self.model.evaluate(t)
