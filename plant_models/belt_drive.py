@@ -178,10 +178,13 @@ class BeltDrive:
     def outputs(self) -> tuple[float, float, float, float, float, float, float, float]:
         """``(y, y_true, x, v, omega, r omega, i, F_b)`` of the current state, in one call [SI]."""
         r, count = self._r, self.count
-        th, w = self.theta, self.omega
+        th, w, x, v = self.theta, self.omega, self.x, self.v
         y_true = r * th
         y = math.floor(y_true / count) * count if self._quantize else y_true
-        return y, y_true, self.x, self.v, w, r * w, self.i, self.belt_force()
+        end = self._end                                   # belt_force(), its reuse of the end-of-step value inline
+        F_b = end[4] if end is not None and end[0] is th and end[1] is w and end[2] is x and end[3] is v \
+            else self.belt_force()
+        return y, y_true, x, v, w, r * w, self.i, F_b
 
     def _prepare(self) -> None:
         """Constants of the right-hand side and of the outputs, computed once from the parameters."""
