@@ -60,12 +60,12 @@ class PiezoPair(PlantShell):
     )
 
     def step(self, t, h):
-        self.model.step(self.V1_cmd, self.V2_cmd, h)
-        self.publish()
+        m = self.model
+        m.step(self.V1_cmd, self.V2_cmd, h)
+        (self.x1, self.F, self.x1_true, self.x2_true, self.F_true,
+         self.V1, self.V2, self.h1, self.h2) = m.readings()   # publish()
 
     def publish(self):
         """Outputs from the model state."""
-        m = self.model
-        self.x1, self.F = m.x1_meas, m.F_meas
-        self.x1_true, self.x2_true, self.F_true = m.x1, m.x2, m.F
-        self.V1, self.V2, self.h1, self.h2 = m.V1, m.V2, m.h1, m.h2
+        (self.x1, self.F, self.x1_true, self.x2_true, self.F_true,
+         self.V1, self.V2, self.h1, self.h2) = self.model.readings()
