@@ -18,13 +18,27 @@ turns an error logged during initialisation, value access or an FMU state call i
 that call's fmi2Error status, and enforces the FMI 2.0 call order before a call gets
 here (a doStep after that failed initialisation is then refused by the shim, with
 fmi2Error and both messages). The checks here stay for an FMU built without the shim.
+
+Shared values: the shim serves fmi2GetReal/fmi2SetReal of Real inputs and outputs from an
+array it owns, without entering Python (its section 9). Each new FmuShell leaves a weak
+reference to itself in ``sys.fmu_shell_new_slaves`` (by thread id); the shim hands the one
+the export library has just made the array through :meth:`FmuShell._share_values`. From
+then on the inputs are pulled from the array at the start of doStep, exitInitializationMode
+and the FMU state calls, and inputs and outputs are pushed into it at the end of each call
+that may change them. Without the shim (pythonfmu's own export library) nobody calls
+``_share_values`` and the attributes are the only store, as before.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import struct
+import sys
+import weakref
+from _thread import get_ident
 from dataclasses import dataclass, fields
+from operator import attrgetter
 from typing import Any, ClassVar, Sequence
 
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
@@ -103,6 +117,17 @@ def dataclass_parameters(datacls, table) -> tuple[Variable, ...]:
 
 
 _TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
+
+#: the attribute of ``sys`` through which the status shim finds a new slave (status_shim.c, NEW_SLAVES)
+NEW_SLAVES = "fmu_shell_new_slaves"
+
+
+def _tuple_getter(names):
+    """A function giving the tuple of an object's attributes ``names`` (one C call for several)."""
+    if not names:
+        return lambda obj: ()
+    get = attrgetter(*names)
+    return get if len(names) > 1 else lambda obj: (get(obj),)
 
 
 class SampleClock:
@@ -185,13 +210,67 @@ class FmuShell(Fmi2Slave):
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
         self._settable_real_names = self._real_names
         self._parameters_fixed = False
+        self._get_inputs = _tuple_getter(self._inputs)
+        self._get_outputs = _tuple_getter(self._outputs)
+        self._values = None         # the status shim's shared values (see _share_values), if it gave them
+        self._shared_names = self._inputs + self._outputs
+        self._get_shared = _tuple_getter(self._shared_names)
+        self._pack = struct.Struct(f"{len(self._shared_names)}d").pack_into
+        self._unpack_inputs = struct.Struct(f"{len(self._inputs)}d").unpack_from
+        self._input_slot = {}
+        sys.__dict__.setdefault(NEW_SLAVES, {})[get_ident()] = weakref.ref(self)
+
+    # --- values shared with the status shim ----------------------------------------------
+    def _share_values(self, values, vrs) -> bool:
+        """Take the shim's shared values (bytes of doubles) laid out by ``vrs`` (bytes of value references).
+
+        Taken, and filled with the current values, only if ``vrs`` are exactly this FMU's Real
+        inputs and then its Real outputs, in the order of the variable table; True if taken.
+        Called by the status shim right after the export library made this slave; never raises.
+        """
+        try:
+            vr_of = {sv.name: vr for vr, sv in self.vars.items() if isinstance(sv, Real)}
+            layout = [vr_of.get(name) for name in self._shared_names]
+            view = values.cast("d")
+            if vrs.cast("I").tolist() != layout or len(view) != len(layout):
+                return False
+            self._values = view
+            self._input_slot = {vr: slot for slot, vr in enumerate(layout[:len(self._inputs)])}
+            self._push()
+            return True
+        except Exception:
+            self._values = None
+            return False
+
+    def _pull(self) -> tuple:
+        """The host's input values from the shared values into the attributes; returns them."""
+        inputs = self._unpack_inputs(self._values)
+        for name, value in zip(self._inputs, inputs):
+            setattr(self, name, value)
+        return inputs
+
+    def _push(self) -> None:
+        """The inputs and outputs into the shared values (one that is no number as nan); never raises."""
+        try:
+            self._pack(self._values, 0, *self._get_shared(self))
+        except Exception:
+            for slot, name in enumerate(self._shared_names):
+                try:
+                    self._values[slot] = getattr(self, name)
+                except Exception:
+                    self._values[slot] = math.nan
 
     # --- value access (the export library calls get_real/set_real every step) -------------
     # Nothing here raises into pythonfmu (that is fmi2Fatal): a value reference that is not a
     # variable of the call's type, or a parameter set after initialisation, is logged as an
     # error and ignored (the status shim then returns fmi2Error for the call).
+    # With shared values the shim serves the Real inputs and outputs itself: a call gets here when it
+    # names another variable too, and reads the host's inputs from the shared values (get) or
+    # writes them there as well (set).
     def get_real(self, vrs):
         names = self._real_names
+        if self._values is not None:
+            self._pull()
         try:
             return [getattr(self, names[vr]) for vr in vrs]
         except (IndexError, TypeError):
@@ -200,9 +279,12 @@ class FmuShell(Fmi2Slave):
 
     def set_real(self, vrs, values):
         names = self._settable_real_names
+        shared, slot_of = self._values, self._input_slot
         try:
             for vr, value in zip(vrs, values):
                 setattr(self, names[vr], value)
+                if shared is not None and vr in slot_of:
+                    shared[slot_of[vr]] = value
         except (IndexError, TypeError):
             self._error(self._refused("setReal", vrs, Real))
 
@@ -285,6 +367,15 @@ class FmuShell(Fmi2Slave):
         self._t0 = float(start_time)
 
     def exit_initialization_mode(self):
+        if self._values is None:
+            return self._exit_initialization_mode()
+        self._pull()
+        try:
+            return self._exit_initialization_mode()
+        finally:
+            self._push()
+
+    def _exit_initialization_mode(self):
         # Never raise into pythonfmu: its export library turns an exception into fmi2Fatal
         # and corrupts the interpreter's memory on that path. The error is logged (status
         # error) and every later doStep returns fmi2Discard with the same message.
@@ -310,37 +401,60 @@ class FmuShell(Fmi2Slave):
         self._failed = "the instance was terminated (fmi2Terminate)"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not self._initialized:
-            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s before "
-                        "initialisation (call enterInitializationMode and exitInitializationMode first)"
-                        if not self._failed else f"{self.instance_name}: doStep refused: {self._failed}")
-            return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
-            return False
-        if not abs(current_time - self._t) <= 1e-9 * max(1.0, abs(self._t)):
-            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
-                        f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
-            return False
-        for name in self._inputs:
-            value = getattr(self, name)
-            if not math.isfinite(value):
-                self._error(f"{self.instance_name}: input {name} = {value!r} at t = {current_time!r} s "
-                            "is not finite")
-                return False
+        values = self._values
+        if values is None:
+            inputs = self._get_inputs(self)
+        else:                                              # the pull, inlined: this is every step
+            inputs = self._unpack_inputs(values)
+            for name, value in zip(self._inputs, inputs):
+                setattr(self, name, value)
         try:
-            self.step(current_time, step_size)
-            # an output that is not finite is this FMU's own failure: the step is discarded here, naming
-            # it, rather than by the FMU it feeds (which would refuse its input and be blamed)
-            for name in self._outputs:
-                if not math.isfinite(getattr(self, name)):
-                    self._error(self._not_finite(name, current_time + step_size))
-                    return False
-        except Exception as exc:
-            self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
-            return False
-        self._t = current_time + step_size
-        return True
+            if not self._initialized:
+                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s before "
+                            "initialisation (call enterInitializationMode and exitInitializationMode first)"
+                            if not self._failed else f"{self.instance_name}: doStep refused: {self._failed}")
+                return False
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
+                return False
+            if not abs(current_time - self._t) <= 1e-9 * max(1.0, abs(self._t)):
+                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
+                            f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
+                return False
+            # one sum for all: a nan or inf among them makes it not finite; then (or if the sum overflowed,
+            # or a value is no number: the loop raises math.isfinite's TypeError) they are looked at in turn
+            try:
+                finite = math.isfinite(sum(inputs))
+            except TypeError:
+                finite = False
+            if not finite:
+                for name, value in zip(self._inputs, inputs):
+                    if not math.isfinite(value):
+                        self._error(f"{self.instance_name}: input {name} = {value!r} at t = {current_time!r} s "
+                                    "is not finite")
+                        return False
+            try:
+                self.step(current_time, step_size)
+                # an output that is not finite is this FMU's own failure: the step is discarded here, naming
+                # it, rather than by the FMU it feeds (which would refuse its input and be blamed)
+                outputs = self._get_outputs(self)
+                try:
+                    finite = math.isfinite(sum(outputs))
+                except TypeError:
+                    finite = False
+                if not finite:
+                    for name, value in zip(self._outputs, outputs):
+                        if not math.isfinite(value):
+                            self._error(self._not_finite(name, current_time + step_size))
+                            return False
+            except Exception as exc:
+                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
+                return False
+            self._t = current_time + step_size
+            return True
+        finally:
+            if values is not None:
+                self._push()
 
     def _not_finite(self, name: str, t: float) -> str:
         inputs = ", ".join(f"{n} = {getattr(self, n)!r}" for n in self._inputs) or "none"
@@ -352,6 +466,8 @@ class FmuShell(Fmi2Slave):
         # to serialise): it must hold plain copies, never lists the model goes on mutating.
         # Like every entry point, it never raises into pythonfmu: a failure is logged and
         # travels in the state, and restoring that state makes the instance refuse doStep.
+        if self._values is not None:
+            self._pull()
         state = super()._get_fmu_state()
         state["_initialized"] = self._initialized
         state["_t0"] = self._t0
@@ -396,6 +512,16 @@ class FmuShell(Fmi2Slave):
             return {"_failed": f"the bytes given to fmi2DeSerializeFMUstate are not a serialised FMU state ({exc})"}
 
     def _set_fmu_state(self, state):
+        if self._values is None:
+            return self._restore(state)
+        self._pull()
+        try:
+            return self._restore(state)
+        finally:
+            self._push()
+
+    def _restore(self, state):
+        """fmi2SetFMUstate on the attributes."""
         # never raises into pythonfmu (see exit_initialization_mode): a bad state is logged (the
         # status shim returns fmi2Error for it and puts the instance into FMI state error) and every
         # later doStep returns fmi2Discard with the message, until a good state is set. Only

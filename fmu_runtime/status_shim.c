@@ -84,6 +84,29 @@
  *    standard category of the status (logStatusFatal, ...; logAll for fmi2OK), and a NULL
  *    instance name becomes the instance's.
  *
+ * 8. Thread states. The shim keeps one Python thread state per host thread (described where
+ *    it does, before begin() below).
+ *
+ * 9. Shared values. fmi2GetReal and fmi2SetReal of Real inputs and outputs do not enter
+ *    Python: the shim serves them from an array of doubles per instance that it owns and the
+ *    FMU's Python slave (fmu_runtime/fmu_base.py, FmuShell) shares, one slot per Real input
+ *    (first, by value reference) and output (then). Python pulls the inputs from it at the
+ *    start of every call that reads them (fmi2DoStep, fmi2ExitInitializationMode,
+ *    fmi2GetFMUstate, fmi2SetFMUstate) and pushes its inputs and outputs into it at the end of
+ *    every call that may change them (the same, but fmi2GetFMUstate). A call with any other
+ *    value reference (a parameter, one the model description does not have) goes to Python
+ *    as before, whose get pulls first and whose set writes the slots too; the call-order rules
+ *    and the refusal of outputs (3. above) come first either way. The handshake: every new
+ *    FmuShell puts a weak reference to itself into the dict sys.fmu_shell_new_slaves under the
+ *    id of the thread it is made on; the shim removes this thread's entry before the export
+ *    library's fmi2Instantiate or fmi2Reset (each makes a new Python slave) and, after the call,
+ *    hands the slave found there the array and its value references (slave._share_values(
+ *    values, vrs)). The slave takes them only if they are exactly its Real inputs and outputs;
+ *    then it pushes its start values, and the shim serves the slots from then on. Otherwise (an
+ *    FMU class that is no FmuShell, no Python C API in the process, a model description that
+ *    does not match) everything goes to Python. FMUs without the shim run as before. The
+ *    array lives as long as the shim's record of the instance (parked instances keep it).
+ *
  * Everything else is passed through unchanged. Built by cosim/build.py with the system C
  * compiler; binaries/linux64 only.
  */
@@ -101,6 +124,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <sys/types.h>
 
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
@@ -199,6 +223,12 @@ typedef struct Instance {
     size_t n_categories;
     char *key;
     char name[256];      /* the instance name, for the shim's own messages */
+    double *values;      /* 9. the shared values: Real inputs, then Real outputs */
+    fmi2ValueReference *value_vrs;   /* ... the value reference of each slot */
+    size_t n_values, n_inputs;
+    int *slot_of;        /* the slot of a value reference below n_slot_of, -1 if it has none */
+    size_t n_slot_of;
+    int shared;          /* the Python slave shares the values: the shim serves its Real inputs and outputs */
     struct Instance *next;
 } Instance;
 
@@ -852,6 +882,153 @@ __attribute__((destructor)) static void forget_key(void) {   /* dlclose: no dest
     if (kept_key_ok) pthread_key_delete(kept_key);
 }
 
+/* --- 9. shared values ------------------------------------------------------------------------ */
+
+/* The slots of inst's shared values from its variables: each Real input (not constant), then each
+ * Real output, by value reference. None (everything goes to Python) if the model description has
+ * none, gives two Real variables one value reference (an alias: the shim could not tell when the
+ * other one changes it) or one too large for the table, or memory is short. */
+static void make_slots(Instance *inst) {
+    size_t n = 0, n_in = 0, top = 0;
+    for (size_t i = 0; i < inst->n_vars; i++) {          /* sorted by type and value reference */
+        const Variable *v = &inst->vars[i];
+        if (v->type != 'R') continue;
+        if (v->vr >= 1u << 20 || (i && inst->vars[i - 1].type == 'R' && inst->vars[i - 1].vr == v->vr)) return;
+        if (v->vr + 1 > top) top = v->vr + 1;
+        if (v->causality == INPUT && v->variability != CONSTANT) n_in++;
+        else if (v->causality != OUTPUT) continue;
+        n++;
+    }
+    if (!n) return;
+    inst->values = calloc(n, sizeof *inst->values);
+    inst->value_vrs = calloc(n, sizeof *inst->value_vrs);
+    inst->slot_of = malloc(top * sizeof *inst->slot_of);
+    if (!inst->values || !inst->value_vrs || !inst->slot_of) {
+        free(inst->values);
+        free(inst->value_vrs);
+        free(inst->slot_of);
+        inst->values = NULL;
+        inst->value_vrs = NULL;
+        inst->slot_of = NULL;
+        return;
+    }
+    for (size_t k = 0; k < top; k++) inst->slot_of[k] = -1;
+    size_t at_in = 0, at_out = n_in;
+    for (size_t i = 0; i < inst->n_vars; i++) {
+        const Variable *v = &inst->vars[i];
+        int input = v->causality == INPUT && v->variability != CONSTANT;
+        if (v->type != 'R' || (!input && v->causality != OUTPUT)) continue;
+        size_t slot = input ? at_in++ : at_out++;
+        inst->slot_of[v->vr] = (int)slot;
+        inst->value_vrs[slot] = v->vr;
+    }
+    inst->n_values = n;
+    inst->n_inputs = n_in;
+    inst->n_slot_of = top;
+}
+
+/* True if inst's values are shared and every one of vr[0..n) has a slot (an input's, for
+ * inputs_only): the shim serves the call. False: it goes to Python. */
+static int served(const Instance *inst, const fmi2ValueReference vr[], size_t n, int inputs_only) {
+    if (!inst->shared) return 0;
+    size_t limit = inputs_only ? inst->n_inputs : inst->n_values;
+    for (size_t i = 0; i < n; i++) {
+        int k = vr[i] < inst->n_slot_of ? inst->slot_of[vr[i]] : -1;
+        if (k < 0 || (size_t)k >= limit) return 0;
+    }
+    return 1;
+}
+
+/* The Python C API calls of the handshake, looked up once as those of 8. */
+#define NEW_SLAVES "fmu_shell_new_slaves"      /* fmu_runtime/fmu_base.py, FmuShell.__init__ */
+#define PY_BUF_READ 0x100
+#define PY_BUF_WRITE 0x200
+typedef void *PyRef;
+static struct {
+    PyRef (*sys_get)(const char *);                /* PySys_GetObject: borrowed */
+    PyRef (*dict_get)(PyRef, PyRef);               /* PyDict_GetItem: borrowed, no exception */
+    int (*dict_del)(PyRef, PyRef);
+    PyRef (*from_ulong)(unsigned long);
+    unsigned long (*thread_id)(void);              /* PyThread_get_thread_ident: threading.get_ident() */
+    PyRef (*call)(PyRef, PyRef);                   /* PyObject_CallObject */
+    PyRef (*call_method)(PyRef, const char *, const char *, ...);
+    PyRef (*memory)(char *, ssize_t, int);         /* PyMemoryView_FromMemory */
+    int (*is_true)(PyRef);
+    void (*decref)(PyRef);                         /* Py_DecRef: NULL is ignored */
+    void (*clear)(void);                           /* PyErr_Clear */
+} api;
+static pthread_once_t api_once = PTHREAD_ONCE_INIT;
+static int api_ok = 0;
+
+static void api_lookup(void) {
+    pthread_once(&py_once, py_lookup);
+    *(void **)&api.sys_get = dlsym(RTLD_DEFAULT, "PySys_GetObject");
+    *(void **)&api.dict_get = dlsym(RTLD_DEFAULT, "PyDict_GetItem");
+    *(void **)&api.dict_del = dlsym(RTLD_DEFAULT, "PyDict_DelItem");
+    *(void **)&api.from_ulong = dlsym(RTLD_DEFAULT, "PyLong_FromUnsignedLong");
+    *(void **)&api.thread_id = dlsym(RTLD_DEFAULT, "PyThread_get_thread_ident");
+    *(void **)&api.call = dlsym(RTLD_DEFAULT, "PyObject_CallObject");
+    *(void **)&api.call_method = dlsym(RTLD_DEFAULT, "PyObject_CallMethod");
+    *(void **)&api.memory = dlsym(RTLD_DEFAULT, "PyMemoryView_FromMemory");
+    *(void **)&api.is_true = dlsym(RTLD_DEFAULT, "PyObject_IsTrue");
+    *(void **)&api.decref = dlsym(RTLD_DEFAULT, "Py_DecRef");
+    *(void **)&api.clear = dlsym(RTLD_DEFAULT, "PyErr_Clear");
+    api_ok = py.ensure && api.sys_get && api.dict_get && api.dict_del && api.from_ulong && api.thread_id &&
+             api.call && api.call_method && api.memory && api.is_true && api.decref && api.clear;
+}
+
+/* True if the Python C API is there and Python is initialised: the GIL can be taken. */
+static int python_ready(void) {
+    pthread_once(&api_once, api_lookup);
+    if (!api_ok || !py.initialized()) return 0;
+    keep_thread_state();
+    return 1;
+}
+
+/* Take (and remove) the entry of this thread in sys.fmu_shell_new_slaves: the slave made last on
+ * it (a new reference, or NULL). Called with the GIL. */
+static PyRef take_new_slave(void) {
+    PyRef slaves = api.sys_get(NEW_SLAVES), key = api.from_ulong(api.thread_id()), slave = NULL;
+    PyRef ref = slaves && key ? api.dict_get(slaves, key) : NULL;
+    if (ref) {
+        slave = api.call(ref, NULL);                   /* the weak reference's object, or None */
+        api.dict_del(slaves, key);
+    }
+    api.decref(key);
+    api.clear();
+    return slave;
+}
+
+/* Before the export library makes a new Python slave for inst (fmi2Instantiate, fmi2Reset): the
+ * shim stops serving the old one's values and forgets any slave made earlier on this thread. */
+static void before_new_slave(Instance *inst) {
+    inst->shared = 0;
+    if (!inst->n_values || !python_ready()) return;
+    int gil = py.ensure();
+    api.decref(take_new_slave());
+    py.release(gil);
+}
+
+/* After the export library made a new Python slave for inst: offer it the values (9. above). */
+static void after_new_slave(Instance *inst) {
+    inst->shared = 0;
+    if (!inst->n_values || !python_ready()) return;
+    int gil = py.ensure();
+    PyRef slave = take_new_slave();
+    PyRef values = slave ? api.memory((char *)inst->values, (ssize_t)(inst->n_values * sizeof *inst->values),
+                                      PY_BUF_WRITE) : NULL;
+    PyRef vrs = values ? api.memory((char *)inst->value_vrs, (ssize_t)(inst->n_values * sizeof *inst->value_vrs),
+                                    PY_BUF_READ) : NULL;
+    PyRef taken = vrs ? api.call_method(slave, "_share_values", "OO", values, vrs) : NULL;
+    inst->shared = taken && api.is_true(taken) == 1;
+    api.decref(taken);
+    api.decref(vrs);
+    api.decref(values);
+    api.decref(slave);
+    api.clear();
+    py.release(gil);
+}
+
 /* The instance behind c if the call is allowed in its state, ready for the call; NULL (the call
  * returns fmi2Error) after a message if c is no instance in use or the call is out of order. */
 static Instance *begin(fmi2Component c, int call) {
@@ -927,6 +1104,9 @@ static void free_states(Instance *inst) {
 static void free_record(Instance *inst) {
     set_categories(inst, 0, NULL);
     free_variables(inst);
+    free(inst->values);
+    free(inst->value_vrs);
+    free(inst->slot_of);
     free(inst->key);
     free(inst);
 }
@@ -950,10 +1130,12 @@ static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks, 
     inst->mine.stepFinished = callbacks->stepFinished;
     inst->worst = fmi2OK;
     fmi2Reset_t reset = fmi2Reset_real();
+    before_new_slave(inst);
     if (!reset || reset(inst->real) > fmi2Warning) {
         free_for_real(inst);
         return NULL;
     }
+    after_new_slave(inst);
     inst->state = INSTANTIATED;
     inst->why[0] = '\0';
     return inst;
@@ -1008,12 +1190,15 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         inst->mine.logger = logger;
         inst->mine.componentEnvironment = inst;
         if (xml) read_variables(inst, xml);
+        make_slots(inst);
+        before_new_slave(inst);
         inst->real = f(name, type, guid, resources, &inst->mine, visible, fmi2True);   /* see 7. above */
         if (!inst->real) {
             free(xml);
             free_record(inst);
             return NULL;
         }
+        after_new_slave(inst);
     }
     free(xml);
     pthread_mutex_lock(&lock);
@@ -1092,9 +1277,31 @@ CHECKED(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi
 CHECKED(fmi2EnterInitializationMode, (fmi2Component c), (R), 0, INITIALIZATION_MODE)
 CHECKED(fmi2ExitInitializationMode, (fmi2Component c), (R), 0, STEP_COMPLETE)
 CHECKED(fmi2Terminate, (fmi2Component c), (R), 0, TERMINATED)
-CHECKED(fmi2Reset, (fmi2Component c), (R), 0, INSTANTIATED)
-CHECKED(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (R, vr, n, v),
-        n && (!vr || !v), 0)
+
+/* The export library's fmi2Reset makes a new Python slave: it gets the values (9. above) only if
+ * the reset succeeded. */
+EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    Instance *inst = begin(c, K_fmi2Reset);
+    if (!inst) return fmi2Error;
+    fmi2Reset_t f = fmi2Reset_real();
+    if (!f) return missing(inst, K_fmi2Reset);
+    before_new_slave(inst);
+    fmi2Status status = finish(inst, K_fmi2Reset, f(R), 1, INSTANTIATED);
+    if (status <= fmi2Warning) after_new_slave(inst);
+    return status;
+}
+
+/* Real inputs and outputs from the shared values, without Python (9. above); the rest as before. */
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    Instance *inst = begin(c, K_fmi2GetReal);
+    if (!inst) return fmi2Error;
+    fmi2GetReal_t f = fmi2GetReal_real();
+    if (!f) return missing(inst, K_fmi2GetReal);
+    if (n && (!vr || !v)) return fail(inst, K_fmi2GetReal, "a required pointer argument is NULL");
+    if (!served(inst, vr, n, 0)) return finish(inst, K_fmi2GetReal, f(R, vr, n, v), 1, 0);
+    for (size_t i = 0; i < n; i++) v[i] = inst->values[inst->slot_of[vr[i]]];
+    return fmi2OK;
+}
 CHECKED(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (R, vr, n, v),
         n && (!vr || !v), 0)
 CHECKED(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (R, vr, n, v),
@@ -1177,7 +1384,22 @@ static int settable(Instance *inst, int call, char type, const fmi2ValueReferenc
     if (!settable(inst, K_##fn, type, vr, n)) return fmi2Error; \
     return finish(inst, K_##fn, f(R, vr, n, v), 1, 0); }
 
-SETTER(fmi2SetReal, fmi2Real, 'R')
+/* Real inputs into the shared values, without Python (9. above); the rest as before. The
+ * refusals of settable() cannot concern an input in a state where fmi2SetReal is allowed. */
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    Instance *inst = begin(c, K_fmi2SetReal);
+    if (!inst) return fmi2Error;
+    fmi2SetReal_t f = fmi2SetReal_real();
+    if (!f) return missing(inst, K_fmi2SetReal);
+    if (n && (!vr || !v)) return fail(inst, K_fmi2SetReal, "a required pointer argument is NULL");
+    if (served(inst, vr, n, 1)) {
+        for (size_t i = 0; i < n; i++) inst->values[inst->slot_of[vr[i]]] = v[i];
+        return fmi2OK;
+    }
+    if (!settable(inst, K_fmi2SetReal, 'R', vr, n)) return fmi2Error;
+    return finish(inst, K_fmi2SetReal, f(R, vr, n, v), 1, 0);
+}
+
 SETTER(fmi2SetInteger, fmi2Integer, 'I')
 SETTER(fmi2SetBoolean, fmi2Boolean, 'B')
 SETTER(fmi2SetString, fmi2String, 'S')
