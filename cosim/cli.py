@@ -1,18 +1,22 @@
 """``cosim``: build the FMUs, list and run the experiments.
 
     cosim build [--out DIR]
-    cosim list
-    cosim run EXPERIMENT [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--stop-time T]
-              [--output-interval T] [--out DIR] [--plot]
+    cosim list [FILE.toml ...]
+    cosim run EXPERIMENT|FILE.toml|FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
+              [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
+              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
+    cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp [--out DIR] [--workers N]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
+    cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
     cosim host-env
 
-Bad input gives one line on stderr and exit code 2 (``--debug`` shows the traceback).
+Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
+command, shows the traceback). The options of ``run`` follow ``fmpy simulate``'s names.
 """
 
 from __future__ import annotations
@@ -68,10 +72,21 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from cosim.experiments import EXPERIMENTS
-    width = max(len(n) for n in EXPERIMENTS)
-    for name, exp in EXPERIMENTS.items():
-        print(f"{name:<{width}}  {exp.stop_time:g} s  {exp.description}")
+    """The built-in experiments, then those of the files given (each checked against the schema)."""
+    from cosim.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, load_experiment
+    rows = [(name, f"{exp.stop_time:g} s", exp.description) for name, exp in EXPERIMENTS.items()]
+    for path in args.files or ():
+        try:
+            exp = load_experiment(path)
+        except ExperimentFileError as exc:
+            raise UsageError(str(exc)) from None
+        rows.append((path, f"{exp.stop_time:g} s", f"{exp.name}: {exp.description}"))
+    width = max(len(r[0]) for r in rows)
+    for i, (name, stop, text) in enumerate(rows):
+        if i == len(EXPERIMENTS):
+            print("experiment files:")
+        print(f"{name:<{width}}  {stop:>5}  {text}")
+    print(f"(built-in experiment files: {BUILT_IN_DIR}; run a file of your own with cosim run FILE.toml)")
     return 0
 
 
@@ -89,11 +104,26 @@ def _cmd_run(args) -> int:
     from cosim.runner import (OutputError, ProgressBar, StopSignals, output_lock, profile_lines, run_experiment,
                               write_outputs)
 
-    exp = _experiment(args.experiment, args.controller)
+    if args.step_size is not None and not (math.isfinite(args.step_size) and args.step_size > 0):
+        raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
+    exp = _experiment(args.experiment, args.controller, step=args.step_size)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    start = exp.start_time if args.start_time is None else args.start_time
+    if not math.isfinite(start):
+        raise UsageError(f"--start-time {start!r}: give a finite time in seconds")
+    stop = exp.stop_time if args.stop_time is None else args.stop_time
+    if not stop > start:
+        raise UsageError(f"--start-time {start:g}: must be before the stop time {stop:g} s"
+                         + (" (or give --stop-time)" if args.stop_time is None else ""))
+    from dataclasses import replace
+    if args.algorithm is not None:
+        exp = replace(exp, algorithm=args.algorithm)
+    if args.order is not None:
+        exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
     overrides = _parse_sets(args.set)
     record_every = _record_every(args, exp)
+    output_variables = _output_variables(args.output_variables)
     out = _writable(args.out or Path("results") / exp.name)
     draw = None
     if args.plot and args.controller is not None:
@@ -102,7 +132,8 @@ def _cmd_run(args) -> int:
         with output_lock(out), StopSignals() as signals, signals.deferred("stopping once the results are written"):
             run = run_experiment(exp, overrides, stop_time=args.stop_time, fmu_dir=args.fmus,
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
-                                 record_every=record_every)
+                                 record_every=record_every, start_time=start,
+                                 output_variables=output_variables, fmi_logging=args.fmi_logging)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
@@ -129,6 +160,19 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _output_variables(text: str | None) -> list[str] | None:
+    """``--output-variables A.x,B.y``: the columns of result.csv (time is always written)."""
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"--output-variables {text!r}: give COMPONENT.VARIABLE names separated by commas")
+    bad = [n for n in names if n != "time" and n.count(".") < 1]
+    if bad:
+        raise UsageError(f"--output-variables: {', '.join(map(repr, bad))} is not of the form COMPONENT.VARIABLE")
+    return [n for n in dict.fromkeys(names) if n != "time"]
+
+
 def _record_every(args, exp) -> int:
     """The master's ``record_every`` for ``--output-interval`` (a whole multiple of the experiment's step)."""
     if args.output_interval is None:
@@ -140,14 +184,16 @@ def _record_every(args, exp) -> int:
         raise UsageError(str(exc).replace("output interval", "--output-interval", 1)) from None
 
 
-def _experiment(name: str, controller: str | None):
-    """The named experiment, with its controller swapped for ``--controller`` (cosim.studies)."""
-    from cosim.experiments import get_experiment
+def _experiment(name: str, controller: str | None, step: float | None = None):
+    """The named experiment (or file), with its controller swapped for ``--controller`` (cosim.studies)."""
+    from cosim.experiments import ExperimentFileError, get_experiment
 
     try:
-        exp = get_experiment(name)
+        exp = get_experiment(name, step=step)
     except KeyError as exc:
         raise UsageError(exc.args[0]) from None
+    except ExperimentFileError as exc:
+        raise UsageError(str(exc)) from None
     if controller is None:
         return exp
     from cosim.studies import apply_controller
@@ -241,6 +287,17 @@ def _cmd_study(args) -> int:
         kw["stop_time"] = stop
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
+    if (args.study == "controllers") != (args.experiment is not None):
+        raise UsageError("cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp: the controllers "
+                         "study needs --experiment, and only it takes one")
+    if args.study == "controllers":
+        exp = _experiment(args.experiment, None)
+        rows = studies.controllers_study(exp, out, **kw)
+        bad = sum(r["status"] != "ok" for r in rows)
+        print(f"controllers: {out / 'controllers.md'} ({len(rows)} runs, {bad} failed)")
+        if bad:
+            print(f"error: {bad} of {len(rows)} study runs failed (the table says which and why)", file=sys.stderr)
+        return 1 if bad else 0
     names = ("belt", "hold", "piezo") if args.study == "all" else (args.study,)
     runs = failed = 0
     for name in names:
@@ -273,13 +330,9 @@ def _check_workers(args) -> None:
 
 
 def _cmd_export_ssp(args) -> int:
-    from cosim.experiments import get_experiment
     from cosim.ssp import export_ssp_command
 
-    try:
-        get_experiment(args.experiment)
-    except KeyError as exc:
-        raise UsageError(exc.args[0]) from None
+    _experiment(args.experiment, None)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
     return export_ssp_command(args.experiment, args.file, _parse_sets(args.set), stop_time=args.stop_time,
@@ -289,6 +342,20 @@ def _cmd_export_ssp(args) -> int:
 def _cmd_info(args) -> int:
     from cosim.info import info_lines
     print("\n".join(info_lines(args.target, args.fmus)))
+    return 0
+
+
+def _cmd_identify(args) -> int:
+    """``cosim identify``: a plant FMU's input gain GB from two open-loop runs (cosim.tuning.estimate_gb)."""
+    from cosim.tuning import estimate_gb
+    try:
+        est = estimate_gb(args.fmu, args.input, args.output, amplitude=args.amplitude, duration=args.duration)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    (u1, u2), (a1, a2), (t0, t1) = est.amplitudes, est.accelerations, est.window
+    print(f"GB = {est.GB:.6g} {est.unit}")
+    print(f"  from {args.output} with {args.input} held at {u1:g} and {u2:g}: accelerations {a1:.6g} and "
+          f"{a2:.6g}, fitted over {t0:g} to {t1:g} s")
     return 0
 
 
@@ -302,24 +369,42 @@ def main(argv=None) -> int:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     from cosim import __version__
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
+    # --debug after the command too (``cosim run X --debug``); SUPPRESS keeps the main one's value
+    debug = argparse.ArgumentParser(add_help=False)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="build all FMUs")
+
+    def command(name: str, **kw) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[debug], **kw)
+    p = command("build", help="build all FMUs")
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
-    sub.add_parser("list", help="list the experiments")
-    p = sub.add_parser("run", help="run an experiment")
-    p.add_argument("experiment")
+    p = command("list", help="list the built-in experiments (and check experiment files)")
+    p.add_argument("files", nargs="*", metavar="FILE.toml", help="experiment files to list after the built-in ones")
+    p = command("run", help="run an experiment")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
+    p.add_argument("--start-time", type=float, default=None, help="start time [s] (default the experiment's, 0)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
+    p.add_argument("--step-size", type=float, default=None, metavar="H",
+                   help="communication step [s] (default the experiment's, 1e-4)")
     p.add_argument("--output-interval", type=float, default=None, metavar="T",
                    help="record every T seconds, a whole multiple of the step (default: every step)")
+    p.add_argument("--output-variables", default=None, metavar="A.x,B.y",
+                   help="the columns of result.csv (default every output; the metrics' columns are recorded "
+                        "for the metrics either way)")
+    p.add_argument("--fmi-logging", action="store_true", help="print the FMUs' warnings and errors as they log them")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
+                   help="coupling (default the experiment's; an SSP archive's: gauss-seidel)")
+    p.add_argument("--order", default=None, metavar="A,B,C",
+                   help="Gauss-Seidel stepping order (default the experiment's; an SSP archive's: its components')")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
     p.add_argument("--plot", action="store_true", help="write the figures as PNG")
     p.add_argument("--profile", action="store_true", help="time every FMI call and print the breakdown")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p.add_argument("--controller", default=None, metavar="CHOICE",
                    help="swap the controller: paper, paper-raw, frozen, pid, bl-smc, paper-leak, paper-dead-zone")
-    p = sub.add_parser("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
-    p.add_argument("experiment")
+    p = command("sweep", help="run an experiment over a grid or a random sample of parameters, on Dask")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
     p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
                    help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B")
@@ -336,8 +421,10 @@ def main(argv=None) -> int:
                    help="wall-time limit of each run: a run past it is a row with status timeout")
     p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("study", help="robustness studies: paper's law against the baselines")
-    p.add_argument("study", choices=("belt", "hold", "piezo", "all"))
+    p = command("study", help="robustness studies: paper's law against the baselines")
+    p.add_argument("study", choices=("belt", "hold", "piezo", "all", "controllers"))
+    p.add_argument("--experiment", default=None, metavar="EXPERIMENT",
+                   help="controllers study: the experiment (built-in, FILE.toml or FILE.ssp) every controller runs")
     p.add_argument("--rig", action="append", choices=("belt", "piezo"),
                    help="hold study: this rig only (repeatable; default both)")
     p.add_argument("--stop-time", type=float, default=None,
@@ -346,16 +433,22 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("export-ssp", help="write an experiment as an SSP 1.0 archive")
-    p.add_argument("experiment")
+    p = command("export-ssp", help="write an experiment as an SSP 1.0 archive")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("file", help="the .ssp file to write")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
     p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of the DefaultExperiment")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = sub.add_parser("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
-    p.add_argument("target", help="an experiment, a project FMU's name, or a path to a .fmu file")
+    p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
+    p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    sub.add_parser("host-env", help="print the environment a C host needs for these FMUs")
+    command("host-env", help="print the environment a C host needs for these FMUs")
+    p = command("identify", help="input gain GB of a plant FMU from two open-loop steps (cosim.tuning)")
+    p.add_argument("fmu", metavar="FMU_OR_PATH", help="a project FMU's name or a path to a .fmu file")
+    p.add_argument("--input", required=True, help="the plant's input (held at U, then U/2)")
+    p.add_argument("--output", required=True, help="the plant's position output")
+    p.add_argument("--amplitude", type=float, default=1.0, metavar="U", help="held input U (default 1)")
+    p.add_argument("--duration", type=float, default=0.05, metavar="T", help="length of each run [s] (default 0.05)")
     args = parser.parse_args(argv)
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
@@ -368,7 +461,7 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env}[args.command](args)
+                "host-env": _cmd_host_env, "identify": _cmd_identify}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

@@ -15,8 +15,10 @@ paper           AdalineSmc, the experiment's     MadalineSmc, the experiment's d
 paper-raw       the law exactly as printed: raw backward-difference speed, SI inputs, no
                 leakage, no anti-windup (:data:`RAW`)
 frozen          the defaults with adapt_e_weights=false (the bias path only: a fixed PID on e)
-pid             Pid (triple pole, anti-windup)   PidMimo (SIMC PI per channel)
-bl-smc          BoundaryLayerSmc                 BoundaryLayerSmcMimo
+pid             Pid (triple pole, anti-windup),  PidMimo (SIMC PI per channel),
+                gains from the experiment's GB   gains from GB_x, GB_F, Ts
+bl-smc          BoundaryLayerSmc (its GB the     BoundaryLayerSmcMimo (GB_x, GB_F, the
+                experiment's)                    experiment's)
 paper-leak      paper-raw + leak = 10 1/s on the e-weights (leakage alone, raw speed)
 paper-dead-zone paper-raw + dead zone on s (one sensor resolution of error, see DEAD_ZONE)
 =============== ================================ =====================================
@@ -34,6 +36,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -42,9 +45,10 @@ import numpy as np
 
 from cosim.experiments import EXPERIMENTS, Experiment, get_experiment
 from cosim.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
+from cosim.tuning import baseline_gains
 from plant_models.belt_drive import BeltDriveParameters
 
-__all__ = ["CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
+__all__ = ["controllers_study", "CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
            "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
            "draw_run_figures", "hold_metrics", "RAW", "eta_for_gain"]
 
@@ -168,14 +172,40 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
     )
 
 
+#: what the law knows of the plant, from which the baselines take their gains (cosim.tuning.baseline_gains)
+NOMINAL = ("GB", "GB_x", "GB_F", "C", "Ts")
+
+
+def _nominal(experiment: Experiment, component: str) -> dict:
+    """The :data:`NOMINAL` values of the experiment's controller: its parameters, else the FMU's defaults."""
+    from cosim.build import FMU_SOURCES
+
+    fmu = experiment.fmus[component]
+    module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
+    defaults = {v.name: v.start for v in getattr(module, fmu).variables}
+    values = {n: experiment.parameters.get(f"{component}.{n}", defaults[n]) for n in NOMINAL if n in defaults}
+    for n, v in values.items():
+        try:
+            values[n] = float(v)                    # an override may be the text of a number
+        except (TypeError, ValueError):
+            raise ValueError(f"{component}.{n} = {v!r}: must be a number") from None
+    return values
+
+
 def apply_controller(experiment: Experiment | str, choice: str) -> Experiment:
-    """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``)."""
-    exp = get_experiment(experiment) if isinstance(experiment, str) else experiment
+    """The experiment run by a named controller of :data:`CONTROLLERS` (name gets ``+choice``).
+
+    The baselines' gains come from the plant knowledge the experiment gives its law (GB, C, Ts:
+    :func:`cosim.tuning.baseline_gains`), so an experiment on another plant gets baselines tuned
+    to it; for the belt and the piezo pair these are the baseline FMUs' defaults.
+    """
+    exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     if choice not in CONTROLLERS:
         raise KeyError(f"unknown controller {choice!r}: choices are {', '.join(CONTROLLERS)}")
-    _, family = controller_component(exp)
+    old, family = controller_component(exp)
     fmu, params = CONTROLLERS[choice][family]
-    swapped = with_controller(exp, fmu, params)
+    derived = baseline_gains(fmu, _nominal(exp, old)) if fmu != exp.fmus[old] else {}
+    swapped = with_controller(exp, fmu, {**derived, **params})
     return replace(swapped, name=f"{exp.name}+{choice}",
                    description=f"{exp.description} [controller: {choice}, {fmu}]")
 
@@ -244,10 +274,10 @@ PIEZO_SHOWN = (("x_rms", "x_rms [um]", 1e6), ("x_max", "x_max [um]", 1e6), ("F_r
                ("F_max", "F_max [N]", 1.0), ("V2_tv", "V2 total variation [V]", 1.0))
 
 
-def _grid_tasks(experiment: str, variants: Sequence[Variant], controllers: Sequence[str],
+def _grid_tasks(experiment: str | Experiment, variants: Sequence[Variant], controllers: Sequence[str],
                 stop_time: float | None, key_prefix: tuple = ()) -> list[Task]:
     tasks = []
-    base = get_experiment(experiment)
+    base = experiment if isinstance(experiment, Experiment) else get_experiment(experiment)
     for v in variants:
         for c in controllers:
             if v.controllers is not None and c not in v.controllers:
@@ -353,6 +383,37 @@ def belt_study(out: str | Path, *, variants: Sequence[Variant] = BELT_VARIANTS,
                 title="belt-sigmoid: RMS tracking error")
     _bar_figure(rows, "u_tv", 1.0, "total variation of u [A]", controllers, out / "belt-u_tv.png",
                 title="belt-sigmoid: control activity")
+    return rows
+
+
+def controllers_study(experiment: str | os.PathLike | Experiment, out: str | Path, *,
+                      controllers: Sequence[str] = BASELINE_CHOICES, stop_time: float | None = None,
+                      workers: int = 2, scheduler: str | None = None, fmu_dir=None, progress=True) -> list[dict]:
+    """Any experiment (built-in, file, SSP archive or object) run by every controller of ``controllers``:
+    ``controllers.csv`` and ``controllers.md`` in ``out``, one row per controller.
+
+    The baselines take their gains from the experiment's GB (:func:`apply_controller`); the table
+    shows each channel's RMS, maximum and final error and each control's total variation.
+    """
+    exp = experiment if isinstance(experiment, Experiment) else get_experiment(experiment)
+    out = Path(out)
+    tasks = _grid_tasks(exp, (Variant("nominal"),), controllers, stop_time)
+    results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress)
+    rows = _rows(tasks, results, ("variant", "controller"))
+    write_table(rows, out, "controllers")
+    shown = [m for ch in exp.channels for m in ((f"{ch.label}_rms", f"{ch.label}_rms [{ch.unit}]", 1.0),
+                                                (f"{ch.label}_max", f"{ch.label}_max [{ch.unit}]", 1.0),
+                                                (f"{ch.label}_ss", f"{ch.label}_ss [{ch.unit}]", 1.0))]
+    shown += [(f"{label}_tv", f"{label} total variation", 1.0) for label, _ in exp.controls]
+    lines = [f"# {exp.name}: every controller", "", f"{exp.description} ({exp.source}); stop time "
+             f"{stop_time if stop_time is not None else exp.stop_time:g} s.", "",
+             "| controller | status | " + " | ".join(h for _, h, _ in shown) + " |",
+             "|---|---|" + "---:|" * len(shown)]
+    for r in rows:
+        cells = [f"{r[m] * k:.4g}" if isinstance(r.get(m), float) else "—" for m, _, k in shown]
+        lines.append(f"| {r['controller']} | {r['status']} | " + " | ".join(cells) + " |")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "controllers.md").write_text("\n".join(lines) + "\n")
     return rows
 
 

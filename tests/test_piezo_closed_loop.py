@@ -2,7 +2,7 @@
 
 Measured (after the 0.3 s contact hold, true plant outputs; the runs are deterministic), the
 experiments' default law: every weight adapting on normalised inputs (N = 60 um, 0.6 m/s, 100 N),
-leakage 1/s, anti-windup (cosim.experiments.PIEZO_ADDITIONS):
+leakage 1/s, anti-windup (cosim/experiment_files/piezo-*.toml):
 
 ==============  ==========  ==========  =========  =========
 run             x_rms [um]  x_max [um]  F_rms [N]  F_max [N]
