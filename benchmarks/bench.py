@@ -16,6 +16,8 @@ each row's ratio to the model-code floor and its real-time factor. The whole loo
      master's calls;
 (g)  ``python -m cosim.cli run`` as whole processes, the full stop time and a short one: the
      difference over the simulated-time difference, so start-up is left out;
+(r)  the share of an in-process run of the full stop time that recording every step and writing
+     result.csv and metrics.json take (against the same run recording two rows, writing nothing);
 (h)  OMSimulator's Python API on ``cosim export-ssp``'s archive, if a Python with the
      OMSimulator package is given (``--omsimulator PYTHON``) or this one has it.
 
@@ -25,7 +27,8 @@ included) and, for BeltDrive, (p) a C host reading every Real variable (all caus
 FMU Compliance Checker does) with one fmi2GetReal each after every step, 30,000 steps
 (tests/c_host/pervar_host.c). Then C host / our master per call (get, set, doStep; our master's
 from a profiled run) and per step, and a breakdown of (a): FMI calls per component, the model
-code inside each FMU, recording and the master's own overhead.
+code inside each FMU, recording and the master's own overhead; a profiled run times each call from
+Python, so it runs the master's Python loop, not the native one (cosim/stepper.c) that (a) uses.
 
 After the tables: the time to make, initialise, step once and free the belt loop's three FMUs,
 with the same instance names every time (the status shim hands back parked instances) and with
@@ -321,6 +324,33 @@ def run_cli(name, stop_time):
         return time.perf_counter() - t0
 
 
+def recording_share(name, runs=3):
+    """(r): of an in-process ``cosim run NAME`` over the full stop time (the run recording every step,
+    then result.csv and metrics.json written), the share that the recording and the writing take:
+    against the same run recording two rows and writing nothing. Medians of ``runs``, interleaved.
+    Returns (share, seconds with, seconds without, seconds writing)."""
+    from cosim.runner import run_on, write_outputs
+
+    exp = get_experiment(name)
+    paths = ensure_built(sorted(set(exp.fmus.values())))
+    n = round(exp.stop_time / exp.step)
+    full, bare, writing = [], [], []
+    with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
+        for k in range(runs):
+            t0 = time.perf_counter()
+            run = run_on(exp, paths)
+            t1 = time.perf_counter()
+            write_outputs(run, Path(tmp) / f"run{k}")
+            t2 = time.perf_counter()
+            full.append(t2 - t0)
+            writing.append(t2 - t1)
+            t0 = time.perf_counter()
+            run_on(exp, paths, record_every=n)
+            bare.append(time.perf_counter() - t0)
+    f, b = statistics.median(full), statistics.median(bare)
+    return (f - b) / f, f, b, statistics.median(writing)
+
+
 _OMS_SCRIPT = r"""
 import sys, time
 from OMSimulator import OMSimulator
@@ -359,7 +389,7 @@ def run_omsimulator(python, name, stop_time):
         return float(done.stdout.strip().splitlines()[-1])
 
 
-SECTIONS = ("chost", "pervar", "fmpy", "cli", "oms", "breakdown", "instantiation", "memory")
+SECTIONS = ("chost", "pervar", "fmpy", "cli", "write", "oms", "breakdown", "instantiation", "memory")
 CLI_SHORT = {"belt-sigmoid": 0.3, "piezo-sine": 0.4}     # the short `cosim run` of the end-to-end rows
 
 
@@ -428,6 +458,7 @@ def experiment_table(name, args, oms_python):
             runs["full"].append(run_cli(name, full))
             runs["short"].append(run_cli(name, CLI_SHORT[name]))
         cli = {k: statistics.median(v) for k, v in runs.items()}
+    share = recording_share(name, args.cli_repeat) if "write" not in skip else None
     oms = None
     if "oms" not in skip and oms_python:
         oms = [run_omsimulator(oms_python, name, full) for _ in range(args.cli_repeat)]
@@ -454,6 +485,10 @@ def experiment_table(name, args, oms_python):
                    f"whole processes: {cli['full']:.2f} s and {cli['short']:.2f} s, median of {args.cli_repeat}"))
     else:
         print(_row("(g)  cosim run, whole processes", None, n, floor, h, "skipped"))
+    if share:
+        print(f"  (r)  recording every step and writing the result files: {100 * share[0]:.1f} % of an "
+              f"in-process run of {full:g} s (target <= 10 %): {share[1]:.2f} s, against {share[2]:.2f} s "
+              f"recording two rows and writing nothing; the writing alone {share[3]:.3f} s")
     if oms:
         steps_full = round(full / exp.step)
         print(_row(f"(h)  OMSimulator, Python API, {full:g} s", stats(oms), steps_full, floor, h,
@@ -500,7 +535,7 @@ def breakdown(exp, paths):
     prof = r.profile
     k = prof["steps"]
     fmi = sum(v for key, v in prof.items() if "." in key)
-    print("  breakdown of (a), profiled run (timing adds its own cost), us/step:")
+    print("  breakdown of (a), profiled run (the Python loop; timing adds its own cost), us/step:")
     for comp in exp.order:
         calls = {c: prof[f"{comp}.{c}"] / k * 1e6 for c in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")}
         model = inside[comp] / k * 1e6

@@ -91,17 +91,22 @@ def test_libcosim_agrees_with_our_jacobi_and_lags_our_gauss_seidel(ours):
     pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
     calls = set()
     trajectory = fmu_module("Trajectory", "plant_models.trajectory")   # the FMU's own code, loaded here
-    original = trajectory.Trajectory.__call__
+    shapes = ("_sigmoid", "_pulse", "_sine")          # evaluate() is the instance's shape, bound at construction
+    originals = {name: getattr(trajectory.Trajectory, name) for name in shapes}
 
-    def spy(self, t):
-        calls.add(threading.get_ident())
-        return original(self, t)
+    def spying(original):
+        def spy(self, t):
+            calls.add(threading.get_ident())
+            return original(self, t)
+        return spy
 
-    trajectory.Trajectory.__call__ = spy
+    for name, original in originals.items():
+        setattr(trajectory.Trajectory, name, spying(original))
     try:
         lc = run_libcosim(EXP, stop_time=STOP)
     finally:
-        trajectory.Trajectory.__call__ = original
+        for name, original in originals.items():
+            setattr(trajectory.Trajectory, name, original)
     assert len(lc) == round(STOP / 1e-4) + 1 and lc.time[-1] == pytest.approx(STOP, abs=1e-12)
     _agree(max_abs_diff(lc, ours["jacobi"]), ours["jacobi"])
     gs = max_abs_diff(lc, ours["gauss-seidel"])
