@@ -17,7 +17,8 @@ each row's ratio to the model-code floor and its real-time factor. The whole loo
 (g)  ``python -m cosim.cli run`` as whole processes, the full stop time and a short one: the
      difference over the simulated-time difference, so start-up is left out;
 (r)  the share of an in-process run of the full stop time that recording every step and writing
-     result.csv and metrics.json take (against the same run recording two rows, writing nothing);
+     result.csv (during the run, as ``cosim run`` does) and metrics.json take (against the same run
+     recording two rows, writing nothing);
 (h)  OMSimulator's Python API on ``cosim export-ssp``'s archive, if a Python with the
      OMSimulator package is given (``--omsimulator PYTHON``) or this one has it.
 
@@ -44,6 +45,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -324,31 +326,37 @@ def run_cli(name, stop_time):
         return time.perf_counter() - t0
 
 
-def recording_share(name, runs=3):
+def recording_share(name, runs=7):
     """(r): of an in-process ``cosim run NAME`` over the full stop time (the run recording every step,
-    then result.csv and metrics.json written), the share that the recording and the writing take:
-    against the same run recording two rows and writing nothing. Medians of ``runs``, interleaved.
-    Returns (share, seconds with, seconds without, seconds writing)."""
+    result.csv written while it runs as ``cosim run`` does, then metrics.json written and the files
+    moved into place), the share that the recording and the writing take: against the same run
+    recording two rows and writing nothing, in pairs (which one goes first alternates). Returns the
+    median share of the pairs with its min and max, the median seconds with and without, and the
+    median seconds from the run's end to the files in place."""
     from cosim.runner import run_on, write_outputs
 
     exp = get_experiment(name)
     paths = ensure_built(sorted(set(exp.fmus.values())))
     n = round(exp.stop_time / exp.step)
-    full, bare, writing = [], [], []
+    full, bare, after = [], [], []
     with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
+        write_outputs(run_on(exp, paths, stream_to=Path(tmp) / "warm.csv"), Path(tmp) / "warm")   # imports
         for k in range(runs):
-            t0 = time.perf_counter()
-            run = run_on(exp, paths)
-            t1 = time.perf_counter()
-            write_outputs(run, Path(tmp) / f"run{k}")
-            t2 = time.perf_counter()
-            full.append(t2 - t0)
-            writing.append(t2 - t1)
-            t0 = time.perf_counter()
-            run_on(exp, paths, record_every=n)
-            bare.append(time.perf_counter() - t0)
-    f, b = statistics.median(full), statistics.median(bare)
-    return (f - b) / f, f, b, statistics.median(writing)
+            for which in ((0, 1) if k % 2 == 0 else (1, 0)):
+                t0 = time.perf_counter()
+                if which == 0:
+                    run = run_on(exp, paths, stream_to=Path(tmp) / f"stream{k}.csv")
+                    t1 = time.perf_counter()
+                    write_outputs(run, Path(tmp) / f"run{k}")
+                    t2 = time.perf_counter()
+                    full.append(t2 - t0)
+                    after.append(t2 - t1)
+                else:
+                    run_on(exp, paths, record_every=n)
+                    bare.append(time.perf_counter() - t0)
+    shares = [(f - b) / f for f, b in zip(full, bare)]
+    return (statistics.median(shares), min(shares), max(shares), statistics.median(full),
+            statistics.median(bare), statistics.median(after))
 
 
 _OMS_SCRIPT = r"""
@@ -458,7 +466,7 @@ def experiment_table(name, args, oms_python):
             runs["full"].append(run_cli(name, full))
             runs["short"].append(run_cli(name, CLI_SHORT[name]))
         cli = {k: statistics.median(v) for k, v in runs.items()}
-    share = recording_share(name, args.cli_repeat) if "write" not in skip else None
+    share = recording_share(name, 2 * args.cli_repeat + 1) if "write" not in skip else None
     oms = None
     if "oms" not in skip and oms_python:
         oms = [run_omsimulator(oms_python, name, full) for _ in range(args.cli_repeat)]
@@ -486,9 +494,10 @@ def experiment_table(name, args, oms_python):
     else:
         print(_row("(g)  cosim run, whole processes", None, n, floor, h, "skipped"))
     if share:
-        print(f"  (r)  recording every step and writing the result files: {100 * share[0]:.1f} % of an "
-              f"in-process run of {full:g} s (target <= 10 %): {share[1]:.2f} s, against {share[2]:.2f} s "
-              f"recording two rows and writing nothing; the writing alone {share[3]:.3f} s")
+        print(f"  (r)  recording every step and writing the result files: {100 * share[0]:.1f} % "
+              f"[{100 * share[1]:.1f}, {100 * share[2]:.1f}] of an in-process run of {full:g} s "
+              f"(target <= 10 %): {share[3]:.2f} s, against {share[4]:.2f} s recording two rows and writing "
+              f"nothing; after the run's end {share[5]:.3f} s")
     if oms:
         steps_full = round(full / exp.step)
         print(_row(f"(h)  OMSimulator, Python API, {full:g} s", stats(oms), steps_full, floor, h,
@@ -548,6 +557,7 @@ def breakdown(exp, paths):
 
 
 def main(argv=None):
+    os.environ.setdefault("POLARS_MAX_THREADS", "1")           # as `cosim run` has it, for (r)
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiments", nargs="*", default=["belt-sigmoid", "piezo-sine"])
     ap.add_argument("--repeat", type=int, default=5, help="repetitions of the in-process rows (default 5)")

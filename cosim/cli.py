@@ -26,6 +26,7 @@ import contextlib
 import csv
 import errno
 import math
+import os
 import sys
 import tempfile
 import traceback
@@ -102,7 +103,7 @@ def _cmd_run(args) -> int:
     bad input or an output folder in use by another run (nothing runs).
     """
     from cosim.runner import (OutputError, ProgressBar, StopSignals, output_lock, profile_lines, run_experiment,
-                              write_outputs)
+                              stream_file_for, write_outputs)
 
     if args.step_size is not None and not (math.isfinite(args.step_size) and args.step_size > 0):
         raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
@@ -128,17 +129,28 @@ def _cmd_run(args) -> int:
     draw = None
     if args.plot and args.controller is not None:
         from cosim.studies import draw_run_figures as draw
+    # result.csv is formatted beside the run by polars (cosim.result.CsvStream); on one thread, so
+    # that on a machine of few cores it leaves the simulation its core (unless the user set it;
+    # no effect once polars is imported)
+    os.environ.setdefault("POLARS_MAX_THREADS", "1")
+    stream = None
     try:
         with output_lock(out), StopSignals() as signals, signals.deferred("stopping once the results are written"):
+            stream = stream_file_for(out)              # result.csv, written while the run goes on
             run = run_experiment(exp, overrides, stop_time=args.stop_time, fmu_dir=args.fmus,
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
                                  record_every=record_every, start_time=start,
-                                 output_variables=output_variables, fmi_logging=args.fmi_logging)
+                                 output_variables=output_variables, fmi_logging=args.fmi_logging,
+                                 stream_to=stream)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
     except OutputError as exc:
         raise UsageError(f"--out {exc}") from None
+    finally:
+        if stream is not None:
+            with contextlib.suppress(OSError):
+                stream.unlink()                        # moved into place, unless the run or the write failed
     width = max((len(k) for k in run.metrics), default=10)
     print(f"{run.experiment.name}: {run.experiment.description}")
     for key, value in run.metrics.items():

@@ -89,6 +89,10 @@ _PROGRESS_EVERY = 0.1
 #: the most wall-clock seconds one call of the native loop runs (a whole number of rows, at least one)
 _CHUNK_SECONDS = 0.1
 
+#: wall-clock seconds between two calls of a run's on_rows observer (short: a stream writing the
+#: rows keeps up, and little is left to write at the end)
+_TELL_EVERY = 0.02
+
 #: the most memory a run's recording may take [bytes]; None: half of the available memory
 RECORDING_BUDGET: int | None = None
 
@@ -430,7 +434,8 @@ class Master:
 
     # --- running -------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0,
-            progress: Callable[[float, float], None] | None = None, profile: bool = False) -> Result:
+            progress: Callable[[float, float], None] | None = None, profile: bool = False,
+            on_rows: Callable[[np.ndarray, np.ndarray, int, int], None] | None = None) -> Result:
         """Run from ``start_time`` to ``stop_time`` [s]; returns the recorded :class:`Result`.
 
         A run whose recording would not fit in :func:`recording_budget` is refused with
@@ -439,6 +444,12 @@ class Master:
         :class:`CoSimulationError` it raises stops the run like an FMU's, with the rows so far.
         The native loop steps in calls of whole rows that end about when progress is due
         (at most about 0.1 s each), and progress runs between them.
+
+        ``on_rows(time, data, r0, r1)`` (an observer of the recording, such as
+        :class:`cosim.result.CsvStream`) is told of rows ``r0 .. r1 - 1`` of the arrays the result
+        will hold once they are recorded and final: after each call of the native loop (calls of
+        about 0.02 s then), about every 0.02 s of the Python loop, at the end and before a failure is raised (so it has seen every
+        row of the partial result too). It must not raise or keep the GIL long.
 
         With ``profile``, every FMI call and the recording are timed: ``result.profile``
         maps ``"Component.fmi2DoStep"`` (and SetReal, GetReal), ``"recording"`` and
@@ -482,6 +493,13 @@ class Master:
             times += start_time
             np.take(view, keep, out=data[0])
             done = 1                                           # rows 0 .. done-1 are recorded
+            told = 0                                           # rows 0 .. told-1 are on_rows'
+
+            def tell():
+                nonlocal told
+                if on_rows is not None and done > told:
+                    on_rows(times, data, told, done)
+                    told = done
             k = 0
             plan = [self.components[c] for c in self.order]
             timers = {f"{c.name}.{call}": 0.0 for c in plan
@@ -491,6 +509,7 @@ class Master:
             recording = 0.0
             loop0 = clock()
             report = loop0 + _PROGRESS_EVERY
+            tell_at = loop0 + _TELL_EVERY
             try:
                 if stepper is not None:
                     native = self._native_plan(plan, buffer, keep, data)
@@ -502,6 +521,7 @@ class Master:
                                                            every, done, done + rows)
                         now = clock()
                         done += got
+                        tell()
                         if failed is not None:
                             self._check(*failed)
                         if got:
@@ -511,7 +531,10 @@ class Master:
                             now = clock()
                             report = now + _PROGRESS_EVERY
                         # the next call ends about when progress is due, and within _CHUNK_SECONDS
-                        budget = _CHUNK_SECONDS if progress is None else min(_CHUNK_SECONDS, report - now)
+                        # (_TELL_EVERY with an observer)
+                        budget = _CHUNK_SECONDS if on_rows is None else _TELL_EVERY
+                        if progress is not None:
+                            budget = min(budget, report - now)
                         rows = max(1, min(4 * rows, int(budget / row_seconds))) if row_seconds else 1
                 else:
                     for row in range(1, n_rows):
@@ -528,12 +551,17 @@ class Master:
                         else:
                             np.take(view, keep, out=data[row])
                         done = row + 1
+                        if on_rows is not None and clock() >= tell_at:
+                            tell()
+                            tell_at = clock() + _TELL_EVERY
                         if progress is not None and clock() >= report:
                             progress(start_time + k * h, stop_time)
                             report = clock() + _PROGRESS_EVERY
+                tell()
                 if progress is not None:
                     progress(start_time + k * h, stop_time)
             except CoSimulationError as exc:
+                tell()
                 exc.result = Result(times[:done], keep_names, data[:done],
                                     status=f"failed at t = {exc.time:.6g} s: {exc}",
                                     wall_time=_time.perf_counter() - wall0)

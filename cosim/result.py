@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import math
+import queue
+import threading
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["Result"]
+__all__ = ["Result", "CsvStream"]
 
 #: doubles formatted at a time when a result is written (32 MiB of them)
 _BLOCK_DOUBLES = 1 << 22
@@ -87,20 +89,12 @@ class Result:
         recorded values bit for bit. Formatted by polars, in blocks of rows, so the memory
         taken stays about that of one block.
         """
-        import polars as pl
-
         path = Path(path)
         names = ["time"] + self.names
         if len(set(names)) != len(names):
             raise ValueError(f"column names must be unique to be written to CSV: {names}")
-        block = max(1, _BLOCK_DOUBLES // len(names))         # rows per block
         with path.open("wb") as f:
-            for start in range(0, max(1, len(self.time)), block):
-                stop = start + block
-                frame = pl.DataFrame([pl.Series("time", self.time[start:stop])]
-                                     + [pl.Series(n, np.ascontiguousarray(self.data[start:stop, i]))
-                                        for i, n in enumerate(self.names)])
-                frame.write_csv(f, include_header=start == 0, line_terminator="\n")
+            _write_rows(f, names, self.time, self.data, range(len(self.names)), 0, len(self.time), header=True)
         return path
 
     @classmethod
@@ -117,3 +111,82 @@ class Result:
         frame = pl.read_csv(path, schema={n: pl.Float64 for n in header}, infer_schema=False)
         values = frame.to_numpy() if frame.height else np.zeros((0, len(header)))
         return cls(values[:, 0], header[1:], values[:, 1:], status=status)
+
+
+def _write_rows(f, names: Sequence[str], time, data, columns, r0: int, r1: int, header: bool) -> None:
+    """Rows ``r0 .. r1 - 1`` of ``time`` and ``data[:, columns]`` as CSV into the binary file ``f``
+    (the header ``names`` first if ``header``), formatted by polars in blocks of rows; with no
+    rows, the header alone."""
+    import polars as pl
+
+    block = max(1, _BLOCK_DOUBLES // len(names))             # rows per block
+    for start in range(r0, max(r0 + 1, r1), block):
+        stop = min(start + block, r1)
+        frame = pl.DataFrame([pl.Series(names[0], time[start:stop])]
+                             + [pl.Series(n, np.ascontiguousarray(data[start:stop, j]))
+                                for n, j in zip(names[1:], columns)])
+        frame.write_csv(f, include_header=header and start == r0, line_terminator="\n")
+
+
+class CsvStream:
+    """``result.csv`` written while the run goes on: the bytes :meth:`Result.to_csv` writes.
+
+    The master hands it the rows it has recorded (:meth:`rows`, its ``on_rows`` callback) and a
+    thread of its own formats them into ``path`` (polars formats without holding the GIL, so the
+    writing overlaps the stepping on another core). ``names`` are the columns written, ``time``
+    first; ``columns`` their indices in the recorded data (default: all, in order).
+    :meth:`close` waits for the rows handed in and says how many are in the file.
+    """
+
+    def __init__(self, path: str | Path, names: Sequence[str], columns: Sequence[int] | None = None):
+        self.path = Path(path)
+        self.names = list(names)
+        if len(set(self.names)) != len(self.names) or not self.names or self.names[0] != "time":
+            raise ValueError(f"a result file's columns are time and unique names: {self.names}")
+        self.columns = list(range(len(self.names) - 1)) if columns is None else list(columns)
+        self._file = self.path.open("wb")
+        self._rows = 0                          # rows handed to the thread
+        self._error: BaseException | None = None
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._work, name=f"csv {self.path.name}", daemon=True)
+        self._thread.start()
+
+    def rows(self, time, data, r0: int, r1: int) -> None:
+        """Rows ``r0 .. r1 - 1`` of the recording (``time`` [s] and ``data``, rows already final) are
+        recorded: write them after the ones before. Never raises: an error shows at :meth:`close`."""
+        if r0 != self._rows or r1 <= r0:
+            if r1 > r0 and self._error is None:
+                self._error = ValueError(f"rows {r0}..{r1} handed in after {self._rows} rows")
+            return
+        self._rows = r1
+        self._queue.put((time, data, r0, r1))
+
+    def _work(self) -> None:
+        header = True
+        while True:
+            item = self._queue.get()
+            if item is None:
+                break
+            if self._error is not None:
+                continue
+            try:
+                _write_rows(self._file, self.names, *item[:2], self.columns, *item[2:], header=header)
+                header = False
+            except BaseException as exc:        # kept for close(): a thread has nobody to raise to
+                self._error = exc
+        try:
+            if header and self._error is None:   # no rows: the header alone, as to_csv writes it
+                _write_rows(self._file, self.names, np.zeros(0), np.zeros((0, len(self.columns))),
+                            range(len(self.columns)), 0, 0, header=True)
+        except BaseException as exc:
+            self._error = exc
+
+    def close(self) -> int:
+        """Wait for the thread; the number of rows in the file. Raises what went wrong writing it."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._file.close()
+        if self._error is not None:
+            raise self._error
+        return self._rows

@@ -23,6 +23,7 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import glob
 import json
 import os
 import platform
@@ -41,7 +42,7 @@ from cosim.experiments import Experiment, get_experiment
 from cosim.master import CoSimulationError, Master
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
-from cosim.result import Result
+from cosim.result import CsvStream, Result
 
 __all__ = ["Run", "run_experiment", "run_on", "write_outputs", "ProgressBar", "StopSignals", "Interrupted",
            "RunInterrupted", "OutputError", "output_lock", "RUN_FILES"]
@@ -65,6 +66,7 @@ class Run:
     columns: dict[str, dict[str, str]] = field(default_factory=dict)  # unit and description per column
     output_variables: list[str] | None = None                     # the columns result.csv gets (None: all)
     parameters_set: dict[str, Any] = field(default_factory=dict)  # the values the FMUs got, by FMI type
+    csv_file: Path | None = None              # result.csv already written while the run went on (run_on)
 
     @property
     def status(self) -> str:
@@ -75,7 +77,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                    stop_time: float | None = None, fmu_dir: Path | str = DEFAULT_OUT,
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
                    profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
-                   output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
+                   output_variables: list[str] | None = None, fmi_logging: bool = False,
+                   stream_to: Path | str | None = None) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
     Configuration errors (unknown names, bad values, bad time grid) raise
@@ -85,6 +88,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     would leave its temporary files), and one during the run stops it between steps
     (``run.interrupted``). ``output_variables`` limits the columns of the written result
     (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
+    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`).
     """
     exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(overrides or {})
@@ -92,7 +96,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         from dataclasses import replace
         exp = replace(exp, stop_time=stop_time)
     names = sorted(set(exp.fmus.values()))
-    more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging)
+    more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging,
+                stream_to=stream_to)
     if signals is None:
         paths = resolve_fmus(names, fmu_dir)
         return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
@@ -112,12 +117,20 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
 def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
            interrupt: Callable[[], str | None] | None = None, start_time: float | None = None,
-           output_variables: list[str] | None = None, fmi_logging: bool = False) -> Run:
+           output_variables: list[str] | None = None, fmi_logging: bool = False,
+           stream_to: Path | str | None = None) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
     a name (``"SIGINT"``) stops the run there with its partial result, status
     ``"interrupted at t = ... s by SIGINT"``, where t is the time of the last recorded row.
+
+    With ``stream_to`` (a file path), the result's CSV (:meth:`Result.to_csv`'s bytes, the
+    ``output_variables`` columns) is written there while the run goes on, by a thread of its
+    own (:class:`cosim.result.CsvStream`); ``run.csv_file`` is that file once it holds every row
+    of the result, and :func:`write_outputs` moves it into place instead of writing it again.
+    A stream that fails leaves ``run.csv_file`` None (the file is removed): nothing is lost, the
+    CSV is written from the result then.
     """
     checked = progress
     if interrupt is not None:
@@ -134,9 +147,12 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
                     record=record, echo_log=fmi_logging)
     interrupted = None
+    stream = _csv_stream(master, stream_to, output_variables)
+    result = None
     try:
         start = exp.start_time if start_time is None else start_time
-        result = master.run(exp.stop_time, start_time=start, progress=checked, profile=profile)
+        result = master.run(exp.stop_time, start_time=start, progress=checked, profile=profile,
+                            on_rows=None if stream is None else stream.rows)
         error = None
     except RunInterrupted as exc:
         result, interrupted = exc.result, exc.reason
@@ -150,12 +166,54 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
             result = Result([], [], [], status=f"failed: {exc}")
     finally:
         master.close()
+        csv_file = _close_stream(stream, -1 if result is None else len(result))
     reasons: dict[str, str] = {}
     metrics = compute_metrics(result, exp, reasons)
     return Run(exp, result, metrics, error, reasons, interrupted, provenance=provenance(master, exp.source),
                columns=column_info(master, result.names),
                output_variables=list(output_variables) if output_variables is not None else None,
-               parameters_set={f"{c}.{v.name}": value for c, v, value in master.parameters})
+               parameters_set={f"{c}.{v.name}": value for c, v, value in master.parameters},
+               csv_file=csv_file)
+
+
+def stream_file_for(out: Path | str) -> Path:
+    """Where a run into ``out`` streams result.csv (``run_on(stream_to=...)``): ``.NAME.result-PID.csv``
+    beside the folder, on its file system, so that :func:`write_outputs` moves it into place. Call it
+    holding :func:`output_lock`: such files of earlier runs into ``out`` (left by a killed run) are
+    removed."""
+    target = _target(out)
+    for stale in target.parent.glob(f".{glob.escape(target.name)}.result-*.csv"):
+        with contextlib.suppress(OSError):
+            stale.unlink()
+    return target.parent / f".{target.name}.result-{os.getpid()}.csv"
+
+
+def _csv_stream(master: Master, path: Path | str | None, output_variables: list[str] | None):
+    """A :class:`CsvStream` into ``path`` of the columns result.csv gets, or None (no path, or the
+    file cannot be made: the CSV is written from the result afterwards)."""
+    if path is None:
+        return None
+    recorded = [f"{c}.{v.name}" for c, v in master.record]
+    names = recorded if output_variables is None else [n for n in output_variables if n != "time"]
+    try:
+        columns = [recorded.index(n) for n in names]
+        return CsvStream(path, ["time", *names], columns)
+    except (ValueError, OSError):
+        return None
+
+
+def _close_stream(stream, rows: int) -> Path | None:
+    """The stream's file if it holds exactly the ``rows`` (> 0) of the result; else None, the file removed."""
+    if stream is None:
+        return None
+    try:
+        if stream.close() == rows > 0:
+            return stream.path
+    except BaseException:             # whatever stopped the writing thread: the CSV is written from the result
+        pass
+    with contextlib.suppress(OSError):
+        stream.path.unlink()
+    return None
 
 
 #: what a run writes into its folder: a folder holding anything else is never replaced
@@ -191,7 +249,12 @@ def write_outputs(run: Run, out: Path | str, plot: bool = False,
 
 def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
     written = run.result if run.output_variables is None else run.result.select(run.output_variables)
-    files = {"result": written.to_csv(out / "result.csv")}
+    if run.csv_file is not None and run.csv_file.is_file():     # streamed during the run: moved, not rewritten
+        shutil.move(run.csv_file, out / "result.csv")
+        run.csv_file = None
+        files = {"result": out / "result.csv"}
+    else:
+        files = {"result": written.to_csv(out / "result.csv")}
     meta = out / "result.csv-metadata.json"
     meta.write_text(json.dumps(csv_metadata("result.csv", run.columns, written.names), indent=2) + "\n")
     files["columns"] = meta
@@ -414,6 +477,11 @@ class StopSignals:
 
     def __enter__(self) -> "StopSignals":
         if threading.current_thread() is threading.main_thread():
+            # polars (which writes result.csv) puts a SIGINT handler of its own in front of Python's
+            # when first imported, and then aborts its writing with KeyboardInterrupt: imported
+            # here, before ours, it never sees the signal
+            with contextlib.suppress(ImportError):
+                import polars  # noqa: F401
             for sig in self.SIGNALS:
                 previous = signal.getsignal(sig)
                 if previous is signal.SIG_IGN:

@@ -130,6 +130,24 @@ def _tuple_getter(names):
     return get if len(names) > 1 else lambda obj: (get(obj),)
 
 
+def _first_not_finite(names, values):
+    """``(name, value)`` of the first of ``values`` that is not finite, or None.
+
+    One sum for all first (every step): a nan or inf among them makes it not finite; then, or if
+    the sum overflowed or a value is no number, they are looked at in turn (a value that is no
+    number raises math.isfinite's TypeError there).
+    """
+    try:
+        if math.isfinite(sum(values)):
+            return None
+    except TypeError:
+        pass
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            return name, value
+    return None
+
+
 class SampleClock:
     """Which samples of period Ts fall into a communication step [t, t + h).
 
@@ -421,32 +439,19 @@ class FmuShell(Fmi2Slave):
                 self._error(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
                             f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
                 return False
-            # one sum for all: a nan or inf among them makes it not finite; then (or if the sum overflowed,
-            # or a value is no number: the loop raises math.isfinite's TypeError) they are looked at in turn
-            try:
-                finite = math.isfinite(sum(inputs))
-            except TypeError:
-                finite = False
-            if not finite:
-                for name, value in zip(self._inputs, inputs):
-                    if not math.isfinite(value):
-                        self._error(f"{self.instance_name}: input {name} = {value!r} at t = {current_time!r} s "
-                                    "is not finite")
-                        return False
+            bad = _first_not_finite(self._inputs, inputs)
+            if bad is not None:
+                self._error(f"{self.instance_name}: input {bad[0]} = {bad[1]!r} at t = {current_time!r} s "
+                            "is not finite")
+                return False
             try:
                 self.step(current_time, step_size)
                 # an output that is not finite is this FMU's own failure: the step is discarded here, naming
                 # it, rather than by the FMU it feeds (which would refuse its input and be blamed)
-                outputs = self._get_outputs(self)
-                try:
-                    finite = math.isfinite(sum(outputs))
-                except TypeError:
-                    finite = False
-                if not finite:
-                    for name, value in zip(self._outputs, outputs):
-                        if not math.isfinite(value):
-                            self._error(self._not_finite(name, current_time + step_size))
-                            return False
+                bad = _first_not_finite(self._outputs, self._get_outputs(self))
+                if bad is not None:
+                    self._error(self._not_finite(bad[0], current_time + step_size))
+                    return False
             except Exception as exc:
                 self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
                 return False

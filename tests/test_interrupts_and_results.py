@@ -255,9 +255,12 @@ def test_a_killed_run_leaves_the_older_result_as_it_was(fmus, tmp_path):
         proc.kill()                                            # SIGKILL: no handler, nothing written
         proc.wait()
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert len(list(tmp_path.glob(".belt.result-*.csv"))) == 1          # what it had streamed, left beside
     again = cosim("run", "belt-pulse", "--stop-time", "0.2", "--out", str(out))   # the stale lock file is no lock
     assert again.returncode == 0, again.stderr
     assert math.isclose(last_time(out / "result.csv"), 0.2)
+    # the killed run's result.csv, streamed beside the folder, went with the next run into it
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".csv")] == []
 
 
 def test_a_folder_holding_other_files_is_never_replaced(fmus, tmp_path):

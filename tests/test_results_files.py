@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -165,3 +166,61 @@ def test_fmi_logging_prints_the_fmus_messages(fmus, tmp_path, capsys):
                  "--set", "BeltDrive.m_load=-1"]) == 2
     err = capsys.readouterr().err
     assert "[error] BeltDrive: BeltDrive: initialisation failed: m_load = -1.0 kg" in err
+
+
+# --- result.csv written while the run goes on (cosim run's way) ----------------------------------
+@pytest.mark.parametrize("loop", ["native", "python"])
+@pytest.mark.parametrize("options", [{}, {"record_every": 10}, {"output_variables": ["BeltDrive.y", "AdalineSmc.u"]}],
+                         ids=["every-step", "every-10th", "two-columns"])
+def test_the_csv_streamed_during_the_run_is_the_file_to_csv_writes(fmus, tmp_path, monkeypatch, loop, options):
+    """Told of every row as soon as it is recorded (_TELL_EVERY = 0: the native loop a row per call)."""
+    from cosim.experiments import get_experiment
+    from cosim.runner import run_on, write_outputs
+
+    monkeypatch.setenv("COSIM_LOOP", loop)
+    monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)
+    stream = tmp_path / "stream.csv"
+    run = run_on(replace(get_experiment("belt-sigmoid"), stop_time=0.05), fmus, stream_to=stream, **options)
+    assert run.error is None and run.csv_file == stream
+    written = run.result if "output_variables" not in options else run.result.select(options["output_variables"])
+    expected = written.to_csv(tmp_path / "expected.csv").read_bytes()
+    assert stream.read_bytes() == expected
+    files = write_outputs(run, tmp_path / "out")                       # moved into place, not written again
+    assert files["result"].read_bytes() == expected and not stream.exists()
+
+
+def test_a_run_failing_part_way_streams_exactly_its_partial_result(fmus, tmp_path):
+    from cosim.experiments import get_experiment
+    from cosim.runner import run_on
+
+    exp = get_experiment("belt-sigmoid").with_parameters({"Trajectory.A": 2.0})    # leaves the stroke
+    run = run_on(exp, fmus, stream_to=tmp_path / "stream.csv")
+    assert run.error and "has left its stroke" in run.error and 1000 < len(run.result) < 30001
+    assert run.csv_file.read_bytes() == run.result.to_csv(tmp_path / "expected.csv").read_bytes()
+
+
+def test_a_stream_that_cannot_be_written_leaves_the_csv_to_the_result(fmus, tmp_path):
+    from cosim.experiments import get_experiment
+    from cosim.runner import run_on, write_outputs
+
+    run = run_on(replace(get_experiment("belt-sigmoid"), stop_time=0.01), fmus,
+                 stream_to=tmp_path / "no-such-folder" / "stream.csv")
+    assert run.error is None and run.csv_file is None
+    files = write_outputs(run, tmp_path / "out")
+    assert files["result"].read_bytes() == run.result.to_csv(tmp_path / "expected.csv").read_bytes()
+
+
+def test_csv_stream_rows_in_order_only_and_the_header_alone_without_rows(tmp_path):
+    from cosim.result import CsvStream
+
+    empty = CsvStream(tmp_path / "e.csv", ["time", "A.x"])
+    assert empty.close() == 0
+    assert (tmp_path / "e.csv").read_text() == "time,A.x\n"
+    t, data = np.arange(4) * 0.1, np.ones((4, 1))
+    stream = CsvStream(tmp_path / "s.csv", ["time", "A.x"])
+    stream.rows(t, data, 0, 2)
+    stream.rows(t, data, 3, 4)                                        # row 2 skipped
+    with pytest.raises(ValueError, match=r"rows 3\.\.4 handed in after 2 rows"):
+        stream.close()
+    with pytest.raises(ValueError, match="a result file's columns are time and unique names"):
+        CsvStream(tmp_path / "d.csv", ["time", "A.x", "A.x"])
