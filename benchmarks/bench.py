@@ -36,8 +36,8 @@ with the same instance names every time (the status shim hands back parked insta
 new names (real fmi2Instantiate calls), and the peak memory of a 60 s belt run with decimated
 recording against a 3 s run recorded every step (fresh processes).
 
-The full run takes 3 to 4.5 minutes on 2 cores; ``--quick`` (2 repetitions, one of each process,
-no breakdown, instantiation or memory) about a minute; ``--skip`` leaves out one part.
+The full run takes 1 to 2.5 minutes on 2 cores; ``--quick`` (2 repetitions, one of each process,
+no breakdown, instantiation or memory) under a minute; ``--skip`` leaves out one part.
 """
 
 from __future__ import annotations
