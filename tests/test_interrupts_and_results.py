@@ -199,6 +199,8 @@ def test_complete_failed_and_refused_runs_leave_no_temp_folder(fmus, tmp_path):
         proc = cosim("run", *args, "--out", str(tmp_path / name), tmpdir=tmpdir)
         assert proc.returncode == code, proc.stderr[-3000:]
         assert list(tmpdir.iterdir()) == [], f"{name}: temp folders left behind"
+        # no lock, no partial folder, no result.csv streamed beside the output folder
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [], name
     assert not (tmp_path / "bad-parameter").exists()            # refused before the run: nothing written
 
 
