@@ -418,6 +418,11 @@ class Master:
                 raise ConfigurationError(f"{qname} is a {var.type}: only Real variables are recorded")
             self.record.append((comp, var))
 
+    @property
+    def recorded_names(self) -> list[str]:
+        """The result's columns, ``Component.variable``, in the order recorded."""
+        return [f"{c}.{v.name}" for c, v in self.record]
+
     def _variable(self, qname: str, causality):
         comp, var = _qualified(qname)
         if comp not in self.components:
@@ -481,7 +486,7 @@ class Master:
             self._instantiate(start_time)
             buffer, names = self._wire()
             view = np.frombuffer(buffer, dtype=np.float64) if len(buffer) else np.zeros(0)
-            keep_names = [f"{c}.{v.name}" for c, v in self.record]
+            keep_names = self.recorded_names
             # only the recorded columns are kept (the rest of the buffer feeds connections)
             keep = np.array([names.index(n) for n in keep_names], dtype=np.intp)
             whole = keep_names == names

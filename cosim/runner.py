@@ -193,7 +193,7 @@ def _csv_stream(master: Master, path: Path | str | None, output_variables: list[
     file cannot be made: the CSV is written from the result afterwards)."""
     if path is None:
         return None
-    recorded = [f"{c}.{v.name}" for c, v in master.record]
+    recorded = master.recorded_names
     names = recorded if output_variables is None else [n for n in output_variables if n != "time"]
     try:
         columns = [recorded.index(n) for n in names]

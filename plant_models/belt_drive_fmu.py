@@ -60,11 +60,9 @@ class BeltDrive(PlantShell):
     )
 
     def step(self, t, h):
-        m = self.model
-        m.step(self.i_ref, h)
-        (self.y, self.y_true, self.x_load, self.v_load, self.omega, self.dy_true, self.current,
-         self.belt_force) = m.outputs()                   # publish()
-        problem = m.stroke_violation()
+        self.model.step(self.i_ref, h)
+        self.publish()
+        problem = self.model.stroke_violation()
         if problem:
             raise ValueError(problem)
 

@@ -61,8 +61,6 @@ __all__ = ["PiezoPairParameters", "PiezoPair", "STATE_SIZE"]
 
 _exp = math.exp
 _log = math.log
-_sqrt, _cos, _sin = math.sqrt, math.cos, math.sin
-_TWOPI = 2.0 * math.pi
 
 # Layout of the get_state() tuple: 11 physical/sensor floats, then the random.Random state
 # (version, 625 ints of the Mersenne Twister state, has_gauss_next, gauss_next).
@@ -688,27 +686,9 @@ class PiezoPair:
         self._v1 = v1 = 0.5 * (sd + qd)
         self._v2 = v2 = 0.5 * (sd - qd)
         self._V1, self._V2, self._h1, self._h2 = V1, V2, h1, h2
-        self._t = t = self._t + h
-        # _update_force and _measure, inline
-        d = kL * ((x1 + x2) - g0)
-        phi = d + cL * (v1 + v2)
-        self._F = F = phi if (d > 0.0 and phi > 0.0) else 0.0
-        if self._noise:
-            rng = self._rng
-            if rng.gauss_next is None:
-                # rng.gauss() twice, inline: one Box-Muller pair, as random.Random.gauss draws it
-                # (mu + z*sigma with mu = 0, sigma = 1); the generator's state ends the same
-                x2pi = rng.random() * _TWOPI
-                g2rad = _sqrt(-2.0 * _log(1.0 - rng.random()))
-                n_x = 0.0 + _cos(x2pi) * g2rad
-                n_F = 0.0 + _sin(x2pi) * g2rad
-            else:
-                n_x, n_F = rng.gauss(), rng.gauss()
-            self._x1m = x1 + self._sx * n_x
-            self._Fm = F + self._fd * t + self._sF * n_F
-        else:
-            self._x1m = x1
-            self._Fm = F
+        self._t += h
+        self._update_force()
+        self._measure()
 
     def readings(self) -> tuple[float, float, float, float, float, float, float, float, float]:
         """``(x1_meas [m], F_meas [N], x1 [m], x2 [m], F [N], V1 [V], V2 [V], h1 [m], h2 [m])`` in one call."""

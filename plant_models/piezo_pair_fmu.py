@@ -60,10 +60,8 @@ class PiezoPair(PlantShell):
     )
 
     def step(self, t, h):
-        m = self.model
-        m.step(self.V1_cmd, self.V2_cmd, h)
-        (self.x1, self.F, self.x1_true, self.x2_true, self.F_true,
-         self.V1, self.V2, self.h1, self.h2) = m.readings()   # publish()
+        self.model.step(self.V1_cmd, self.V2_cmd, h)
+        self.publish()
 
     def publish(self):
         """Outputs from the model state."""

@@ -42,7 +42,7 @@ class Trajectory(FmuShell):
         self.publish(self._t0)
 
     def step(self, t, h):
-        self.y, self.dy, self.ddy = self.model.evaluate(t + h)
+        self.publish(t + h)
 
     def publish(self, t):
         """Outputs at time t [s]."""

@@ -129,3 +129,53 @@ def build_linear_stage(out: Path) -> Path:
     from cosim.build import FmuSource, build_fmu
 
     return build_fmu(FmuSource("LinearStage", "tests/linear_stage_fmu.py"), out)
+
+
+def fake_master(algorithm: str, fail=(), step_times: bool = False):
+    """A Master's stepping state over two fake components, for the Python and the C loop alike.
+
+    A publishes y = t + h after its step, B publishes z = 2 u with u connected to A.y. Their FMI
+    functions are ctypes callbacks (what the C loop calls through, and the Python loop calls too);
+    each appends ``(component, "set" | "step" | "get")`` to ``calls`` (a step with its time, with
+    ``step_times``) and returns the status ``fail`` gives for ``(component, call)``, else 0.
+    ``algorithm`` is copied, as argv gives it: not interned. Returns (master, plan, buffer, calls).
+    """
+    import ctypes
+    from types import SimpleNamespace
+
+    from cosim.master import Master, _Logger
+
+    get_set = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                               ctypes.POINTER(ctypes.c_double))
+    step = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+    fail = dict(fail)
+    m = Master.__new__(Master)
+    m.algorithm, m._logger = "".join(list(algorithm)), _Logger(False)
+    m._buffer = buf = (ctypes.c_double * 2)()
+    calls = []
+
+    def component(name, offset, copies, law):
+        state = {"u": 0.0, "y": 0.0}
+
+        def set_real(handle, vr, n, vals):
+            calls.append((name, "set"))
+            state["u"] = vals[0]
+            return fail.get((name, "set"), 0)
+
+        def do_step(handle, t, h, flag):
+            calls.append((name, "step", t) if step_times else (name, "step"))
+            state["y"] = law(t + h, state["u"])
+            return fail.get((name, "step"), 0)
+
+        def get_real(handle, vr, n, out):
+            calls.append((name, "get"))
+            out[0] = state["y"]
+            return fail.get((name, "get"), 0)
+
+        return SimpleNamespace(name=name, handle=None, n_in=len(copies), in_vr=(ctypes.c_uint * 1)(7),
+                               copies=copies, in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=(ctypes.c_uint * 1)(),
+                               terminable=True, out_val=(ctypes.c_double * 1).from_buffer(buf, offset * 8),
+                               set_real=get_set(set_real), do_step=step(do_step), get_real=get_set(get_real))
+
+    plan = [component("A", 0, [], lambda t, u: t), component("B", 1, [(0, 0)], lambda t, u: 2 * u)]
+    return m, plan, buf, calls

@@ -12,6 +12,7 @@ from cosim.build import FmuSource, build_fmu
 from cosim.experiments import get_experiment
 from cosim.master import CoSimulationError, ConfigurationError, Master
 from cosim.result import Result
+from tests.fmu_helpers import fake_master
 
 
 @pytest.fixture(scope="module")
@@ -383,45 +384,6 @@ def test_integer_and_boolean_parameters_of_a_real_fmu_are_converted(fmus):
     assert r.ok and len(r) == 11
 
 
-# the stepping code on two fake components: A publishes y = t + h after its step, B publishes z = 2 u
-# with u connected to A.y; every FMI function returns the status asked for in `fail`
-def _fake_master(algorithm, fail=()):
-    import ctypes
-    from types import SimpleNamespace
-    from cosim.master import _Logger
-    fail = dict(fail)
-    m = Master.__new__(Master)
-    m.algorithm, m._logger = "".join(list(algorithm)), _Logger(False)   # a str as argv gives it, not interned
-    m._buffer = buf = (ctypes.c_double * 2)()
-    calls = []
-
-    def component(name, offset, copies, law):
-        state = {"u": 0.0, "y": 0.0}
-
-        def set_real(handle, vr, n, vals):
-            calls.append((name, "set"))
-            state["u"] = vals[0]
-            return fail.get((name, "set"), 0)
-
-        def do_step(handle, t, h, flag):
-            calls.append((name, "step"))
-            state["y"] = law(t + h, state["u"])
-            return fail.get((name, "step"), 0)
-
-        def get_real(handle, vr, n, out):
-            calls.append((name, "get"))
-            out[0] = state["y"]
-            return fail.get((name, "get"), 0)
-
-        return SimpleNamespace(name=name, handle=None, n_in=len(copies), in_vr=None, copies=copies,
-                               in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=None, terminable=True,
-                               out_val=(ctypes.c_double * 1).from_buffer(buf, offset * 8),
-                               set_real=set_real, do_step=do_step, get_real=get_real)
-
-    plan = [component("A", 0, [], lambda t, u: t), component("B", 1, [(0, 0)], lambda t, u: 2 * u)]
-    return m, plan, buf, calls
-
-
 def _stepper(m, profiled):
     from collections import defaultdict
     return (lambda plan, t, h: m._step_profiled(plan, t, h, defaultdict(float))) if profiled else m._step
@@ -433,7 +395,7 @@ def test_the_step_hands_outputs_on_in_the_algorithms_order(algorithm, profiled):
     """Gauss-Seidel: B gets A's output of this step (z = 2 (t + h)); Jacobi: of the step before (z = 2 t).
     Per step and component one SetReal (inputs only), one DoStep, one GetReal; Jacobi sets all, steps
     all, then gets all."""
-    m, plan, buf, calls = _fake_master(algorithm)
+    m, plan, buf, calls = fake_master(algorithm)
     step, h = _stepper(m, profiled), 0.25
     for k in range(3):
         calls.clear()
@@ -453,10 +415,10 @@ def test_the_step_hands_outputs_on_in_the_algorithms_order(algorithm, profiled):
 def test_a_failing_call_stops_the_step_naming_component_call_and_time(algorithm, profiled, where, status, name):
     """Discard, error and fatal stop the step (a warning does not); the time is the step's start for
     SetReal and DoStep, its end for GetReal; after an error or fatal the instance may not be terminated."""
-    warned, plan_w, buf_w, _ = _fake_master(algorithm, {where: 1})
+    warned, plan_w, buf_w, _ = fake_master(algorithm, {where: 1})
     _stepper(warned, profiled)(plan_w, 0.5, 0.25)
     assert buf_w[0] == 0.75
-    m, plan, _, _ = _fake_master(algorithm, {where: status})
+    m, plan, _, _ = fake_master(algorithm, {where: status})
     with pytest.raises(CoSimulationError) as err:
         _stepper(m, profiled)(plan, 0.5, 0.25)
     call = {"set": "fmi2SetReal", "step": "fmi2DoStep", "get": "fmi2GetReal"}[where[1]]

@@ -277,7 +277,7 @@ def test_the_trajectory_evaluators_equal_the_formulas_bit_for_bit(params):
         assert bits([obj.y, obj.dy, obj.ddy]) == bits(_reference_trajectory(p, k * H + H)), k
 
 
-# --- the piezo pair: one-call readings and the inline force -----------------------------------------
+# --- the piezo pair: one-call readings and the force ------------------------------------------------
 @pytest.mark.parametrize("kw", [dict(), dict(sensor_noise=False, substeps=2), dict(gamma=-0.02, seed=4)])
 def test_the_piezo_fmu_outputs_equal_the_model_properties(kw):
     """Voltages that press the stacks into the load cell and pull them out again; after every step the

@@ -12,6 +12,7 @@ import cosim.master as master
 from cosim.build import FmuSource, build_fmu
 from cosim.experiments import get_experiment
 from cosim.master import CoSimulationError, ConfigurationError, Master
+from tests.fmu_helpers import fake_master
 
 
 @pytest.fixture(scope="module")
@@ -192,56 +193,14 @@ def test_a_profiled_run_steps_in_python(fmus, native):
     assert m.used_loop == "python" and r.profile["steps"] == 20
 
 
-# the C loop on two fake components (ctypes callbacks): A publishes y = t + h after its step, B publishes
-# z = 2 u with u connected to A.y; every FMI function returns the status asked for in `fail`
-SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
-                       ctypes.POINTER(ctypes.c_double))
-STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
-
-
-def _fake(algorithm, fail=()):
-    from types import SimpleNamespace
-    fail = dict(fail)
-    m = Master.__new__(Master)
-    m.algorithm, m._logger = algorithm, master._Logger(False)
-    m._buffer = buf = (ctypes.c_double * 2)()
-    calls = []
-
-    def component(name, offset, copies, law):
-        state = {"u": 0.0, "y": 0.0}
-
-        def set_real(handle, vr, n, vals):
-            calls.append((name, "set"))
-            state["u"] = vals[0]
-            return fail.get((name, "set"), 0)
-
-        def do_step(handle, t, h, flag):
-            calls.append((name, "step", t))
-            state["y"] = law(t + h, state["u"])
-            return fail.get((name, "step"), 0)
-
-        def get_real(handle, vr, n, out):
-            calls.append((name, "get"))
-            out[0] = state["y"]
-            return fail.get((name, "get"), 0)
-
-        return SimpleNamespace(name=name, handle=None, n_in=len(copies), in_vr=(ctypes.c_uint * 1)(7),
-                               copies=copies, in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=(ctypes.c_uint * 1)(),
-                               terminable=True, out_val=(ctypes.c_double * 1).from_buffer(buf, offset * 8),
-                               set_real=SET(set_real), do_step=STEP(do_step), get_real=SET(get_real))
-
-    plan = [component("A", 0, [], lambda t, u: t), component("B", 1, [(0, 0)], lambda t, u: 2 * u)]
-    return m, plan, buf, calls
-
-
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_c_loop_makes_the_python_loops_calls_in_its_order(native, algorithm):
     """Three steps from t0 = 0.5, h = 0.25, a row after each: the same calls, times and buffers."""
-    m, plan, buf, calls = _fake(algorithm)
+    m, plan, buf, calls = fake_master(algorithm, step_times=True)
     for k in range(3):
         m._step(plan, 0.5 + k * 0.25, 0.25)
     python_calls, python_buf = list(calls), list(buf)
-    m, plan, buf, calls = _fake(algorithm)
+    m, plan, buf, calls = fake_master(algorithm, step_times=True)
     data = np.zeros((4, 2))
     got, k, failed = m._native_rows(native, m._native_plan(plan, buf, np.array([1, 0]), data), plan, 0.5, 0.25,
                                     0, 3, 1, 1, 4)
@@ -257,14 +216,14 @@ def test_the_c_loop_makes_the_python_loops_calls_in_its_order(native, algorithm)
 def test_a_failing_call_stops_the_c_loop_as_it_stops_the_python_loop(native, algorithm, where, status, name):
     """The same component, call, time (the step's start, its end for GetReal), status and instance state;
     a warning goes on. The rows before the failing step are recorded."""
-    warned, plan_w, buf_w, _ = _fake(algorithm, {where: 1})
+    warned, plan_w, buf_w, _ = fake_master(algorithm, {where: 1}, step_times=True)
     data = np.zeros((3, 1))
     assert warned._native_rows(native, warned._native_plan(plan_w, buf_w, np.array([0]), data), plan_w, 0.5, 0.25,
                                0, 2, 1, 1, 3) == (2, 2, None)
-    m, plan, _, python_calls = _fake(algorithm, {where: status})
+    m, plan, _, python_calls = fake_master(algorithm, {where: status}, step_times=True)
     with pytest.raises(CoSimulationError) as expected:
         m._step(plan, 0.5, 0.25)
-    m, plan, buf, calls = _fake(algorithm, {where: status})
+    m, plan, buf, calls = fake_master(algorithm, {where: status}, step_times=True)
     data = np.zeros((3, 1))
     got, k, failed = m._native_rows(native, m._native_plan(plan, buf, np.array([0]), data), plan, 0.5, 0.25,
                                     0, 2, 1, 1, 3)
