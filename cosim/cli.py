@@ -141,7 +141,7 @@ def _cmd_run(args) -> int:
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
                                  record_every=record_every, start_time=start,
                                  output_variables=output_variables, fmi_logging=args.fmi_logging,
-                                 stream_to=stream)
+                                 stream_to=stream, figures=args.plot)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
@@ -162,6 +162,8 @@ def _cmd_run(args) -> int:
     for line in profile_lines(r):
         print(line)
     print(f"results in {out}/ ({', '.join(sorted(p.name for p in files.values()))})")
+    if args.plot and run.figures and run.figures.get("error"):
+        print(f"cosim: warning: no figures drawn: {run.figures['error']}", file=sys.stderr)
     if signals.signum is not None:
         what = run.status if run.interrupted else f"{signals.pending()} received after the last step"
         print(f"cosim: {what}; results written", file=sys.stderr)

@@ -8,12 +8,19 @@ while FMU code may run; the master's progress callback, called between steps (ou
 FMU code, about every 0.1 s), checks it, and the run stops there with its partial result, status
 "interrupted at t = ... s by SIGINT". A second signal ends the process at once.
 
-Writing results. :func:`write_outputs` writes ``result.csv``, ``metrics.json`` (strict
-JSON, :func:`cosim.metrics.json_safe`) and the figures into a temporary folder beside
+Writing results. :func:`write_outputs` writes ``result.csv``, its metadata, the figures
+and ``metrics.json`` (strict JSON, :func:`cosim.metrics.json_safe`; written after the
+figures, so it says which were drawn and why one was not) into a temporary folder beside
 the target (``.NAME.partial-PID-...``, same file system) and swaps it into place in one
 rename (``renameat2(RENAME_EXCHANGE)``; two renames where that is missing); the old
-folder is then removed. A folder holding files other than a run's (``result.csv``,
-``metrics.json``, ``*.png``) is never replaced. :func:`output_lock` holds a lock file
+folder is then removed. Where the folder itself cannot be renamed (a mount point, a bind
+mount: EBUSY or EXDEV), its files are replaced one by one, each atomically. A figure
+that cannot be drawn never costs the run: the other files are written, the reason is
+in ``metrics.json`` and :attr:`Run.figures`.
+
+A run's folder holds :data:`RUN_MARKER`, the list of the files the run wrote; only a
+folder holding it (or, written before the marker existed, a run's ``metrics.json``) whose
+every entry is on its list is ever replaced. :func:`output_lock` holds a lock file
 ``.NAME.lock`` beside the folder for a whole run, so a second run into it is refused.
 """
 
@@ -27,6 +34,7 @@ import glob
 import json
 import os
 import platform
+import re
 import shutil
 import signal
 import sys
@@ -45,7 +53,8 @@ from cosim.provenance import column_info, csv_metadata, provenance
 from cosim.result import CsvStream, Result
 
 __all__ = ["Run", "run_experiment", "run_on", "write_outputs", "ProgressBar", "StopSignals", "Interrupted",
-           "RunInterrupted", "OutputError", "output_lock", "RUN_FILES"]
+           "RunInterrupted", "OutputError", "output_lock", "RUN_FILES", "RUN_MARKER", "run_folder_files",
+           "check_replaceable"]
 
 
 @dataclass
@@ -67,6 +76,7 @@ class Run:
     output_variables: list[str] | None = None                     # the columns result.csv gets (None: all)
     parameters_set: dict[str, Any] = field(default_factory=dict)  # the values the FMUs got, by FMI type
     csv_file: Path | None = None              # result.csv already written while the run went on (run_on)
+    figures: dict[str, Any] | None = None     # after write_outputs(plot=True): {"files": [...], "error": ...}
 
     @property
     def status(self) -> str:
@@ -78,7 +88,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
                    profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
                    output_variables: list[str] | None = None, fmi_logging: bool = False,
-                   stream_to: Path | str | None = None) -> Run:
+                   stream_to: Path | str | None = None, figures: bool = False) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
     Configuration errors (unknown names, bad values, bad time grid) raise
@@ -88,7 +98,9 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     would leave its temporary files), and one during the run stops it between steps
     (``run.interrupted``). ``output_variables`` limits the columns of the written result
     (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
-    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`).
+    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`). ``figures``:
+    record every output whatever ``output_variables`` says (the figures read them; result.csv
+    still gets the ``output_variables`` columns).
     """
     exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(overrides or {})
@@ -97,7 +109,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         exp = replace(exp, stop_time=stop_time)
     names = sorted(set(exp.fmus.values()))
     more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging,
-                stream_to=stream_to)
+                stream_to=stream_to, figures=figures)
     if signals is None:
         paths = resolve_fmus(names, fmu_dir)
         return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
@@ -118,7 +130,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
            interrupt: Callable[[], str | None] | None = None, start_time: float | None = None,
            output_variables: list[str] | None = None, fmi_logging: bool = False,
-           stream_to: Path | str | None = None) -> Run:
+           stream_to: Path | str | None = None, figures: bool = False) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
@@ -141,7 +153,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
             if reason is not None and t < stop - 0.5 * exp.step:   # at the stop time the run is complete
                 raise RunInterrupted(reason, t)
     record = None
-    if output_variables is not None:                   # those asked for, and what the metrics read
+    if output_variables is not None and not figures:   # those asked for, and what the metrics read
         record = list(dict.fromkeys([*output_variables, *columns_needed(exp)]))
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
@@ -216,8 +228,11 @@ def _close_stream(stream, rows: int) -> Path | None:
     return None
 
 
-#: what a run writes into its folder: a folder holding anything else is never replaced
-RUN_FILES = ("result.csv", "result.csv-metadata.json", "metrics.json", "*.png")
+#: the file a run writes into its folder: the names of the files it wrote there (JSON)
+RUN_MARKER = ".cosim-run.json"
+#: what a run writes into its folder (the figures are ``NAME-KIND.png``)
+RUN_FILES = ("result.csv", "result.csv-metadata.json", "metrics.json", "*.png", RUN_MARKER)
+_LEGACY_FILES = ("result.csv", "result.csv-metadata.json", "metrics.json")
 
 
 class OutputError(RuntimeError):
@@ -226,13 +241,16 @@ class OutputError(RuntimeError):
 
 def write_outputs(run: Run, out: Path | str, plot: bool = False,
                   draw: Callable[[Run, Path], dict[str, Path]] | None = None) -> dict[str, Path]:
-    """``result.csv``, ``metrics.json`` and, with ``plot``, the figures (PNG) into ``out``.
+    """``result.csv``, its metadata, ``metrics.json`` and, with ``plot``, the figures (PNG) into ``out``.
 
     Everything is written into a temporary folder beside ``out`` and swapped into place
     at once: ``out`` then holds exactly this run's files (no figure of an earlier run),
-    and a write that fails part way leaves ``out`` as it was. ``draw(run, folder)`` draws
-    the figures (default :func:`cosim.figures.draw_figures`). Raises :class:`OutputError`
-    if ``out`` holds files that are not a run's (:data:`RUN_FILES`).
+    and a write that fails part way leaves ``out`` as it was. Where ``out`` cannot be
+    renamed (a mount point), its files are replaced one by one, each atomically.
+    ``draw(run, folder)`` draws the figures (default :func:`cosim.figures.draw_figures`); a
+    figure that cannot be drawn is no error: the run's other files are written, and
+    ``run.figures`` (and ``metrics.json``'s ``figures``) gives the reason. Returns the files
+    written, by kind. Raises :class:`OutputError` if ``out`` holds files that no run wrote.
     """
     out = _target(out)
     check_replaceable(out)
@@ -258,6 +276,9 @@ def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
     meta = out / "result.csv-metadata.json"
     meta.write_text(json.dumps(csv_metadata("result.csv", run.columns, written.names), indent=2) + "\n")
     files["columns"] = meta
+    if plot:
+        figures = _draw_figures(run, out, draw)
+        files.update(figures)
     summary = {
         "experiment": run.experiment.name,
         "status": run.status,
@@ -272,16 +293,76 @@ def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
         "python": platform.python_version(),
         "provenance": run.provenance,
     }
+    if plot:
+        summary["figures"] = run.figures
     summary = json_safe(summary, {"wall_time_s": "the wall time of the run was not measured",
                                   "real_time_factor": "no simulated time or no measured wall time"})
     path = out / "metrics.json"
     path.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n")
     files["metrics"] = path
-    if plot and len(run.result) > 1:
+    _write_marker(out, run.experiment.name, [p.name for p in files.values()])
+    return files
+
+
+def _draw_figures(run: Run, out: Path, draw) -> dict[str, Path]:
+    """The figures drawn into ``out``, by kind; ``run.figures`` says which, or why none.
+
+    Any failure of the drawing (a column the figures read is missing, a figure kind that
+    does not fit the system) leaves no figure and gives the reason; nothing else is lost.
+    """
+    before = {p.name for p in out.iterdir()}
+    reason, drawn = None, {}
+    if len(run.result) < 2:
+        reason = f"the run recorded {len(run.result)} row{'s' if len(run.result) != 1 else ''}: nothing to draw"
+    elif not _plain_file_name(run.experiment.name):
+        reason = (f"the experiment's name {run.experiment.name!r} is not a plain file name, which the "
+                  "figures' file names start with")
+    else:
         if draw is None:
             from cosim.figures import draw_figures as draw
-        files.update(draw(run, out))
+        try:
+            drawn = dict(draw(run, out))
+        except Exception as exc:               # noqa: BLE001 - any failure: one reason, the run kept
+            reason = _figure_failure(exc, run.experiment.figures)
+            drawn = {}
+        else:
+            stray = [p for p in drawn.values() if Path(p).parent.resolve() != out.resolve()]
+            if stray:
+                reason = f"a figure would be written outside the output folder ({stray[0]}): none kept"
+                drawn = {}
+            elif not drawn:
+                reason = ("the experiment has nothing to draw: no channels, controls or weights "
+                          f"(figures = {run.experiment.figures!r})")
+    if reason is not None:                      # no half set of figures
+        for p in out.iterdir():
+            if p.name not in before and p.name.endswith(".png"):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+    files = {kind: out / Path(p).name for kind, p in drawn.items()}
+    run.figures = {"files": sorted(p.name for p in files.values()), "error": reason}
     return files
+
+
+def _figure_failure(exc: Exception, kind: str) -> str:
+    """Why the figures could not be drawn, in one line."""
+    text = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+    missing = re.match(r"no column ('[^']*')", text)
+    if missing:
+        return (f"the {kind} figures read the column {missing.group(1)}, which this run did not record "
+                f"(figures = {kind!r} of the experiment)")
+    return f"{type(exc).__name__}: {text}".splitlines()[0]
+
+
+def _plain_file_name(name: str) -> bool:
+    return bool(name) and not name.startswith(".") and os.sep not in name and "\0" not in name \
+        and name not in (".", "..") and len(name) <= 200
+
+
+def _write_marker(folder: Path, experiment: str, names: list[str]) -> None:
+    data = {"written_by": "cosim run", "experiment": experiment, "files": sorted(set(names))}
+    tmp = folder / f".{RUN_MARKER}.{os.getpid()}"
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, folder / RUN_MARKER)
 
 
 def typed_parameters(run: Run) -> dict[str, Any]:
@@ -311,42 +392,114 @@ def _target(out: Path | str) -> Path:
     return target
 
 
-def _is_run_file(entry: os.DirEntry) -> bool:
-    return (entry.is_file(follow_symlinks=False)
-            and (entry.name in RUN_FILES or entry.name.endswith(".png")))
+def run_folder_files(out: Path | str) -> set[str] | None:
+    """The names of the files a run wrote into ``out`` (its :data:`RUN_MARKER`'s list), or None
+    when ``out`` is no run's folder. A folder written before the marker existed is recognised by
+    its ``metrics.json`` (a run's: experiment, status and provenance)."""
+    out = Path(out)
+    try:
+        data = json.loads((out / RUN_MARKER).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        data = None
+    except (OSError, ValueError):
+        return None
+    if data is not None:
+        files = data.get("files") if isinstance(data, dict) else None
+        if not (isinstance(files, list) and all(isinstance(f, str) and f not in ("", ".", "..") and os.sep not in f
+                                                and "\0" not in f for f in files)):
+            return None
+        return set(files)
+    try:
+        legacy = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(legacy, dict) and {"experiment", "status", "provenance"} <= set(legacy)):
+        return None
+    with os.scandir(out) as entries:
+        return {e.name for e in entries if e.name in _LEGACY_FILES or e.name.endswith(".png")}
 
 
 def check_replaceable(out: Path | str) -> None:
-    """OutputError unless ``out`` is missing, empty, or holds only a run's files (:data:`RUN_FILES`)."""
+    """OutputError unless ``out`` is missing, empty, or a run's folder (:func:`run_folder_files`)
+    holding only the files that run wrote."""
     out = Path(out)
     if not os.path.lexists(out):
         return
     if not out.is_dir():
         raise OutputError(f"{str(out)!r} is not a folder")
-    with os.scandir(out) as entries:
-        foreign = sorted(e.name + ("/" if e.is_dir() else "") for e in entries if not _is_run_file(e))
+    with os.scandir(out) as it:
+        entries = [(e.name, e.is_file(follow_symlinks=False)) for e in it]
+    if not entries:
+        return
+    known = run_folder_files(out) or set()
+    foreign = sorted(name + ("" if is_file else "/") for name, is_file in entries
+                     if not is_file or (name not in known and name != RUN_MARKER))
     if foreign:
         shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
         raise OutputError(f"{str(out)!r} holds files that are not a run's results ({shown}): a run replaces "
-                          "the whole folder, so give a new or empty folder, or one a run wrote")
+                          "the whole folder, so give a new or empty folder, or one a run wrote "
+                          f"(a run's folder lists its files in {RUN_MARKER})")
 
 
 def _swap_into_place(new: Path, target: Path) -> None:
-    """Make ``new`` the folder ``target`` (its old contents removed) with one atomic exchange."""
+    """Make ``new`` the folder ``target`` (its old contents removed) with one atomic exchange; where
+    ``target`` cannot be renamed (a mount point: EBUSY, EXDEV), replace its files one by one."""
     if os.path.lexists(target):
         os.chmod(new, target.stat().st_mode & 0o7777)
         check_replaceable(target)                    # nothing foreign appeared there during the run
-        if not _exchange(new, target):
-            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-{os.getpid()}-", dir=target.parent))
-            os.rename(target, aside / "old")
-            os.rename(new, target)
-            new = aside
+        try:
+            if not _exchange(new, target):
+                aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-{os.getpid()}-", dir=target.parent))
+                try:
+                    os.rename(target, aside / "old")
+                except OSError:
+                    os.rmdir(aside)
+                    raise
+                os.rename(new, target)
+                new = aside
+        except OSError as exc:
+            if exc.errno not in (errno.EBUSY, errno.EXDEV):
+                raise
+            _replace_files(new, target)
+            return
         shutil.rmtree(new, ignore_errors=True)       # now the old folder
     else:
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(new, 0o777 & ~mask)
         os.rename(new, target)
+
+
+def _replace_files(new: Path, target: Path) -> None:
+    """Move the files of ``new`` into the folder ``target`` one by one, each atomically (a temporary
+    name in ``target``, then a rename over the old file), and remove the older run's other files.
+
+    Killed part way, ``target`` holds old and new files, and a marker listing both: the next run
+    into it recognises them as a run's and replaces them.
+    """
+    old = run_folder_files(target) or set()
+    names = sorted(p.name for p in new.iterdir() if p.name != RUN_MARKER)
+    temporary = {name: f".{name}.partial-{os.getpid()}" for name in names}
+    _write_marker(target, "(being replaced)", [*old, *names, *temporary.values()])
+    for name in names:
+        tmp = target / temporary[name]
+        try:
+            os.replace(new / name, tmp)
+        except OSError as exc:
+            if exc.errno != errno.EXDEV:
+                raise
+            shutil.copyfile(new / name, tmp)
+        os.replace(tmp, target / name)
+    for name in old - set(names) - {RUN_MARKER}:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(target / name)
+    try:
+        os.replace(new / RUN_MARKER, target / RUN_MARKER)
+    except OSError as exc:
+        if exc.errno != errno.EXDEV:
+            raise
+        shutil.copyfile(new / RUN_MARKER, target / f".{RUN_MARKER}.{os.getpid()}")
+        os.replace(target / f".{RUN_MARKER}.{os.getpid()}", target / RUN_MARKER)
 
 
 _RENAME_EXCHANGE, _AT_FDCWD = 2, -100

@@ -98,7 +98,8 @@ def check_interrupted(proc, stderr: str, out: Path, tmpdir: Path, code: int, nam
     assert math.isclose(last_time(out / "result.csv"), t, abs_tol=1e-6)
     assert summary["metrics"]["e_rms"] > 0                      # judged on the partial result
     assert f"cosim: {status}; results written" in stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "result.csv", "result.csv-metadata.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".cosim-run.json", "metrics.json", "result.csv",
+                                                    "result.csv-metadata.json"]
     assert sorted(p.name for p in out.parent.iterdir() if p.name.startswith(".")) == []   # no lock, no partial
     assert list(tmpdir.iterdir()) == [], "temp folders left behind"
 
@@ -214,7 +215,8 @@ def test_a_run_failing_part_way_replaces_an_older_result_and_its_figures(fmus, t
     proc = cosim("run", "belt-sigmoid", "--set", "Trajectory.A=2.0", "--out", str(out), tmpdir=tmpdir)
     assert proc.returncode == 1 and "has left its stroke" in proc.stderr, proc.stderr[-3000:]
     # no old figure
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "result.csv", "result.csv-metadata.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".cosim-run.json", "metrics.json", "result.csv",
+                                                    "result.csv-metadata.json"]
     summary = strict_json((out / "metrics.json").read_text())
     assert summary["experiment"] == "belt-sigmoid" and summary["status"].startswith("failed at t = ")
     rows = (out / "result.csv").read_text().strip().splitlines()
