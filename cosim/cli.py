@@ -14,6 +14,7 @@
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
     cosim host-env
+    cosim compare A.csv B.csv [--columns A.x,B.y] [--rtol R] [--atol A]
 
 Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
 command, shows the traceback). The options of ``run`` follow ``fmpy simulate``'s names.
@@ -141,7 +142,7 @@ def _cmd_run(args) -> int:
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
                                  record_every=record_every, start_time=start,
                                  output_variables=output_variables, fmi_logging=args.fmi_logging,
-                                 stream_to=stream, figures=args.plot)
+                                 stream_to=stream, figures=args.plot, check=False)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
@@ -373,6 +374,22 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    """``cosim compare A.csv B.csv``: a per-column table; exit 0 when they agree, 1 when not."""
+    from cosim.testing import compare_command
+    for option in ("rtol", "atol"):
+        value = getattr(args, option)
+        if not (math.isfinite(value) and value >= 0):
+            raise UsageError(f"--{option} {value!r}: give a tolerance >= 0")
+    for path in (args.actual, args.reference):
+        if not Path(path).is_file():
+            raise UsageError(f"{path!r}: no such result file")
+    try:
+        return compare_command(args.actual, args.reference, args.columns, args.rtol, args.atol)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def _cmd_host_env(args) -> int:
     from cosim.hosts import host_env_command
     return host_env_command()
@@ -457,6 +474,12 @@ def main(argv=None) -> int:
     p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     command("host-env", help="print the environment a C host needs for these FMUs")
+    p = command("compare", help="compare two result CSV files column by column (exit 1 when they differ)")
+    p.add_argument("actual", metavar="A.csv", help="a result (result.csv of a run)")
+    p.add_argument("reference", metavar="B.csv", help="the reference: its columns and time points are compared")
+    p.add_argument("--columns", default=None, metavar="A.x,B.y", help="only these columns (default: the reference's)")
+    p.add_argument("--rtol", type=float, default=1e-9, help="relative tolerance (default 1e-9)")
+    p.add_argument("--atol", type=float, default=0.0, help="absolute tolerance, in each column's unit (default 0)")
     p = command("identify", help="input gain GB of a plant FMU from two open-loop steps (cosim.tuning)")
     p.add_argument("fmu", metavar="FMU_OR_PATH", help="a project FMU's name or a path to a .fmu file")
     p.add_argument("--input", required=True, help="the plant's input (held at U, then U/2)")
@@ -475,7 +498,7 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env, "identify": _cmd_identify}[args.command](args)
+                "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

@@ -52,7 +52,7 @@ from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
 from cosim.result import CsvStream, Result
 
-__all__ = ["Run", "run_experiment", "run_on", "write_outputs", "ProgressBar", "StopSignals", "Interrupted",
+__all__ = ["Run", "RunFailed", "run_experiment", "run_on", "write_outputs", "ProgressBar", "StopSignals", "Interrupted",
            "RunInterrupted", "OutputError", "output_lock", "RUN_FILES", "RUN_MARKER", "run_folder_files",
            "check_replaceable"]
 
@@ -78,9 +78,50 @@ class Run:
     csv_file: Path | None = None              # result.csv already written while the run went on (run_on)
     figures: dict[str, Any] | None = None     # after write_outputs(plot=True): {"files": [...], "error": ...}
 
+    failure: CoSimulationError | None = None   # the master's error of a run an FMU stopped part way
+
     @property
     def status(self) -> str:
         return self.result.status
+
+    @property
+    def ok(self) -> bool:
+        """True for a run that reached its stop time (or that an FMU ended normally)."""
+        return self.error is None
+
+    def raise_for_status(self) -> "Run":
+        """This run, or :class:`RunFailed` (with this run, its partial result and the FMU's messages)
+        if it did not reach its stop time."""
+        if self.error is not None:
+            raise RunFailed(self)
+        return self
+
+    def __repr__(self) -> str:
+        r = self.result
+        span = f"t = {r.time[0]:.6g} to {r.time[-1]:.6g} s" if len(r) else "no rows"
+        shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v!r}"
+                          for k, v in list(self.metrics.items())[:3])
+        more = f", +{len(self.metrics) - 3} metrics" if len(self.metrics) > 3 else ""
+        return (f"<Run {self.experiment.name!r} {self.status!r}: {len(r)} rows, {span}, "
+                f"{len(r.names)} columns; {shown or 'no metrics'}{more}>")
+
+
+class RunFailed(RuntimeError):
+    """A run that did not reach its stop time: an FMU's error, a time-out, a signal.
+
+    ``run`` is the :class:`Run` with the partial result and metrics judged on it; ``component``,
+    ``call``, ``time`` [s] and ``messages`` (the FMU's last log lines) say where it stopped, when
+    an FMU stopped it.
+    """
+
+    def __init__(self, run: Run):
+        self.run = run
+        failure = run.failure
+        self.component = getattr(failure, "component", None)
+        self.call = getattr(failure, "call", None)
+        self.time = getattr(failure, "time", None)
+        self.messages = list(getattr(failure, "messages", []) or [])
+        super().__init__(f"run of {run.experiment.name!r} failed: {run.error}")
 
 
 def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | None = None, *,
@@ -88,8 +129,13 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
                    profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
                    output_variables: list[str] | None = None, fmi_logging: bool = False,
-                   stream_to: Path | str | None = None, figures: bool = False) -> Run:
-    """Co-simulate an experiment; a run that fails part way returns its partial result.
+                   stream_to: Path | str | None = None, figures: bool = False, check: bool = True) -> Run:
+    """Co-simulate an experiment; the :class:`Run` with its result and metrics.
+
+    A run that an FMU stops part way raises :class:`RunFailed` (``check=True``, the default),
+    which carries the :class:`Run` with the partial result (``exc.run``) and the FMU's messages;
+    with ``check=False`` the Run is returned with ``run.error`` set (call
+    :meth:`Run.raise_for_status` to raise then).
 
     Configuration errors (unknown names, bad values, bad time grid) raise
     :class:`cosim.master.ConfigurationError` before anything runs. With active
@@ -112,7 +158,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                 stream_to=stream_to, figures=figures)
     if signals is None:
         paths = resolve_fmus(names, fmu_dir)
-        return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
+        run = run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
+        return run.raise_for_status() if check else run
     paths = {}
     with signals.deferred("stopping once the FMU being built is written"):
         for name in names:
@@ -122,8 +169,9 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     if signals.signum is not None:
         raise Interrupted(signals.signum)
     with signals.deferred():                                           # FMU code from here: signals only mark
-        return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile,
-                      interrupt=signals.pending, **more)
+        run = run_on(exp, paths, record_every=record_every, progress=progress, profile=profile,
+                     interrupt=signals.pending, **more)
+    return run.raise_for_status() if check else run
 
 
 def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
@@ -158,7 +206,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
                     record=record, echo_log=fmi_logging)
-    interrupted = None
+    interrupted = failure = None
     stream = _csv_stream(master, stream_to, output_variables)
     result = None
     try:
@@ -173,7 +221,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
         last = float(result.time[-1]) if len(result) else exc.time
         result.status = error = f"interrupted at t = {last:.9g} s by {exc.reason}"
     except CoSimulationError as exc:
-        result, error = exc.result, str(exc)
+        result, error, failure = exc.result, str(exc), exc
         if result is None:
             result = Result([], [], [], status=f"failed: {exc}")
     finally:
@@ -185,7 +233,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
                columns=column_info(master, result.names),
                output_variables=list(output_variables) if output_variables is not None else None,
                parameters_set={f"{c}.{v.name}": value for c, v, value in master.parameters},
-               csv_file=csv_file)
+               csv_file=csv_file, failure=failure)
 
 
 def stream_file_for(out: Path | str) -> Path:
