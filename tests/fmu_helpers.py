@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
 import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -97,31 +95,16 @@ C_PLANT = Path(__file__).parent / "c_plant"
 
 
 def build_c_plant(out: Path, name: str = "Carriage") -> Path:
-    """Compile tests/c_plant/carriage.c with gcc and zip it with its model description into ``out/NAME.fmu``.
+    """Compile tests/c_plant/carriage.c with the C compiler and zip it with its model description into ``out/NAME.fmu``.
 
     The FMU is a plant the project does not ship: a C source, a hand-written
-    modelDescription.xml (fixed GUID), ``binaries/linux64/Carriage.so``. Raises
-    RuntimeError with gcc's message if the source does not compile.
+    modelDescription.xml (fixed GUID), ``binaries/linux64/Carriage.so`` (tests.c_fmus.compile_fmu:
+    the calling test is skipped without a C compiler). Raises RuntimeError with the compiler's
+    message if the source does not compile.
     """
-    out = Path(out)
-    build = out / f"{name}-build"
-    build.mkdir(parents=True, exist_ok=True)
-    library = build / "Carriage.so"
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise RuntimeError("gcc is not on PATH: the C plant cannot be built")
-    proc = subprocess.run([gcc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
-                           "-fvisibility=hidden", "-o", str(library), str(C_PLANT / "carriage.c"), "-lm"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"gcc could not build the C plant: {proc.stderr}")
-    fmu = out / f"{name}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(C_PLANT / "modelDescription.xml", "modelDescription.xml")
-        z.write(C_PLANT / "carriage.c", "sources/carriage.c")
-        z.write(library, "binaries/linux64/Carriage.so")
-    shutil.rmtree(build)
-    return fmu
+    from tests.c_fmus import compile_fmu
+
+    return compile_fmu(C_PLANT / "modelDescription.xml", [C_PLANT / "carriage.c"], out, fmu_name=name)
 
 
 def build_linear_stage(out: Path) -> Path:
