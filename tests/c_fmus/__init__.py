@@ -4,7 +4,8 @@ Each model is a folder here: its C source and a hand-written modelDescription.xm
 slave.c / slave.h (the FMI 2.0 API, its state machine and statuses) and the FMI 2.0 headers that
 fmpy ships. ``build_c_fmu(name, out_dir)`` compiles one with the C compiler (``$CC``, else gcc or
 cc) into ``out_dir/NAME.fmu`` (binaries/linux64/NAME.so, modelDescription.xml, sources/); a build
-is reused within the process while its sources are unchanged. Without a C compiler the calling
+is kept in the temporary folder under a hash of its sources, flags and compiler, and reused
+while they are unchanged. Without a C compiler the calling
 test is skipped (tests/ci_skips.py makes that a failure in CI).
 
 Models (C_FMUS): Counter, TypesPassThrough, IntegerSource, Feedthrough, BouncingBall.
@@ -12,6 +13,7 @@ Models (C_FMUS): Counter, TypesPassThrough, IntegerSource, Feedthrough, Bouncing
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -27,7 +29,7 @@ HERE = Path(__file__).parent
 C_FMUS = ("Counter", "TypesPassThrough", "IntegerSource", "Feedthrough", "BouncingBall")
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 
-_built: dict[str, Path] = {}        # build key -> FMU in a folder of this process
+CACHE = Path(tempfile.gettempdir()) / "smnfmi-c-fmus"     # built FMUs by build key
 
 
 def build_c_fmu(name: str, out_dir) -> Path:
@@ -73,17 +75,26 @@ def compile_fmu(model_description: Path, sources, out_dir, headers=(), include=(
     identifier, guid = root.find("CoSimulation").get("modelIdentifier"), root.get("guid")
     flags = [*CFLAGS, f'-DMODEL_IDENTIFIER="{identifier}"', f'-DMODEL_GUID="{guid}"',
              *(f"-I{d}" for d in [*include, fmi2_headers()])]
-    key = _key(cc, flags, [model_description, *sources, *headers])
-    if key not in _built or not _built[key].is_file():
-        _built[key] = _compile(cc, flags, identifier, model_description, sources, headers)
+    cached = CACHE / f"{identifier}-{_key(cc, flags, [model_description, *sources, *headers])}.fmu"
+    if not cached.is_file():
+        CACHE.mkdir(parents=True, exist_ok=True)
+        built = _compile(cc, flags, identifier, model_description, sources, headers)
+        os.replace(shutil.move(built, CACHE / f"{cached.name}.{os.getpid()}"), cached)   # whole or not at all
+        shutil.rmtree(built.parent, ignore_errors=True)
     out = Path(out_dir) / f"{fmu_name or identifier}.fmu"
     out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(_built[key], out)
+    shutil.copyfile(cached, out)
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _version(cc: str) -> bytes:
+    return subprocess.run([cc, "--version"], capture_output=True).stdout
 
 
 def _key(cc: str, flags, files) -> str:
     digest = hashlib.sha256("\0".join([cc, *flags]).encode())
+    digest.update(_version(cc))
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes())
     return digest.hexdigest()
