@@ -131,6 +131,16 @@ def _a_value(v):
     return {"Real": 0.25, "Integer": 2, "Enumeration": 2, "Boolean": True, "String": "s"}[v.type]
 
 
+def test_build_c_fmu_skips_without_a_c_compiler_and_names_the_models_it_has(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.delenv("CC", raising=False)
+    with pytest.raises(pytest.skip.Exception, match=r"no C compiler \(\$CC, gcc or cc\) on PATH"):
+        build_c_fmu("Counter", tmp_path)
+    with pytest.raises(ValueError, match="unknown C FMU 'Count': the C FMUs are Counter, TypesPassThrough, "
+                                         "IntegerSource, Feedthrough, BouncingBall"):
+        build_c_fmu("Count", tmp_path)
+
+
 #: FMI 2.0, section 4.2.4: what a host may set in each state (how far to go, the rule, the FMU's words)
 SETTABLE = [
     (0, lambda v: v.causality in ("parameter", "input") or v.initial in ("exact", "approx"),

@@ -61,15 +61,13 @@ def compile_fmu(model_description: Path, sources, out_dir, headers=(), include=(
     MODEL_GUID defined as C strings from the model description; the sources and ``headers`` go
     to sources/. ``fmu_name`` defaults to the model identifier. Skips the calling test when no
     C compiler is found or this is not 64-bit Linux; raises RuntimeError with the compiler's
-    message when the sources do not compile.
+    message when the sources do not compile (outside a test: RuntimeError for all of these).
     """
-    import pytest
-
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
-        pytest.skip(f"the C test FMUs are built for linux64 only, not {sys.platform} {platform.machine()}")
+        _cannot_build(f"the C test FMUs are built for linux64 only, not {sys.platform} {platform.machine()}")
     cc = compiler()
     if cc is None:
-        pytest.skip("no C compiler ($CC, gcc or cc) on PATH: the C test FMUs cannot be built")
+        _cannot_build("no C compiler ($CC, gcc or cc) on PATH: the C test FMUs cannot be built")
     model_description, sources, headers = Path(model_description), [Path(s) for s in sources], [Path(h) for h in headers]
     root = ET.parse(model_description).getroot()
     identifier, guid = root.find("CoSimulation").get("modelIdentifier"), root.get("guid")
@@ -90,6 +88,15 @@ def compile_fmu(model_description: Path, sources, out_dir, headers=(), include=(
 @functools.lru_cache(maxsize=None)
 def _version(cc: str) -> bytes:
     return subprocess.run([cc, "--version"], capture_output=True).stdout
+
+
+def _cannot_build(reason: str):
+    """Skip the calling test, or outside pytest raise RuntimeError."""
+    if "PYTEST_CURRENT_TEST" in os.environ:
+        import pytest
+
+        pytest.skip(reason)
+    raise RuntimeError(reason)
 
 
 def _key(cc: str, flags, files) -> str:
