@@ -8,7 +8,23 @@ is kept in the temporary folder under a hash of its sources, flags and compiler,
 while they are unchanged. Without a C compiler the calling
 test is skipped (tests/ci_skips.py makes that a failure in CI).
 
-Models (C_FMUS): Counter, TypesPassThrough, IntegerSource, Feedthrough, BouncingBall.
+Models (C_FMUS; each folder's C file says the equations, its modelDescription.xml the variables):
+
+- Counter: Integer output count = start_count + floor((t - t_start) / period); the step that
+  reaches t_end (9 s; stopTime 10 s) stops there and returns fmi2Discard with fmi2Terminated
+  true and fmi2LastSuccessfulTime = t_end (fmpy.simulate_fmu ends its result at t_end).
+- TypesPassThrough: an input and an output of each type Real, Integer, Boolean, String and
+  Enumeration (type Mode: off = 1, slow = 2, fast = 3), outputs from inputs and parameters
+  (gain tunable; offset, int_offset, invert, prefix, e fixed); x_exact an output with
+  initial="exact" whose start value a host may set; declared ranges (real_in in [-10, 10] V,
+  e in [0.5, 2]) left to the host to check.
+- IntegerSource: only Integer outputs (i1 = floor(t / 0.5 s), i2 = 2 i1), no Real variable.
+- Feedthrough: y = k u + b, its t = 0 output from the input set in initialisation mode; two in
+  a loop are an algebraic loop at initialisation.
+- BouncingBall: h, v and an Integer bounces, bounces located inside the steps (exact flight).
+
+Outputs with direct feed-through (TypesPassThrough, Feedthrough) follow the inputs on every get in
+initialisation mode; after it they change in fmi2DoStep only, from the inputs held over the step.
 """
 
 from __future__ import annotations
