@@ -61,7 +61,7 @@ def cosim_run(cosim_fmus):
         key = _key(experiment, overrides, options)
         if key not in cache:
             try:
-                cache[key] = run_experiment(experiment, overrides, fmu_dir=cosim_fmus, **options)
+                cache[key] = run_experiment(experiment, overrides, **{"fmu_dir": cosim_fmus, **options})
             except RunFailed as exc:
                 cache[key] = exc
         found = cache[key]

@@ -1,0 +1,37 @@
+"""The four built-in experiments against their reference results (tests/reference/*.csv).
+
+The references are the results of the experiments as they are, decimated so that they stay small.
+Same FMUs, inputs and seeds give the same doubles, so on this kind of machine (x86_64 Linux,
+glibc) a run reproduces its reference bit for bit; the tolerance, rtol = 1e-9, only leaves room for
+the last digits of a different libm. A changed law, gain, step or plant moves the tracking by far
+more (the belt's encoder count alone is 3.9e-6 m against positions of 0.2 m: 2e-5 relative).
+
+Rewrite them, after a change that is meant to change the results, with
+``pytest tests/test_references.py --cosim-update-references`` (and say why in the commit).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REFERENCE = Path(__file__).with_name("reference")
+
+#: experiment -> (the columns kept, seconds between kept rows)
+KEPT = {
+    "belt-sigmoid": (["Trajectory.y", "BeltDrive.y_true", "BeltDrive.dy_true", "AdalineSmc.u", "AdalineSmc.w_e",
+                      "AdalineSmc.w_de", "AdalineSmc.w_0"], 2e-3),
+    "belt-pulse": (["Trajectory.y", "BeltDrive.y_true", "AdalineSmc.u", "AdalineSmc.sigma"], 1e-3),
+    "piezo-sigmoid": (["PositionRef.y", "ForceRef.y", "PiezoPair.x1_true", "PiezoPair.F_true", "MadalineSmc.V1",
+                       "MadalineSmc.V2"], 2e-3),
+    "piezo-sine": (["PositionRef.y", "ForceRef.y", "PiezoPair.x1_true", "PiezoPair.F_true", "MadalineSmc.V1",
+                    "MadalineSmc.V2"], 2e-3),
+}
+
+
+@pytest.mark.parametrize("experiment", list(KEPT))
+def test_a_built_in_experiment_reproduces_its_reference(fmus, cosim_run, cosim_reference, experiment):
+    columns, every = KEPT[experiment]
+    run = cosim_run(experiment, fmu_dir=next(iter(fmus.values())).parent)
+    cosim_reference(run, REFERENCE / f"{experiment}.csv", columns=columns, rtol=1e-9, every=every)
