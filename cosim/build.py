@@ -55,7 +55,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: fmus/ of the source checkout (an installed copy builds into ./fmus)
 DEFAULT_OUT = ROOT / "fmus" if (ROOT / "pyproject.toml").is_file() else Path.cwd() / "fmus"
 
-__all__ = ["FmuSource", "FMU_SOURCES", "PROJECT_PACKAGES", "GENERATION_TOOL", "build_fmu", "build_all",
+__all__ = ["FmuSource", "source_from_spec", "is_source_spec", "FMU_SOURCES", "PROJECT_PACKAGES", "GENERATION_TOOL", "build_fmu", "build_all",
            "ensure_built", "resolve_fmus", "fmu_path", "is_stale", "closure", "content_stamp", "fmu_guid", "built_by_us"]
 
 #: the project's packages whose modules an FMU may import; they are bundled, never shared
@@ -93,8 +93,38 @@ class FmuSource:
         return self.script[:-3].replace("/", ".")
 
     def roots(self) -> tuple[str, ...]:
-        """The top-level packages whose modules are bundled."""
-        return tuple(dict.fromkeys(PROJECT_PACKAGES + (self.module.split(".")[0],)))
+        """The top-level packages whose modules are bundled: the project's, the script's own and, for a
+        folder outside the project, every module and package of that folder (what the script imports
+        of them is bundled)."""
+        local: tuple[str, ...] = ()
+        if Path(self.root).resolve() != ROOT:
+            local = tuple(sorted({p.stem for p in Path(self.root).glob("*.py") if p.stem.isidentifier()}
+                                 | {p.parent.name for p in Path(self.root).glob("*/__init__.py")
+                                    if p.parent.name.isidentifier()}))
+        return tuple(dict.fromkeys(PROJECT_PACKAGES + (self.module.split(".")[0],) + local))
+
+
+def source_from_spec(spec: str | os.PathLike, base: Path | None = None) -> FmuSource:
+    """The :class:`FmuSource` of ``"PATH.py:CLASS"`` (a user's FMU class in a module of their own folder,
+    relative to ``base`` or the current folder); ValueError saying what is accepted."""
+    text = str(spec)
+    path_text, sep, cls = text.rpartition(":")
+    if not sep or not path_text.endswith(".py") or not cls.isidentifier():
+        raise ValueError(f"{text!r}: give the FMU class as PATH.py:CLASS, e.g. stage_fmu.py:Stage")
+    path = Path(path_text).expanduser()
+    if not path.is_absolute():
+        path = (base or Path.cwd()) / path
+    if not path.is_file():
+        raise ValueError(f"{text!r}: no such file {str(path)!r}")
+    if not path.stem.isidentifier():
+        raise ValueError(f"{text!r}: the module name {path.stem!r} is not a Python identifier")
+    return FmuSource(cls, path.name, root=path.parent.resolve())
+
+
+def is_source_spec(value: str) -> bool:
+    """True for an experiment's component value that names an FMU class to build (``PATH.py:CLASS``)."""
+    path, sep, cls = str(value).rpartition(":")
+    return bool(sep) and path.endswith(".py") and cls.isidentifier()
 
 
 FMU_SOURCES = {
@@ -127,7 +157,7 @@ def _module_file(module: str, roots: tuple[str, ...], root: Path = ROOT) -> Path
             return base / "__init__.py"
         path = base.joinpath(*parts[1:])
     elif parts[0] in roots:
-        path = root.joinpath(*parts)
+        path = _package_root(parts[0], root).joinpath(*parts)
     else:
         return None
     if path.with_suffix(".py").is_file():
@@ -135,6 +165,14 @@ def _module_file(module: str, roots: tuple[str, ...], root: Path = ROOT) -> Path
     if (path / "__init__.py").is_file():
         return path / "__init__.py"
     return None
+
+
+def _package_root(top: str, root: Path) -> Path:
+    """Where the modules of the top-level package ``top`` are read: ``root``, or for a project package
+    that ``root`` (a user's folder) does not hold, the project's own copy (the checkout or site-packages)."""
+    if top in PROJECT_PACKAGES and not (Path(root) / top / "__init__.py").is_file():
+        return ROOT
+    return Path(root)
 
 
 def _is_package(module: str, roots, root: Path = ROOT) -> bool:
@@ -431,11 +469,19 @@ def _bundled_class(source: FmuSource, resources: Path, package: str):
     try:
         spec.loader.exec_module(module)
         import importlib
-        cls = getattr(importlib.import_module(f"{package}.{source.module}"), source.name)
+        bundled = importlib.import_module(f"{package}.{source.module}")
+        if not hasattr(bundled, source.name):
+            raise RuntimeError(f"{source.script} defines no class {source.name!r}")
+        cls = getattr(bundled, source.name)
     except Exception as exc:
         raise RuntimeError(f"{source.name}: the FMU's bundled code does not import: {exc}") from exc
     finally:
         added = set(sys.modules) - before
+    if not (isinstance(cls, type) and any(c.__name__ == "FmuShell" for c in cls.__mro__)):
+        for m in added:
+            sys.modules.pop(m, None)
+        raise RuntimeError(f"{source.name} in {source.script} is not an FMU class: derive it from "
+                           "fmu_runtime.FmuShell (docs/your-own-plant.md)")
     return cls, added
 
 
@@ -611,6 +657,12 @@ def resolve_fmus(values, out: Path | str = DEFAULT_OUT) -> dict[str, Path]:
     paths: dict[str, Path] = {}
     for v in values:
         if v in FMU_SOURCES:
+            continue
+        if is_source_spec(v):                      # a user's FMU class: built into ``out`` when stale
+            source = source_from_spec(v)
+            if is_stale(source, out):
+                build_fmu(source, out)
+            paths[v] = fmu_path(source.name, out)
             continue
         path = Path(v)
         if path.suffix != ".fmu" or not path.is_file():

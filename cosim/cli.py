@@ -1,6 +1,7 @@
 """``cosim``: build the FMUs, list and run the experiments.
 
     cosim build [--out DIR]
+    cosim build-fmu PATH.py:CLASS [--out DIR]
     cosim list [FILE.toml ...]
     cosim run EXPERIMENT|FILE.toml|FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
               [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
@@ -374,6 +375,21 @@ def _cmd_identify(args) -> int:
     return 0
 
 
+def _cmd_build_fmu(args) -> int:
+    """``cosim build-fmu PATH.py:CLASS``: a user's FMU class (an fmu_runtime.FmuShell) as a self-contained FMU."""
+    from cosim.build import build_fmu, source_from_spec
+    try:
+        source = source_from_spec(args.source)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        path = build_fmu(source, args.out)
+    except (ValueError, RuntimeError, SyntaxError) as exc:
+        raise UsageError(f"{args.source}: {exc}") from None
+    print(path)
+    return 0
+
+
 def _cmd_compare(args) -> int:
     """``cosim compare A.csv B.csv``: a per-column table; exit 0 when they agree, 1 when not."""
     from cosim.testing import compare_command
@@ -474,6 +490,9 @@ def main(argv=None) -> int:
     p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     command("host-env", help="print the environment a C host needs for these FMUs")
+    p = command("build-fmu", help="build an FMU class of one's own (PATH.py:CLASS, an fmu_runtime.FmuShell)")
+    p.add_argument("source", metavar="PATH.py:CLASS", help="the module file and the FMU class in it")
+    p.add_argument("--out", default=None, help="folder for the FMU (default ./fmus)")
     p = command("compare", help="compare two result CSV files column by column (exit 1 when they differ)")
     p.add_argument("actual", metavar="A.csv", help="a result (result.csv of a run)")
     p.add_argument("reference", metavar="B.csv", help="the reference: its columns and time points are compared")
@@ -490,6 +509,8 @@ def main(argv=None) -> int:
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
+    if getattr(args, "out", None) is None and args.command == "build-fmu":
+        args.out = Path.cwd() / "fmus"
     if args.command in ("run", "export-ssp", "sweep", "study", "info") and args.fmus is None:
         args.fmus = DEFAULT_OUT
     try:
@@ -498,7 +519,8 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare}[args.command](args)
+                "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare,
+                "build-fmu": _cmd_build_fmu}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

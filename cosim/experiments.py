@@ -133,15 +133,22 @@ def _check(where: str, key: str, value, kind) -> None:
 def _fmu_value(where: str, comp: str, value, base: Path | None) -> str:
     """A project FMU's name as it is, or a path made absolute (relative to the file's folder)."""
     _check(where, f"components.{comp}", value, str)
-    from cosim.build import FMU_SOURCES
+    from cosim.build import FMU_SOURCES, is_source_spec, source_from_spec
     if value in FMU_SOURCES:
         return value
+    if is_source_spec(value):                  # an FMU class of one's own, built when stale (cosim build-fmu)
+        try:
+            source = source_from_spec(value, base)
+        except ValueError as exc:
+            raise ExperimentFileError(f"{where}: components.{comp} = {exc}") from None
+        return f"{source.root / source.script}:{source.name}"
     path = Path(value).expanduser()
     if not path.is_absolute() and base is not None:
         path = base / path
     if path.suffix != ".fmu":
         raise ExperimentFileError(f"{where}: components.{comp} = {value!r} is neither a project FMU "
-                                  f"({', '.join(FMU_SOURCES)}) nor the path of an .fmu file")
+                                  f"({', '.join(FMU_SOURCES)}), nor the path of an .fmu file, nor an FMU "
+                                  "class to build (PATH.py:CLASS)")
     return str(path.resolve())
 
 

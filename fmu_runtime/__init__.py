@@ -4,4 +4,14 @@ C status shim in front of that library (``status_shim.c``, compiled into ``binar
 
 Nothing here imports the host side (``cosim``); ``cosim build`` copies these modules into each FMU
 under a package name of that FMU build's own.
+
+An FMU class of one's own (docs/your-own-plant.md) derives from :class:`FmuShell` and lists its
+variables with :func:`parameter`, :func:`input_` and :func:`output` (units, descriptions, ranges);
+``cosim build-fmu PATH.py:CLASS`` builds it::
+
+    from fmu_runtime import FmuShell, input_, output, parameter
 """
+
+from .fmu_base import FmuShell, input_, output, parameter  # noqa: F401  (the public names)
+
+__all__ = ["FmuShell", "parameter", "input_", "output"]

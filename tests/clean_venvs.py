@@ -55,3 +55,31 @@ def run(python: Path, args: list[str], *, cwd: Path | str, timeout: float = 300,
     """Run ``python args`` in the clean environment; returns the CompletedProcess."""
     return subprocess.run([str(python), *args], cwd=str(cwd), env=clean_env(**env), capture_output=True,
                           text=True, timeout=timeout)
+
+
+def source_copy(root: Path, dest: Path) -> Path:
+    """The files of the checkout ``root`` as git tracks them (what a user's `pip install <sdist or url>` gets)."""
+    listed = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True, check=True).stdout
+    for name in filter(None, listed.decode().split("\0")):
+        src = root / name
+        if src.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / name)
+    return dest
+
+
+def installed_project(root: Path, scratch: Path, name: str, extra: list[str] = ()) -> Path:
+    """The python of a venv with the project's dependencies (and ``extra``; cached) and the project
+    installed from a copy of ``root``, not editable; the copy is removed afterwards."""
+    from importlib.metadata import requires
+    import cosim
+    deps = [r for r in (requires(cosim.DISTRIBUTION) or ()) if "extra" not in r] + ["setuptools>=64", "wheel",
+                                                                                     *extra]
+    python = venv(name, deps)
+    source = source_copy(root, scratch)
+    proc = run(python, ["-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                        "--force-reinstall", "--disable-pip-version-check", str(source)], cwd=source, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"installing the project failed: {proc.stderr[-3000:]}")
+    shutil.rmtree(source)                      # nothing of the sources is left to import from
+    return python

@@ -23,7 +23,7 @@ import cosim
 from cosim.build import FMU_SOURCES, ROOT, FmuSource, build_fmu, ensure_built, is_stale
 from cosim.experiments import get_experiment
 from cosim.master import Master
-from tests.clean_venvs import run, venv
+from tests.clean_venvs import installed_project, run, venv
 
 HOSTS = Path(__file__).parent / "hosts"
 PROJECT_TOP_LEVEL = {"cosim", "controller_fmu", "plant_models", "fmu_runtime", "pythonfmu", "tests"}
@@ -154,28 +154,10 @@ def test_libcosim_without_the_project_runs_the_exported_ssp(fmus, libcosim_pytho
 
 
 # --- a non-editable install, outside the checkout ---------------------------------------------
-def _source_copy(dest: Path) -> Path:
-    """The project's files as git tracks them (what a user's `pip install <sdist or url>` gets)."""
-    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
-    for name in filter(None, listed.decode().split("\0")):
-        src = ROOT / name
-        if src.is_file():
-            (dest / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dest / name)
-    return dest
-
-
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """A venv with the project's dependencies (cached) and the project installed from a copy, not editable."""
-    deps = [r for r in (requires(cosim.DISTRIBUTION) or ()) if "extra" not in r] + ["setuptools>=64", "wheel"]
-    python = venv("installed-deps", deps)
-    source = _source_copy(tmp_path_factory.mktemp("source"))
-    proc = run(python, ["-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                        "--force-reinstall", "--disable-pip-version-check", str(source)], cwd=source, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    shutil.rmtree(source)                      # nothing of the sources is left to import from
-    return python
+    return installed_project(ROOT, tmp_path_factory.mktemp("source"), "installed-deps")
 
 
 def test_a_non_editable_install_builds_and_runs_every_experiment_twice_outside_the_checkout(installed, tmp_path):
