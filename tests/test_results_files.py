@@ -110,6 +110,16 @@ def test_units_of_every_column_are_in_the_csvw_sidecar(fmus, tmp_path, capsys):
     for v in md.modelVariables:
         if f"BeltDrive.{v.name}" in units:
             assert units[f"BeltDrive.{v.name}"] == (v.unit or ""), v.name
+    # each column's description is its variable's, from that component's FMU (never its unit, never empty)
+    descriptions = {c["name"]: c["dc:description"] for c in cols}
+    assert descriptions["time"] == "simulation time"
+    for comp in ("AdalineSmc", "BeltDrive", "Trajectory"):
+        for v in read_model_description(fmus[comp]).modelVariables:
+            name = f"{comp}.{v.name}"
+            if name in descriptions:
+                assert descriptions[name] == v.description and v.description, name
+                assert descriptions[name] != units[name], name
+    assert sum(n.startswith("AdalineSmc.") for n in descriptions) >= 5
 
 
 def test_output_interval_gives_a_row_per_ms_with_the_full_runs_values(fmus, tmp_path, capsys):
