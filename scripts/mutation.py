@@ -5,8 +5,9 @@
 
 TARGET is one of the names below (default: all). For each, cosmic-ray (the ``mutation`` extra:
 ``pip install -e ".[mutation]"``) makes every mutant of the module (an operator swapped, a constant
-changed, a condition negated …) one at a time and runs the tests that cover it; a mutant the tests
-do not catch "survives". Everything happens in a copy of the tracked files in a temporary folder
+changed, a condition negated …) one at a time and runs the tests that cover it; a mutant those tests
+let pass is then run against the whole suite (``--no-full-recheck`` skips that), and only a mutant the
+whole suite does not catch is reported as surviving. Everything happens in a copy of the tracked files in a temporary folder
 (cosmic-ray edits the files in place), so the checkout and its FMUs are never touched. The FMUs of
 the copy are rebuilt by the tests' fixture whenever a mutant changes FMU code (its content stamp
 changes). Prints cosmic-ray's report per target: the score and every surviving mutant.
@@ -89,7 +90,7 @@ def _forget_survivors(session: Path) -> int:
 
 
 def run(target: str, work: Path, timeout: float, fast: bool = False, sample: int | None = None, seed: int = 0,
-        exclude: str | None = None, recheck: bool = False) -> int:
+        exclude: str | None = None, recheck: bool = False, full_recheck: bool = True) -> int:
     module, tests = TARGETS[target]
     if fast:
         tests = FAST_TESTS[target]
@@ -111,6 +112,18 @@ def run(target: str, work: Path, timeout: float, fast: bool = False, sample: int
         if step[0] == "init" and (sample is not None or exclude):
             made, kept = _select(session, sample, seed, exclude)
             print(f"{target}: {made} mutants, running {kept} (sample {sample}, seed {seed}, exclude {exclude!r})")
+    if full_recheck and not fast:
+        # a survivor of the target's tests may be killed by another file of the suite (the CLI's tests
+        # judge the metrics too): only a mutant the whole suite lets pass is reported as surviving
+        survivors = _forget_survivors(session)
+        if survivors:
+            print(f"{target}: running the whole suite on its {survivors} survivors")
+            config.write_text(_config(module, ["tests"], timeout))
+            done = subprocess.run(cr + ["exec", str(config), str(session)], cwd=work)
+            if done.returncode != 0:
+                print(f"{target}: cosmic-ray exec failed (exit {done.returncode})", file=sys.stderr)
+                return done.returncode
+        tests = tests + ["(survivors: the whole suite)"]
     report = subprocess.run([sys.executable, "-m", "cosmic_ray.tools.survival_rate", str(session)], cwd=work,
                             capture_output=True, text=True)
     print(f"== {target} ({module}; {', '.join(tests)}): survival rate {report.stdout.strip()} %")
@@ -132,6 +145,8 @@ def main(argv=None) -> int:
                              "'_(BitAnd|BitOr|BitXor|LShift|RShift)$' (TypeErrors on floats)")
     parser.add_argument("--recheck", action="store_true",
                         help="with --keep DIR of an earlier run: run only its surviving mutants again")
+    parser.add_argument("--no-full-recheck", action="store_true",
+                        help="report the survivors of the target's tests without running the whole suite on them")
     parser.add_argument("--fast", action="store_true",
                         help="only each target's unit tests (FAST_TESTS), not the slow closed-loop tests")
     args = parser.parse_args(argv)
@@ -146,7 +161,7 @@ def main(argv=None) -> int:
         _copy_tree(work)
         subprocess.run([sys.executable, "-m", "cosim.cli", "build"], cwd=work, check=True, capture_output=True)
         return max([run(t, work, args.timeout, args.fast, args.sample, args.seed, args.exclude_operators,
-                        args.recheck) for t in (args.targets or list(TARGETS))] or [0])
+                        args.recheck, not args.no_full_recheck) for t in (args.targets or list(TARGETS))] or [0])
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)
