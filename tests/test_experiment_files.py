@@ -106,7 +106,7 @@ def test_cosim_run_list_info_and_figures_take_the_file(stage, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(stage), "--out", str(out), "--plot", "--stop-time", "0.1"]) == 0
     files = sorted(p.name for p in out.iterdir())
-    assert files == ["metrics.json", "my-stage-signals.png", "my-stage-tracking.png", "result.csv",
+    assert files == [".cosim-run.json", "metrics.json", "my-stage-signals.png", "my-stage-tracking.png", "result.csv",
                      "result.csv-metadata.json"]
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["experiment"] == "my-stage" and summary["parameters"]["Reference.shape"] == "sigmoid"
