@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 
 from plant_models.belt_drive import BeltDriveParameters  # noqa: E402
 
-__all__ = ["draw_figures", "generic_figures", "FIGURE_KINDS", "PAPER_FIGURES", "base_name", "paper_title", "overrides", "overrides_text",
+__all__ = ["draw_figures", "generic_figures", "readable", "FIGURE_KINDS", "PAPER_FIGURES", "base_name", "paper_title", "overrides", "overrides_text",
            "subtitle", "add_subtitle", "encoder_count", "step_window", "display_lowpass", "plot_control",
            "DISPLAY_CUTOFF_HZ"]
 
@@ -285,6 +285,23 @@ def _unit(run, column: str, fallback: str = "") -> str:
     return unit or fallback
 
 
+#: SI prefixes the generic figures scale by: (factor the values are multiplied by, prefix)
+_PREFIXES = ((1.0, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n"))
+
+
+def readable(values, unit: str) -> tuple[float, str]:
+    """(factor, unit label) that show ``values`` of an SI ``unit`` with one to three digits before the point:
+    errors of a few µm in µm, not as 1e-6 m. A unit that is not one symbol (or symbol/…) is kept as it is."""
+    head, sep, tail = unit.partition("/")
+    if head not in ("m", "N", "V", "A", "s", "W", "Pa") or not np.size(values):
+        return 1.0, unit
+    peak = float(np.nanmax(np.abs(values))) if np.isfinite(values).any() else 0.0
+    for factor, prefix in _PREFIXES:
+        if peak * factor >= 1.0 or factor == _PREFIXES[-1][0]:
+            return (factor, prefix + unit) if peak > 0 else (1.0, unit)
+    return 1.0, unit                                    # pragma: no cover
+
+
 def generic_figures(run, out: Path) -> dict[str, Path]:
     """Figures of any experiment from its channels, controls and weights (SI units of the FMUs).
 
@@ -299,13 +316,18 @@ def generic_figures(run, out: Path) -> dict[str, Path]:
         fig, axes = plt.subplots(len(exp.channels), 2, figsize=(11, 3.2 * len(exp.channels) + 0.6), squeeze=False)
         for row, ch in zip(axes, exp.channels):
             unit = ch.unit or _unit(run, ch.output)
-            suffix = f" [{unit}]" if unit else ""
-            row[0].plot(t, r[ch.reference], "k--", lw=1.2, label=f"reference {ch.reference}")
-            row[0].plot(t, r[ch.output], lw=0.9, label=f"output {ch.output}")
-            row[0].set(xlabel="time [s]", ylabel=f"{ch.label}{suffix}", title=f"Tracking: {ch.label}")
+            ref, y = np.asarray(r[ch.reference], float), np.asarray(r[ch.output], float)
+            k, shown = readable(np.concatenate([ref, y]), unit)
+            row[0].plot(t, k * ref, "k--", lw=1.2, label=f"reference {ch.reference}")
+            row[0].plot(t, k * y, lw=0.9, label=f"output {ch.output}")
+            row[0].set(xlabel="time [s]", ylabel=f"{ch.output}" + (f" [{shown}]" if shown else ""),
+                       title=f"Tracking: {ch.output}")
             row[0].legend(loc="best", fontsize=8)
-            row[1].plot(t, r[ch.reference] - r[ch.output], lw=0.8)
-            row[1].set(xlabel="time [s]", ylabel=f"error{suffix}", title=f"Tracking error: {ch.label}")
+            err = ref - y
+            k, shown = readable(err, unit)
+            row[1].plot(t, k * err, lw=0.8)
+            row[1].set(xlabel="time [s]", ylabel=f"{ch.label} = reference - output" + (f" [{shown}]" if shown else ""),
+                       title=f"Tracking error {ch.label}")
             if exp.t_metrics > 0:
                 for ax in row:
                     ax.axvline(exp.t_metrics, color="0.6", ls=":", lw=1.0)
@@ -316,12 +338,13 @@ def generic_figures(run, out: Path) -> dict[str, Path]:
     if panels:
         fig, axes = plt.subplots(len(panels), 1, figsize=(8, 1.9 * len(panels) + 0.8), sharex=True, squeeze=False)
         for ax, (kind, label, col) in zip(axes[:, 0], panels):
-            unit = _unit(run, col)
+            values = np.asarray(r[col], float)
+            k, unit = readable(values, _unit(run, col))
             if kind == "control":
-                plot_control(ax, t, r[col], label)
+                plot_control(ax, t, k * values, label)
                 ax.legend(loc="upper right", fontsize=7)
             else:
-                ax.plot(t, r[col], lw=0.8)
+                ax.plot(t, k * values, lw=0.8)
             ax.set(ylabel=f"{label}" + (f" [{unit}]" if unit else ""))
         axes[0, 0].set_title("Controls and weights")
         axes[-1, 0].set(xlabel="time [s]")

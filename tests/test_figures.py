@@ -189,3 +189,17 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
         assert titles == ["Position tracking of PD-1 (fig. 22a)", "Tracking error of PD-1", "Control input for PD-1"]
         assert "command $V_1$ low-passed 50 Hz (display only)" in legends
         assert drawn[files["sine"].name][1][2] == "Force tracking (fig. 23)"
+
+
+def test_generic_figures_show_si_values_with_a_readable_prefix():
+    """Errors of a few µm are drawn in µm, a 0.2 m stroke in mm; units that are no plain symbol stay."""
+    import numpy as np
+    from cosim.figures import readable
+    assert readable(np.array([3e-6, -2e-6]), "m") == (1e6, "µm")
+    assert readable(np.array([0.2, 0.0]), "m") == (1e3, "mm")
+    assert readable(np.array([0.004]), "m/s") == (1e3, "mm/s")
+    assert readable(np.array([25.0]), "N") == (1.0, "N")
+    assert readable(np.array([0.0, 0.0]), "m") == (1.0, "m")
+    assert readable(np.array([2e-5]), "") == (1.0, "")
+    assert readable(np.array([2e-5]), "rad") == (1.0, "rad")
+    assert readable(np.array([np.nan, 5e-9]), "m") == (1e9, "nm")
