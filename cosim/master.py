@@ -54,6 +54,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.fmi1 import FMICallException, printLogMessage
 
 from cosim.archives import check_archive
+from cosim.coupling import InputSignals, Linear
 from cosim.result import Result
 from plant_models.trajectory import SHAPES
 
@@ -104,7 +105,8 @@ class _Plan(ctypes.Structure):
     """One component of the native loop's plan (``cosim_component`` in cosim/stepper.c)."""
     _fields_ = [("handle", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("in_val", ctypes.c_void_p),
-                ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t), ("out_vr", ctypes.c_void_p),
+                ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t), ("scaled", ctypes.c_void_p),
+                ("scale", ctypes.c_void_p), ("n_scaled", ctypes.c_size_t), ("out_vr", ctypes.c_void_p),
                 ("out_val", ctypes.c_void_p), ("n_out", ctypes.c_size_t)]
 
 
@@ -182,7 +184,7 @@ def _load_stepper():
     fn = ctypes.CDLL(str(path)).cosim_run_rows          # CDLL: the GIL is released while it runs
     i64, ptr = ctypes.c_int64, ctypes.c_void_p
     fn.argtypes = [ptr, i64, ctypes.c_int, ptr, ctypes.c_double, ctypes.c_double, ctypes.POINTER(i64), i64, i64,
-                   i64, i64, ptr, i64, ptr, ctypes.POINTER(_Failure)]
+                   i64, i64, ptr, i64, ptr, ptr, i64, ptr, ctypes.POINTER(_Failure)]
     fn.restype = i64
     return fn
 
@@ -247,6 +249,21 @@ def _qualified(name: str) -> tuple[str, str]:
     return comp, var
 
 
+def _checked_transform(label: str, sv, dv, transform):
+    """The transform of the connection ``label`` from ``sv`` to ``dv`` (None for none or an identity),
+    or ConfigurationError naming what the connection's types do not allow."""
+    if transform is None or (isinstance(transform, Linear) and transform.is_identity):
+        transform = None
+    elif not isinstance(transform, Linear):
+        raise ConfigurationError(f"{label}: the transform {transform!r} is not a cosim.coupling.Linear")
+    elif not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                 for x in (transform.factor, transform.offset)):
+        raise ConfigurationError(f"{label}: {transform!r} needs a finite factor and offset")
+    if sv.type != "Real" or dv.type != "Real":
+        raise ConfigurationError(f"{label}: only Real connections are supported")
+    return transform
+
+
 def no_such_variable(comp: str, kind: str, var: str, valid: Sequence[str], model: str, path) -> str:
     """The message for a name the component's FMU lacks: the valid names, or what the file holds instead."""
     path = Path(path)
@@ -273,6 +290,8 @@ class _Component:
     n_out: int = 0
     out_names: list = field(default_factory=list)
     copies: list = field(default_factory=list)
+    #: (j, factor, offset) of the inputs whose connection has a Linear transform: in_val[j] = f * value + o
+    scaled: list = field(default_factory=list)
     #: initialised and no call answered fmi2Error or fmi2Fatal: fmi2Terminate is allowed (FMI 2.0 call order)
     terminable: bool = False
 
@@ -340,8 +359,12 @@ class Master:
     ----------
     fmus : mapping of component name to FMU file
         One component per entry; two components may share an FMU file.
-    connections : sequence of (source, destination)
-        ``("Trajectory.y", "AdalineSmc.y_ref")``: an output to an input.
+    connections : sequence of (source, destination) or (source, destination, transform)
+        ``("Trajectory.y", "AdalineSmc.y_ref")``: an output to an input. A transform
+        (:class:`cosim.coupling.Linear`) changes the value on its way: the destination gets
+        ``factor * source + offset`` at every step (in both loops, the first step's values
+        from the initial outputs included); None or an identity transform hands the value on
+        unchanged, bit for bit.
     parameters : mapping, optional
         ``{"BeltDrive.m_load": 10.0}``: start values of parameters (or inputs).
     step : float
@@ -355,6 +378,11 @@ class Master:
         Record every k-th step (and the start).
     echo_log : bool
         Print the FMUs' warnings and errors to stderr as they come.
+    inputs : cosim.coupling.InputSignals, optional
+        Values of inputs that no connection feeds (``cosim run --input FILE.csv``): before the
+        step from ``t_k = t0 + k h`` the master sets each named input to its value at ``t_k``
+        (``inputs.values_at`` is asked once per run for the whole time grid of the steps), in
+        both loops. A name that is not an input, or is connected, is refused (ConfigurationError).
     loop : {"auto", "native", "python"}, optional
         The stepping loop: native (C) if it can be compiled, else Python; native only
         (ConfigurationError at :meth:`run` without it); Python only. Default: the
@@ -366,7 +394,7 @@ class Master:
                  *, parameters: Mapping[str, Any] | None = None, step: float = 1e-4,
                  algorithm: str = "gauss-seidel", order: Sequence[str] | None = None,
                  record: Sequence[str] | None = None, record_every: int = 1, echo_log: bool = False,
-                 loop: str | None = None):
+                 inputs: InputSignals | None = None, loop: str | None = None):
         if not fmus:
             raise ConfigurationError("no FMUs given")
         if loop is None:
@@ -396,14 +424,19 @@ class Master:
         if sorted(self.order) != sorted(self.components):
             raise ConfigurationError(f"order {self.order} must name every component exactly once: "
                                      f"{', '.join(self.components)}")
-        self.connections = [(self._variable(s, "output"), self._variable(d, "input")) for s, d in connections]
-        seen = {}
-        for (sc, sv), (dc, dv) in self.connections:
-            if (dc, dv.name) in seen:
+        self.connections, self.transforms = [], {}
+        for connection in connections:
+            if len(connection) not in (2, 3):
+                raise ConfigurationError(f"connection {connection!r}: give (source, destination) or "
+                                         f"(source, destination, transform)")
+            (sc, sv), (dc, dv) = self._variable(connection[0], "output"), self._variable(connection[1], "input")
+            if (dc, dv.name) in self.transforms:
                 raise ConfigurationError(f"input {dc}.{dv.name} is connected twice")
-            seen[(dc, dv.name)] = sc
-            if sv.type != "Real" or dv.type != "Real":
-                raise ConfigurationError(f"{sc}.{sv.name} -> {dc}.{dv.name}: only Real connections are supported")
+            transform = connection[2] if len(connection) == 3 else None
+            self.transforms[(dc, dv.name)] = _checked_transform(f"{sc}.{sv.name} -> {dc}.{dv.name}", sv, dv,
+                                                                transform)
+            self.connections.append(((sc, sv), (dc, dv)))
+        self.signals, self.inputs = inputs, self._signal_inputs(inputs)
         self.parameters = []
         for qname, value in (parameters or {}).items():
             comp, var = self._variable(qname, ("parameter", "input"))
@@ -417,6 +450,54 @@ class Master:
             if var.type != "Real":
                 raise ConfigurationError(f"{qname} is a {var.type}: only Real variables are recorded")
             self.record.append((comp, var))
+
+    def _signal_inputs(self, signals) -> list[tuple[str, Any]]:
+        """The (component, variable) of each name of the input signals, checked."""
+        if signals is None:
+            return []
+        if not isinstance(signals, InputSignals) or isinstance(signals.names, str):
+            raise ConfigurationError(f"inputs {signals!r}: give a cosim.coupling.InputSignals (names and "
+                                     f"values_at(times))")
+        fed = {(dc, dv.name): f"{sc}.{sv.name}" for (sc, sv), (dc, dv) in self.connections}
+        out = []
+        for qname in signals.names:
+            comp, var = self._variable(qname, "input")
+            if (comp, var.name) in fed:
+                raise ConfigurationError(f"input signal {qname}: {qname} is connected (from {fed[comp, var.name]}); "
+                                         f"an input signal feeds only unconnected inputs")
+            if (comp, var) in out:
+                raise ConfigurationError(f"input signal {qname} is given twice")
+            if var.type != "Real":
+                raise ConfigurationError(f"input signal {qname}: {qname} is {var.type}, only Real inputs are "
+                                         f"fed by input signals")
+            out.append((comp, var))
+        return out
+
+    def _signal_values(self, times: np.ndarray) -> np.ndarray | None:
+        """The input signals' values at the steps' start ``times`` [s], one row per step (None without
+        signals), or ConfigurationError naming the signal and what is wrong with its values."""
+        if not self.inputs:
+            return None
+        got = list(self.signals.values_at(times))
+        if len(got) != len(self.inputs):
+            raise ConfigurationError(f"the input signals gave {len(got)} value arrays for {len(self.inputs)} "
+                                     f"names ({', '.join(self.signals.names)})")
+        out = np.empty((len(times), len(self.inputs)))
+        for i, ((comp, var), values) in enumerate(zip(self.inputs, got)):
+            qname = f"{comp}.{var.name}"
+            try:
+                column = np.asarray(values, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ConfigurationError(f"input signal {qname}: its values are not numbers "
+                                         f"({var.type} {qname} takes finite numbers)") from None
+            if column.shape != (len(times),):
+                raise ConfigurationError(f"input signal {qname}: {column.shape} values for {len(times)} times")
+            bad = np.flatnonzero(~np.isfinite(column))
+            if len(bad):
+                raise ConfigurationError(f"input signal {qname} = {float(column[bad[0]])!r} at t = {times[bad[0]]:.9g} s: "
+                                         f"{qname} takes finite numbers")
+            out[:, i] = column
+        return out
 
     @property
     def recorded_names(self) -> list[str]:
@@ -473,7 +554,8 @@ class Master:
         # rows at the start, after every `every` steps, and after the last step if the run is not a
         # multiple: row r is at step min(r * every, n_steps)
         n_rows = n_steps // every + 1 + (n_steps % every != 0)
-        self._check_recording(n_rows, stop_time)           # before anything is allocated or instantiated
+        self._check_recording(n_rows, stop_time, n_steps)  # before anything is allocated or instantiated
+        signals = self._signal_values(start_time + np.arange(n_steps, dtype=float) * h)
         stepper = None
         if not profile and self.loop != "python":
             stepper, why = native_stepper()
@@ -489,7 +571,8 @@ class Master:
             keep_names = self.recorded_names
             # only the recorded columns are kept (the rest of the buffer feeds connections)
             keep = np.array([names.index(n) for n in keep_names], dtype=np.intp)
-            whole = keep_names == names
+            whole = keep_names == names and not self.inputs
+            signal_slots = np.arange(len(names), len(names) + len(self.inputs))
             data = np.empty((n_rows, len(keep_names)))
             times = np.arange(0, n_rows * every, every, dtype=np.int64)
             times[-1] = n_steps
@@ -517,7 +600,7 @@ class Master:
             tell_at = loop0 + _TELL_EVERY
             try:
                 if stepper is not None:
-                    native = self._native_plan(plan, buffer, keep, data)
+                    native = self._native_plan(plan, buffer, keep, data, signals)
                     rows, row_seconds = 1, None                # rows in the next call, seconds per row
                     while done < n_rows:
                         rows = min(rows, n_rows - done)
@@ -545,6 +628,8 @@ class Master:
                     for row in range(1, n_rows):
                         end = row * every
                         for _ in range((end if end < n_steps else n_steps) - k):
+                            if signals is not None:
+                                view[signal_slots] = signals[k]
                             step(plan, start_time + k * h, h)
                             k += 1
                         if profile:
@@ -596,19 +681,24 @@ class Master:
         t = start_time + k * h
         return got, k, (plan[failure.component], call, t + h if call == "fmi2GetReal" else t, failure.status)
 
-    def _native_plan(self, plan, buffer, keep, data) -> dict:
+    def _native_plan(self, plan, buffer, keep, data, signals=None) -> dict:
         """The native loop's arguments before and after the time ones, and the arrays they point to.
 
         ``head``: the plan (one :class:`_Plan` per component, in stepping order), its length, Jacobi
         or not, the output buffer; ``tail``: the recorded columns' buffer indices, their number and
-        the result array (C order, a row per record).
+        the result array (C order, a row per record), the input signals' values (a row per step,
+        or None) and their number; they fill the last slots of the buffer.
         """
         structs = (_Plan * len(plan))()
         sources = []
         address = ctypes.addressof
         for s, c in zip(structs, plan):
             src = (ctypes.c_int64 * max(c.n_in, 1))(*[j for _, j in sorted(c.copies)])
-            sources.append(src)
+            scaled = getattr(c, "scaled", [])
+            which = (ctypes.c_int64 * max(len(scaled), 1))(*[j for j, _, _ in scaled])
+            scale = (ctypes.c_double * max(2 * len(scaled), 1))(*[x for _, f, o in scaled for x in (f, o)])
+            sources += [src, which, scale]
+            s.scaled, s.scale, s.n_scaled = address(which), address(scale), len(scaled)
             s.handle = c.handle
             s.set_real, s.do_step, s.get_real = (ctypes.cast(f, ctypes.c_void_p).value
                                                  for f in (c.set_real, c.do_step, c.get_real))
@@ -618,12 +708,16 @@ class Master:
         if not (data.flags.c_contiguous and data.flags.writeable and data.dtype == np.float64):
             raise ValueError("the result array must be a writeable C-ordered float64 array")
         return {"head": (address(structs), len(plan), int(self.algorithm == "jacobi"), address(buffer)),
-                "tail": (columns.ctypes.data, len(columns), data.ctypes.data),
-                "keep": (structs, sources, columns, buffer, data)}
+                "tail": (columns.ctypes.data, len(columns), data.ctypes.data,
+                         None if signals is None else signals.ctypes.data, 0 if signals is None else signals.shape[1],
+                         address(buffer) + 8 * (len(buffer) - (0 if signals is None else signals.shape[1]))),
+                "keep": (structs, sources, columns, buffer, data, signals)}
 
-    def _check_recording(self, n_rows: int, stop_time: float) -> None:
-        """ConfigurationError if ``n_rows`` rows of the recorded columns would not fit in the budget."""
+    def _check_recording(self, n_rows: int, stop_time: float, n_steps: int = 0) -> None:
+        """ConfigurationError if ``n_rows`` rows of the recorded columns (and the input signals' values
+        at ``n_steps`` steps) would not fit in the budget."""
         need = n_rows * (len(self.record) + 2) * 8          # the columns, time, and the time grid made
+        need += n_steps * (len(self.inputs) + 1) * 8 if self.inputs else 0   # the signals and their times
         budget, what = recording_budget()
         if need > budget:
             every = "every step" if self.record_every == 1 else f"every {self.record_every} steps"
@@ -682,8 +776,10 @@ class Master:
             if sv not in reads[sc]:
                 reads[sc].append(sv)
         total = sum(len(v) for v in reads.values())
-        buffer = (ctypes.c_double * total)()
+        buffer = (ctypes.c_double * (total + len(self.inputs)))()   # the outputs read, then the input signals
         names, offset, position = [], 0, {}
+        for i, (comp, var) in enumerate(self.inputs):
+            position[("", f"{comp}.{var.name}")] = total + i
         for name, comp in self.components.items():
             variables = reads[name]
             comp.n_out = len(variables)
@@ -693,12 +789,15 @@ class Master:
                 position[(name, v.name)] = offset + i
                 names.append(f"{name}.{v.name}")
             offset += comp.n_out
-            inputs = [(dv, sc, sv) for (sc, sv), (dc, dv) in self.connections if dc == name]
+            # connected inputs, then those an input signal feeds: (variable, its source's key in position)
+            inputs = [(dv, (sc, sv.name)) for (sc, sv), (dc, dv) in self.connections if dc == name]
+            inputs += [(dv, ("", f"{dc}.{dv.name}")) for dc, dv in self.inputs if dc == name]
             comp.n_in = len(inputs)
-            comp.in_vr = (ctypes.c_uint * comp.n_in)(*[dv.valueReference for dv, _, _ in inputs])
+            comp.in_vr = (ctypes.c_uint * comp.n_in)(*[dv.valueReference for dv, _ in inputs])
             comp.in_val = (ctypes.c_double * comp.n_in)()
-            comp.copies = [(j, position_key) for j, (_, sc, sv) in enumerate(inputs)
-                           for position_key in [(sc, sv.name)]]
+            comp.copies = [(j, key) for j, (_, key) in enumerate(inputs)]
+            comp.scaled = [(j, float(tf.factor), float(tf.offset)) for j, (dv, _) in enumerate(inputs)
+                           for tf in [self.transforms.get((name, dv.name))] if tf is not None]
         for comp in self.components.values():
             comp.copies = [(j, position[key]) for j, key in comp.copies]
             f = comp.slave._functions
@@ -726,6 +825,8 @@ class Master:
                     vals = c.in_val
                     for j, src in c.copies:
                         vals[j] = buf[src]
+                    for j, factor, offset in c.scaled:
+                        vals[j] = factor * vals[j] + offset
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     if status > 1:
                         self._check(c, "fmi2SetReal", t, status)
@@ -742,6 +843,8 @@ class Master:
                     vals = c.in_val
                     for j, src in c.copies:
                         vals[j] = buf[src]
+                    for j, factor, offset in c.scaled:
+                        vals[j] = factor * vals[j] + offset
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     if status > 1:
                         self._check(c, "fmi2SetReal", t, status)
@@ -766,6 +869,8 @@ class Master:
                     vals = c.in_val
                     for j, src in c.copies:
                         vals[j] = buf[src]
+                    for j, factor, offset in c.scaled:
+                        vals[j] = factor * vals[j] + offset
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     timers[f"{c.name}.fmi2SetReal"] += clock() - t0
                     self._check(c, "fmi2SetReal", t, status)

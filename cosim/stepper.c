@@ -6,10 +6,13 @@
  *
  * cosim_run_rows steps from the step count *k to the rows row0 .. row1 - 1: row r is at step
  * min(r * every, n_steps), and after reaching it the recorded columns keep[0 .. n_keep - 1] of the
- * shared output buffer are copied into data[r * n_keep ...]. Time is t = start_time + k * h, as
+ * shared output buffer are copied into data[r * n_keep ...]. Before the step from step count k, the
+ * input signals' values signals[k * n_signals ...] are copied to signal_slots[0 .. n_signals - 1] (the
+ * buffer's last slots, which the inputs they feed read). Time is t = start_time + k * h, as
  * Python computes it. Gauss-Seidel steps each component in the plan's order (SetReal of its
- * inputs from the buffer, DoStep, GetReal of its outputs into the buffer); Jacobi makes all
- * SetReal calls, then all DoStep calls, then all GetReal calls. The first status > fmi2Warning
+ * inputs from the buffer, an input whose connection has a Linear transform as factor * value +
+ * offset; DoStep; GetReal of its outputs into the buffer); Jacobi makes all SetReal calls, then
+ * all DoStep calls, then all GetReal calls. The first status > fmi2Warning
  * stops the loop: *failure holds the component's index in the plan, the call and the status.
  * Returns the number of rows recorded; *k is the step count reached (the failing step's). */
 #include <stddef.h>
@@ -28,6 +31,9 @@ typedef struct {
     double *in_val;               /* their values, taken from the buffer before SetReal */
     const int64_t *in_src;        /* index in the buffer of each input's source */
     size_t n_in;
+    const int64_t *scaled;        /* the inputs whose connection has a Linear transform */
+    const double *scale;          /* their factor and offset, two per input */
+    size_t n_scaled;
     const unsigned int *out_vr;   /* value references of the outputs read */
     double *out_val;              /* their slice of the buffer */
     size_t n_out;
@@ -43,6 +49,10 @@ enum { SET = 0, STEP = 1, GET = 2 };
 
 static int set_inputs(const cosim_component *c, const double *buf) {
     for (size_t j = 0; j < c->n_in; j++) c->in_val[j] = buf[c->in_src[j]];
+    for (size_t i = 0; i < c->n_scaled; i++) {
+        double *v = &c->in_val[c->scaled[i]];
+        *v = c->scale[2 * i] * *v + c->scale[2 * i + 1];
+    }
     return c->set_real(c->handle, c->in_vr, c->n_in, c->in_val);
 }
 
@@ -72,15 +82,16 @@ static int step(const cosim_component *plan, int64_t n, int jacobi, const double
 #undef FAIL
 }
 
-int64_t cosim_run_rows(const cosim_component *plan, int64_t n, int jacobi, const double *buf,
+int64_t cosim_run_rows(const cosim_component *plan, int64_t n, int jacobi, double *buf,
                        double start_time, double h, int64_t *k, int64_t n_steps, int64_t every,
                        int64_t row0, int64_t row1, const int64_t *keep, int64_t n_keep, double *data,
-                       cosim_failure *failure) {
+                       const double *signals, int64_t n_signals, double *signal_slots, cosim_failure *failure) {
     int64_t kk = *k;
     for (int64_t row = row0; row < row1; row++) {
         int64_t end = row * every < n_steps ? row * every : n_steps;
         for (; kk < end; kk++) {
             volatile double kh = (double)kk * h;       /* rounded as Python rounds k * h, never fused */
+            for (int64_t i = 0; i < n_signals; i++) signal_slots[i] = signals[kk * n_signals + i];
             if (step(plan, n, jacobi, buf, start_time + kh, h, failure)) {
                 *k = kk;
                 return row - row0;
