@@ -7,9 +7,15 @@ components at a fixed communication step h with time from an integer tick,
 predecessors in ``order`` have just produced) or as Jacobi (every component sees
 the outputs of the previous step).
 
-Per step and component it makes at most one batched fmi2SetReal (inputs), one
-fmi2DoStep and one fmi2GetReal (connected and recorded outputs), on preallocated
-ctypes arrays through fmpy's raw function pointers; every status is checked.
+Variables of every FMI 2.0 type are connected (type to same type, or through a
+transform of :mod:`cosim.coupling` where the types differ), fed from input signals and
+recorded. Per step and component it makes at most one batched fmi2SetReal, fmi2SetInteger
+(Integer and Enumeration inputs), fmi2SetBoolean and fmi2SetString, one fmi2DoStep, and
+one batched fmi2GetReal, fmi2GetInteger, fmi2GetBoolean and fmi2GetString (connected and
+recorded outputs), on preallocated ctypes arrays through fmpy's raw function pointers;
+every status is checked. The loop holds every value as a double: a Real's value, an
+Integer's or Enumeration's number, a Boolean's 0 or 1, a String's index in
+:attr:`Master.strings` (each distinct value once).
 On an error or discard the run stops with :class:`CoSimulationError`, which
 names the component, the call, the time and the FMU's own log messages, and
 carries the result recorded up to that point.
@@ -17,7 +23,9 @@ carries the result recorded up to that point.
 The stepping loop runs in C by default (the native loop, ``cosim/stepper.c``): the
 same calls in the same order through the same function pointers, with the same time
 grid, so the results are bit-identical to the Python loop's; only the interpreter's
-work per step is gone. The C source is compiled with the system C compiler (``$CC``,
+work per step is gone. The native loop steps Real, Integer, Enumeration and Boolean
+variables; a system with String variables in the loop (connected, fed or recorded) steps
+in Python under ``loop="auto"`` and is refused under ``loop="native"``. The C source is compiled with the system C compiler (``$CC``,
 else ``gcc`` or ``cc``) on first use into ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi``
 (default ``~/.cache/...``), keyed by a hash of the source and the compiler. Without a
 compiler the master steps in Python. ``Master(loop=...)`` chooses: ``"auto"`` (native
@@ -54,7 +62,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.fmi1 import FMICallException, printLogMessage
 
 from cosim.archives import check_archive
-from cosim.coupling import InputSignals, Linear
+from cosim.coupling import InputSignals, Linear, ValueMap
 from cosim.result import Result
 from plant_models.trajectory import SHAPES
 
@@ -101,21 +109,34 @@ STEPPER_SOURCE = Path(__file__).with_name("stepper.c")
 _STEPPER_FLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-std=c99", "-ffp-contract=off", "-fno-fast-math")
 
 
+class _DiscretePlan(ctypes.Structure):
+    """The Integer or the Boolean variables of one component of the native loop (``cosim_discrete``)."""
+    _fields_ = [("set", ctypes.c_void_p), ("get", ctypes.c_void_p), ("in_vr", ctypes.c_void_p),
+                ("in_val", ctypes.c_void_p), ("in_src", ctypes.c_void_p), ("in_map", ctypes.c_void_p),
+                ("n_in", ctypes.c_size_t), ("pairs", ctypes.c_void_p), ("map_start", ctypes.c_void_p),
+                ("strict", ctypes.c_void_p), ("out_vr", ctypes.c_void_p), ("out_val", ctypes.c_void_p),
+                ("out_dst", ctypes.c_void_p), ("n_out", ctypes.c_size_t), ("boolean", ctypes.c_int64)]
+
+
 class _Plan(ctypes.Structure):
     """One component of the native loop's plan (``cosim_component`` in cosim/stepper.c)."""
     _fields_ = [("handle", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("in_vr", ctypes.c_void_p), ("in_val", ctypes.c_void_p),
                 ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t), ("scaled", ctypes.c_void_p),
                 ("scale", ctypes.c_void_p), ("n_scaled", ctypes.c_size_t), ("out_vr", ctypes.c_void_p),
-                ("out_val", ctypes.c_void_p), ("n_out", ctypes.c_size_t)]
+                ("out_val", ctypes.c_void_p), ("n_out", ctypes.c_size_t), ("discrete", ctypes.c_int64),
+                ("groups", _DiscretePlan * 2)]
 
 
 class _Failure(ctypes.Structure):
-    """Where the native loop stopped (``cosim_failure``): plan index, call (0 set, 1 step, 2 get), status."""
-    _fields_ = [("component", ctypes.c_int64), ("call", ctypes.c_int64), ("status", ctypes.c_int64)]
+    """Where the native loop stopped (``cosim_failure``): plan index, call (an index of :data:`_CALLS`),
+    status; for a value a strict map does not hold, the discrete group, the input and the value."""
+    _fields_ = [("component", ctypes.c_int64), ("call", ctypes.c_int64), ("status", ctypes.c_int64),
+                ("group", ctypes.c_int64), ("input", ctypes.c_int64), ("value", ctypes.c_double)]
 
 
-_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean",
+          "fmi2GetBoolean", "map")
 _NATIVE: list = []                      # [(the loaded function or None, why not)] once tried in this process
 
 
@@ -249,19 +270,52 @@ def _qualified(name: str) -> tuple[str, str]:
     return comp, var
 
 
+#: the FMI 2.0 types whose values are whole numbers (an Enumeration's is its item's number)
+_DISCRETE = ("Integer", "Enumeration", "Boolean")
+
+
 def _checked_transform(label: str, sv, dv, transform):
-    """The transform of the connection ``label`` from ``sv`` to ``dv`` (None for none or an identity),
-    or ConfigurationError naming what the connection's types do not allow."""
-    if transform is None or (isinstance(transform, Linear) and transform.is_identity):
-        transform = None
-    elif not isinstance(transform, Linear):
-        raise ConfigurationError(f"{label}: the transform {transform!r} is not a cosim.coupling.Linear")
-    elif not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-                 for x in (transform.factor, transform.offset)):
-        raise ConfigurationError(f"{label}: {transform!r} needs a finite factor and offset")
-    if sv.type != "Real" or dv.type != "Real":
-        raise ConfigurationError(f"{label}: only Real connections are supported")
-    return transform
+    """The transform of the connection ``label`` from ``sv`` to ``dv`` (None for none or an identity
+    Linear), or ConfigurationError naming what the connection's types do not allow.
+
+    Without a transform the types must be the same. A :class:`Linear` feeds a Real from a Real, an
+    Integer or an Enumeration; a :class:`ValueMap` connects Integer, Enumeration and Boolean
+    variables, its values of the source's and the destination's types (into a Boolean from
+    another type only with ``unmapped="error"``).
+    """
+    types = f"{sv.type} {label.partition(' -> ')[0]} -> {dv.type} {label.partition(' -> ')[2]}"
+    if transform is None:
+        if sv.type != dv.type:
+            hint = ("a Linear transform" if dv.type == "Real" and sv.type in ("Integer", "Enumeration") else
+                    "a ValueMap" if sv.type in _DISCRETE and dv.type in _DISCRETE else None)
+            raise ConfigurationError(f"{label}: {types} connects different types"
+                                     + (f": give the connection {hint}" if hint else ""))
+        return None
+    if isinstance(transform, Linear):
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                   for x in (transform.factor, transform.offset)):
+            raise ConfigurationError(f"{label}: {transform!r} needs a finite factor and offset")
+        if dv.type != "Real" or sv.type not in ("Real", "Integer", "Enumeration"):
+            raise ConfigurationError(f"{label}: {types}: a Linear transform feeds a Real input from a Real, "
+                                     f"Integer or Enumeration output")
+        return None if transform.is_identity else transform
+    if isinstance(transform, ValueMap):
+        if sv.type not in _DISCRETE or dv.type not in _DISCRETE:
+            raise ConfigurationError(f"{label}: {types}: a ValueMap connects Integer, Enumeration and Boolean "
+                                     f"variables")
+        for side, var, values in (("source", sv, [a for a, _ in transform.pairs]),
+                                  ("destination", dv, [b for _, b in transform.pairs])):
+            for v in values:
+                if not (isinstance(v, bool) if var.type == "Boolean" else
+                        isinstance(v, int) and not isinstance(v, bool) and INT32[0] <= v <= INT32[1]):
+                    wanted = "true or false" if var.type == "Boolean" else "whole numbers (a C int)"
+                    raise ConfigurationError(f"{label}: the ValueMap's {side} value {v!r} is not a {var.type} "
+                                             f"value: give {wanted}")
+        if dv.type == "Boolean" and sv.type != "Boolean" and transform.unmapped == "keep":
+            raise ConfigurationError(f"{label}: {types}: an unmapped {sv.type} value is no Boolean: give the "
+                                     f"ValueMap unmapped='error' (or map every value)")
+        return transform
+    raise ConfigurationError(f"{label}: the transform {transform!r} is not a cosim.coupling.Linear or ValueMap")
 
 
 def no_such_variable(comp: str, kind: str, var: str, valid: Sequence[str], model: str, path) -> str:
@@ -292,8 +346,78 @@ class _Component:
     copies: list = field(default_factory=list)
     #: (j, factor, offset) of the inputs whose connection has a Linear transform: in_val[j] = f * value + o
     scaled: list = field(default_factory=list)
+    #: its Integer and Boolean :class:`_Group` (empty when it has none), its String group or None
+    discrete: list = field(default_factory=list)
+    text: Any = None
+    #: it has Integer, Boolean or String variables in the loop
+    typed: bool = False
+    groups: Any = None
     #: initialised and no call answered fmi2Error or fmi2Fatal: fmi2Terminate is allowed (FMI 2.0 call order)
     terminable: bool = False
+
+
+#: the loop's groups of variables: Real, Integer (and Enumeration), Boolean, String
+_GROUP = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2, "String": 3}
+_GROUP_TYPE = ("Real", "Integer", "Boolean", "String")
+
+
+def _discrete_text(value: float, fmi_type: str) -> str:
+    """A discrete value of the loop (a double) as a user writes it: ``true``, ``3``."""
+    if fmi_type == "Boolean":
+        return "true" if value else "false"
+    return str(int(value))
+
+
+class _Group:
+    """The Integer (and Enumeration), Boolean or String variables of one component in the loop.
+
+    ``inputs``: (variable, its source's slot in the buffer, the connection's transform or None,
+    what feeds it, the source's FMI type); ``outputs``: (variable, its slot in the buffer).
+    Inputs are set through ``in_val`` (C ints, or ``char *`` for Strings), outputs read into
+    ``out_val`` and copied into the buffer; ``copies`` holds (j, source slot, value map or None,
+    strict) per input, ``dst`` (j, slot) per output.
+    """
+
+    def __init__(self, g: int, functions, inputs, outputs):
+        name = _GROUP_TYPE[g]
+        self.set_name, self.get_name = f"fmi2Set{name}", f"fmi2Get{name}"
+        self.set, self.get = functions[self.set_name], functions[self.get_name]
+        self.boolean = g == 2
+        item = ctypes.c_char_p if g == 3 else ctypes.c_int
+        self.n_in, self.n_out = len(inputs), len(outputs)
+        self.in_vr = (ctypes.c_uint * self.n_in)(*[dv.valueReference for dv, *_ in inputs])
+        self.in_val = (item * self.n_in)()
+        maps = [None if tf is None else {float(a): float(b) for a, b in tf.pairs} for _, _, tf, _, _ in inputs]
+        self.copies = [(j, src, table, tf is not None and tf.unmapped == "error")
+                       for j, ((_, src, tf, _, _), table) in enumerate(zip(inputs, maps))]
+        self.labels = [label for *_, label, _ in inputs]
+        self.source_types = [t for *_, t in inputs]
+        self.out_vr = (ctypes.c_uint * self.n_out)(*[v.valueReference for v, _ in outputs])
+        self.out_val = (item * self.n_out)()
+        self.dst = [(j, slot) for j, (_, slot) in enumerate(outputs)]
+
+    def plan(self) -> tuple[_DiscretePlan, list]:
+        """This group as the native loop's ``cosim_discrete``, and the arrays it points to."""
+        d = _DiscretePlan()
+        i64 = ctypes.c_int64
+        tables = [(table, strict) for _, _, table, strict in self.copies if table is not None]
+        index = iter(range(len(tables)))
+        in_src = (i64 * max(self.n_in, 1))(*[src for _, src, _, _ in self.copies])
+        in_map = (i64 * max(self.n_in, 1))(*[-1 if table is None else next(index) for _, _, table, _ in self.copies])
+        pairs = (ctypes.c_double * max(2 * sum(len(t) for t, _ in tables), 1))(
+            *[x for t, _ in tables for pair in t.items() for x in pair])
+        starts = (i64 * (len(tables) + 1))(*itertools.accumulate([0] + [len(t) for t, _ in tables]))
+        strict = (i64 * max(len(tables), 1))(*[int(s) for _, s in tables])
+        out_dst = (i64 * max(self.n_out, 1))(*[slot for _, slot in self.dst])
+        address = ctypes.addressof
+        d.set, d.get = (ctypes.cast(f, ctypes.c_void_p).value for f in (self.set, self.get))
+        d.in_vr, d.in_val, d.in_src, d.in_map, d.n_in = (address(self.in_vr), address(self.in_val), address(in_src),
+                                                         address(in_map), self.n_in)
+        d.pairs, d.map_start, d.strict = address(pairs), address(starts), address(strict)
+        d.out_vr, d.out_val, d.out_dst, d.n_out = address(self.out_vr), address(self.out_val), address(out_dst), \
+            self.n_out
+        d.boolean = int(self.boolean)
+        return d, [in_src, in_map, pairs, starts, strict, out_dst]
 
 
 class _Logger:
@@ -437,19 +561,18 @@ class Master:
                                                                 transform)
             self.connections.append(((sc, sv), (dc, dv)))
         self.signals, self.inputs = inputs, self._signal_inputs(inputs)
+        #: the String values of the last run, which String columns and buffer slots index
+        self.strings: list[str] = []
+        self._string_bytes: list[bytes] = []
+        self._string_codes: dict[bytes, int] = {}
         self.parameters = []
         for qname, value in (parameters or {}).items():
             comp, var = self._variable(qname, ("parameter", "input"))
             self.parameters.append((comp, var, _convert(qname, var, value, self.components[comp].md.modelName)))
         if record is None:
             record = [f"{c.name}.{v.name}" for c in self.components.values()
-                      for v in c.md.modelVariables if v.causality == "output" and v.type == "Real"]
-        self.record = []
-        for qname in record:
-            comp, var = self._variable(qname, None)
-            if var.type != "Real":
-                raise ConfigurationError(f"{qname} is a {var.type}: only Real variables are recorded")
-            self.record.append((comp, var))
+                      for v in c.md.modelVariables if v.causality == "output"]
+        self.record = [self._variable(qname, None) for qname in record]
 
     def _signal_inputs(self, signals) -> list[tuple[str, Any]]:
         """The (component, variable) of each name of the input signals, checked."""
@@ -467,9 +590,6 @@ class Master:
                                          f"an input signal feeds only unconnected inputs")
             if (comp, var) in out:
                 raise ConfigurationError(f"input signal {qname} is given twice")
-            if var.type != "Real":
-                raise ConfigurationError(f"input signal {qname}: {qname} is {var.type}, only Real inputs are "
-                                         f"fed by input signals")
             out.append((comp, var))
         return out
 
@@ -484,25 +604,68 @@ class Master:
                                      f"names ({', '.join(self.signals.names)})")
         out = np.empty((len(times), len(self.inputs)))
         for i, ((comp, var), values) in enumerate(zip(self.inputs, got)):
-            qname = f"{comp}.{var.name}"
+            out[:, i] = self._signal_column(f"{comp}.{var.name}", var, values, times)
+        return out
+
+    def _signal_column(self, qname: str, var, values, times: np.ndarray) -> np.ndarray:
+        """An input signal's values as the loop holds them (doubles: a number, 0 or 1, a String's index
+        in :attr:`strings`), or ConfigurationError naming the first value not of the input's type."""
+        accepted = {"Real": "finite numbers", "Integer": f"whole numbers from {INT32[0]} to {INT32[1]}",
+                    "Enumeration": f"whole numbers from {INT32[0]} to {INT32[1]}",
+                    "Boolean": "true or false (or 0 and 1)", "String": "strings"}[var.type]
+        values = np.asarray(values, dtype=object if var.type == "String" else None)
+        if values.shape != (len(times),):
+            raise ConfigurationError(f"input signal {qname}: {values.shape} values for {len(times)} times")
+        if var.type == "String":
+            bad = [k for k, v in enumerate(values) if not isinstance(v, str)]
+            if not bad:
+                codes = {}
+                return np.array([codes.setdefault(v, self._intern(v.encode("utf-8"))) for v in values], dtype=float)
+        else:
             try:
-                column = np.asarray(values, dtype=np.float64)
+                column = values.astype(np.float64)
             except (TypeError, ValueError):
                 raise ConfigurationError(f"input signal {qname}: its values are not numbers "
-                                         f"({var.type} {qname} takes finite numbers)") from None
-            if column.shape != (len(times),):
-                raise ConfigurationError(f"input signal {qname}: {column.shape} values for {len(times)} times")
-            bad = np.flatnonzero(~np.isfinite(column))
-            if len(bad):
-                raise ConfigurationError(f"input signal {qname} = {float(column[bad[0]])!r} at t = {times[bad[0]]:.9g} s: "
-                                         f"{qname} takes finite numbers")
-            out[:, i] = column
-        return out
+                                         f"({var.type} {qname} takes {accepted})") from None
+            ok = np.isfinite(column)
+            if var.type in ("Integer", "Enumeration"):
+                ok &= (column == np.round(column)) & (column >= INT32[0]) & (column <= INT32[1])
+            elif var.type == "Boolean":
+                ok &= (column == 0) | (column == 1)
+            bad = np.flatnonzero(~ok)
+            if not len(bad):
+                return column
+        value = values[bad[0]]
+        value = value.item() if isinstance(value, np.generic) else value
+        raise ConfigurationError(f"input signal {qname} = {value!r} at t = {times[bad[0]]:.9g} s: "
+                                 f"{qname} takes {accepted}")
+
+    def _intern(self, value: bytes) -> int:
+        """The index in :attr:`strings` of a String value, appended if it is new."""
+        code = self._string_codes.get(value)
+        if code is None:
+            code = self._string_codes[value] = len(self.strings)
+            self.strings.append(value.decode("utf-8", "replace"))
+            self._string_bytes.append(value)
+        return code
 
     @property
     def recorded_names(self) -> list[str]:
         """The result's columns, ``Component.variable``, in the order recorded."""
         return [f"{c}.{v.name}" for c, v in self.record]
+
+    @property
+    def recorded_types(self) -> list[str]:
+        """The FMI type of each recorded column ("Real", "Integer", "Enumeration", "Boolean", "String")."""
+        return [v.type for _, v in self.record]
+
+    @property
+    def string_variables(self) -> list[str]:
+        """The String variables the loop exchanges or records (the native loop does not step them)."""
+        found = [f"{c}.{v.name}" for c, v in self.record if v.type == "String"]
+        found += [f"{c}.{v.name}" for pair in self.connections for c, v in pair if v.type == "String"]
+        found += [f"{c}.{v.name}" for c, v in self.inputs if v.type == "String"]
+        return list(dict.fromkeys(found))
 
     def _variable(self, qname: str, causality):
         comp, var = _qualified(qname)
@@ -555,9 +718,14 @@ class Master:
         # multiple: row r is at step min(r * every, n_steps)
         n_rows = n_steps // every + 1 + (n_steps % every != 0)
         self._check_recording(n_rows, stop_time, n_steps)  # before anything is allocated or instantiated
+        for kept in (self.strings, self._string_bytes, self._string_codes):   # in place: a CsvStream reads them
+            kept.clear()
         signals = self._signal_values(start_time + np.arange(n_steps, dtype=float) * h)
-        stepper = None
-        if not profile and self.loop != "python":
+        stepper, strings = None, self.string_variables
+        if strings and self.loop == "native":
+            raise ConfigurationError(f"the native stepping loop does not step String variables "
+                                     f"({', '.join(strings)}): loop='auto' or COSIM_LOOP=python steps them in Python")
+        if not profile and self.loop != "python" and not strings:
             stepper, why = native_stepper()
             if stepper is None and self.loop == "native":
                 raise ConfigurationError(f"the native stepping loop is not available: {why} "
@@ -654,10 +822,12 @@ class Master:
                 tell()
                 exc.result = Result(times[:done], keep_names, data[:done],
                                     status=f"failed at t = {exc.time:.6g} s: {exc}",
-                                    wall_time=_time.perf_counter() - wall0)
+                                    wall_time=_time.perf_counter() - wall0, types=self.recorded_types,
+                                    strings=list(self.strings))
                 raise
             loop = clock() - loop0
-            result = Result(times, keep_names, data, status="ok", wall_time=_time.perf_counter() - wall0)
+            result = Result(times, keep_names, data, status="ok", wall_time=_time.perf_counter() - wall0,
+                            types=self.recorded_types, strings=list(self.strings))
             if profile:
                 result.profile = {**timers, "recording": recording, "loop": loop, "steps": k}
             return result
@@ -669,7 +839,9 @@ class Master:
 
         Returns the rows recorded, the step count reached, and None, or after a call that
         returned more than fmi2Warning the arguments of :meth:`_check` that report it: the
-        component, the call and its time (the step's start, its end for fmi2GetReal), the status.
+        component, the call and its time (the step's start, its end for the get calls), the status
+        (for a value a strict ValueMap does not hold: the call "map" and, as the status, the
+        discrete group's index, the input's and the value).
         """
         reached, failure = ctypes.c_int64(k), _Failure()
         got = stepper(*native["head"], start_time, h, ctypes.byref(reached), n_steps, every, row0, row1,
@@ -679,7 +851,8 @@ class Master:
             return got, k, None
         call = _CALLS[failure.call]
         t = start_time + k * h
-        return got, k, (plan[failure.component], call, t + h if call == "fmi2GetReal" else t, failure.status)
+        status = (failure.group, failure.input, failure.value) if call == "map" else failure.status
+        return got, k, (plan[failure.component], call, t + h if call.startswith("fmi2Get") else t, status)
 
     def _native_plan(self, plan, buffer, keep, data, signals=None) -> dict:
         """The native loop's arguments before and after the time ones, and the arrays they point to.
@@ -704,6 +877,11 @@ class Master:
                                                  for f in (c.set_real, c.do_step, c.get_real))
             s.in_vr, s.in_val, s.in_src, s.n_in = address(c.in_vr), address(c.in_val), address(src), c.n_in
             s.out_vr, s.out_val, s.n_out = address(c.out_vr), address(c.out_val), c.n_out
+            discrete = getattr(c, "discrete", [])
+            s.discrete = int(bool(discrete))
+            for i, g in enumerate(discrete):
+                s.groups[i], arrays = g.plan()
+                sources += arrays
         columns = np.ascontiguousarray(keep, dtype=np.int64)
         if not (data.flags.c_contiguous and data.flags.writeable and data.dtype == np.float64):
             raise ValueError("the result array must be a writeable C-ordered float64 array")
@@ -767,7 +945,14 @@ class Master:
                 from None
 
     def _wire(self):
-        """Preallocated value-reference and value arrays, one output buffer for all components."""
+        """Preallocated value-reference and value arrays, one output buffer for all components.
+
+        Every variable the loop reads (recorded, or the source of a connection) has a slot in the
+        buffer, a double: a Real's value, an Integer's or Enumeration's number, a Boolean's 0 or 1,
+        a String's index in :attr:`strings`. A component's Real outputs are one slice of it (its
+        fmi2GetReal writes there), its other outputs follow; the input signals take the last slots.
+        Returns the buffer and the name of each slot (without the input signals').
+        """
         reads: dict[str, list] = {c: [] for c in self.components}
         for comp, var in self.record:
             if var not in reads[comp]:
@@ -781,36 +966,116 @@ class Master:
         for i, (comp, var) in enumerate(self.inputs):
             position[("", f"{comp}.{var.name}")] = total + i
         for name, comp in self.components.items():
-            variables = reads[name]
-            comp.n_out = len(variables)
-            comp.out_vr = (ctypes.c_uint * comp.n_out)(*[v.valueReference for v in variables])
-            comp.out_val = (ctypes.c_double * comp.n_out).from_buffer(buffer, offset * 8)
+            variables = sorted(reads[name], key=lambda v: _GROUP[v.type])      # Reals first, in their order
             for i, v in enumerate(variables):
                 position[(name, v.name)] = offset + i
                 names.append(f"{name}.{v.name}")
-            offset += comp.n_out
+            reals = [v for v in variables if v.type == "Real"]
+            comp.n_out = len(reals)
+            comp.out_vr = (ctypes.c_uint * comp.n_out)(*[v.valueReference for v in reals])
+            comp.out_val = (ctypes.c_double * comp.n_out).from_buffer(buffer, offset * 8)
+            offset += len(variables)
             # connected inputs, then those an input signal feeds: (variable, its source's key in position)
             inputs = [(dv, (sc, sv.name)) for (sc, sv), (dc, dv) in self.connections if dc == name]
             inputs += [(dv, ("", f"{dc}.{dv.name}")) for dc, dv in self.inputs if dc == name]
-            comp.n_in = len(inputs)
-            comp.in_vr = (ctypes.c_uint * comp.n_in)(*[dv.valueReference for dv, _ in inputs])
+            real_inputs = [(dv, key) for dv, key in inputs if dv.type == "Real"]
+            comp.n_in = len(real_inputs)
+            comp.in_vr = (ctypes.c_uint * comp.n_in)(*[dv.valueReference for dv, _ in real_inputs])
             comp.in_val = (ctypes.c_double * comp.n_in)()
-            comp.copies = [(j, key) for j, (_, key) in enumerate(inputs)]
-            comp.scaled = [(j, float(tf.factor), float(tf.offset)) for j, (dv, _) in enumerate(inputs)
+            comp.copies = [(j, key) for j, (_, key) in enumerate(real_inputs)]
+            comp.scaled = [(j, float(tf.factor), float(tf.offset)) for j, (dv, _) in enumerate(real_inputs)
                            for tf in [self.transforms.get((name, dv.name))] if tf is not None]
+            comp.groups = [(g, [(dv, key) for dv, key in inputs if _GROUP[dv.type] == g],
+                            [(v, position[(name, v.name)]) for v in variables if _GROUP[v.type] == g])
+                           for g in (1, 2, 3)]
         for comp in self.components.values():
             comp.copies = [(j, position[key]) for j, key in comp.copies]
             f = comp.slave._functions
             comp.set_real, comp.do_step, comp.get_real = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"]
             comp.handle = comp.slave.component
+            groups = [_Group(g, f, [(dv, position[key], self.transforms.get((comp.name, dv.name)),
+                                     self._source_of(comp.name, dv, key),
+                                     self.components[key[0]].vars[key[1]].type if key[0] else dv.type)
+                                    for dv, key in ins], outs)
+                      for g, ins, outs in comp.groups]
+            comp.discrete = groups[:2] if any(g.n_in or g.n_out for g in groups[:2]) else []
+            comp.text = groups[2] if groups[2].n_in or groups[2].n_out else None
+            comp.typed = bool(comp.discrete or comp.text)
+            comp.groups = None
         self._buffer = buffer
         for comp in self.components.values():            # initial outputs
             if comp.n_out:
                 self._check(comp, "fmi2GetReal", 0.0, comp.get_real(comp.handle, comp.out_vr, comp.n_out,
                                                                    comp.out_val))
+            if comp.typed:
+                self._get_typed(comp, 0.0)
         return buffer, names
 
+    def _source_of(self, comp: str, dv, key) -> str:
+        """``SOURCE -> Comp.input``: what feeds an input (a connection's source, or "input signal")."""
+        return f"{key[0]}.{key[1]} -> {comp}.{dv.name}" if key[0] else f"input signal -> {comp}.{dv.name}"
+
+    def _set_typed(self, c, t):
+        """Set the Integer, Boolean and String inputs of component ``c`` from the buffer."""
+        buf = self._buffer
+        for g in c.discrete:
+            if g.n_in:
+                vals = g.in_val
+                for j, src, table, strict in g.copies:
+                    v = buf[src]
+                    if table is not None:
+                        if v in table:
+                            v = table[v]
+                        elif strict:
+                            raise self._unmapped(c, g, j, v, t)
+                    vals[j] = (v != 0.0) if g.boolean else int(v)
+                status = g.set(c.handle, g.in_vr, g.n_in, vals)
+                if status > 1:
+                    self._check(c, g.set_name, t, status)
+        g = c.text
+        if g is not None and g.n_in:
+            vals, texts = g.in_val, self._string_bytes
+            for j, src, _, _ in g.copies:
+                vals[j] = texts[int(buf[src])]
+            status = g.set(c.handle, g.in_vr, g.n_in, vals)
+            if status > 1:
+                self._check(c, g.set_name, t, status)
+
+    def _get_typed(self, c, t):
+        """Get the Integer, Boolean and String outputs of component ``c`` into the buffer."""
+        buf = self._buffer
+        for g in c.discrete:
+            if g.n_out:
+                status = g.get(c.handle, g.out_vr, g.n_out, g.out_val)
+                if status > 1:
+                    self._check(c, g.get_name, t, status)
+                vals = g.out_val
+                if g.boolean:
+                    for j, slot in g.dst:
+                        buf[slot] = 1.0 if vals[j] else 0.0
+                else:
+                    for j, slot in g.dst:
+                        buf[slot] = vals[j]
+        g = c.text
+        if g is not None and g.n_out:
+            status = g.get(c.handle, g.out_vr, g.n_out, g.out_val)
+            if status > 1:
+                self._check(c, g.get_name, t, status)
+            vals = g.out_val
+            for j, slot in g.dst:
+                buf[slot] = self._intern(vals[j] or b"")
+
+    def _unmapped(self, c, g, j, value, t) -> "CoSimulationError":
+        """The error of a value a strict ValueMap of an input of ``c`` does not hold."""
+        label, table = g.labels[j], g.copies[j][2]
+        shown = ", ".join(_discrete_text(v, g.source_types[j]) for v in table)
+        return CoSimulationError(c.name, f"the connection {label}", t, "a value its ValueMap does not hold",
+                                 [f"{_discrete_text(value, g.source_types[j])} (mapped are {shown})"])
+
     def _check(self, comp, call, t, status):
+        if call == "map":                                  # the native loop's unmapped value
+            group, j, value = status
+            raise self._unmapped(comp, comp.discrete[group], j, value, t)
         if status > 1:
             if status >= 3:
                 comp.terminable = False
@@ -830,6 +1095,8 @@ class Master:
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     if status > 1:
                         self._check(c, "fmi2SetReal", t, status)
+                if c.typed:
+                    self._set_typed(c, t)
                 status = c.do_step(c.handle, t, h, 1)
                 if status > 1:
                     self._check(c, "fmi2DoStep", t, status)
@@ -837,6 +1104,8 @@ class Master:
                     status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
                     if status > 1:
                         self._check(c, "fmi2GetReal", t + h, status)
+                if c.typed:
+                    self._get_typed(c, t + h)
         else:
             for c in plan:
                 if c.n_in:
@@ -848,6 +1117,8 @@ class Master:
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     if status > 1:
                         self._check(c, "fmi2SetReal", t, status)
+                if c.typed:
+                    self._set_typed(c, t)
             for c in plan:
                 status = c.do_step(c.handle, t, h, 1)
                 if status > 1:
@@ -857,6 +1128,8 @@ class Master:
                     status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
                     if status > 1:
                         self._check(c, "fmi2GetReal", t + h, status)
+                if c.typed:
+                    self._get_typed(c, t + h)
 
     def _step_profiled(self, plan, t, h, timers):
         """:meth:`_step` with every FMI call timed into ``timers``."""
@@ -874,6 +1147,11 @@ class Master:
                     status = c.set_real(c.handle, c.in_vr, c.n_in, vals)
                     timers[f"{c.name}.fmi2SetReal"] += clock() - t0
                     self._check(c, "fmi2SetReal", t, status)
+                if "set" in phase and c.typed:
+                    t0 = clock()
+                    self._set_typed(c, t)
+                    key = f"{c.name}.fmi2SetInteger/Boolean/String"
+                    timers[key] = timers.get(key, 0.0) + clock() - t0
                 if "step" in phase:
                     t0 = clock()
                     status = c.do_step(c.handle, t, h, 1)
@@ -884,6 +1162,11 @@ class Master:
                     status = c.get_real(c.handle, c.out_vr, c.n_out, c.out_val)
                     timers[f"{c.name}.fmi2GetReal"] += clock() - t0
                     self._check(c, "fmi2GetReal", t + h, status)
+                if "get" in phase and c.typed:
+                    t0 = clock()
+                    self._get_typed(c, t + h)
+                    key = f"{c.name}.fmi2GetInteger/Boolean/String"
+                    timers[key] = timers.get(key, 0.0) + clock() - t0
 
     def _free(self):
         for comp in self.components.values():

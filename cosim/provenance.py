@@ -3,7 +3,8 @@
 ``metrics.json`` carries :func:`provenance` (under ``"provenance"``), and ``result.csv``
 has a sidecar ``result.csv-metadata.json`` (:func:`csv_metadata`) in the convention of
 the W3C "CSV on the Web" metadata (CSVW, found by appending ``-metadata.json`` to the
-file's name): one entry per column, in order, with its ``name``, ``datatype`` (double),
+file's name): one entry per column, in order, with its ``name``, ``datatype`` (``double`` for a
+Real, ``integer`` for an Integer or Enumeration, ``boolean``, ``string``),
 ``schema:unitText`` (the unit of the FMU's model description, ``s`` for time, ``""``
 where the FMU gives none) and ``dc:description``.
 """
@@ -17,6 +18,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+from cosim.result import DATATYPES
 
 __all__ = ["provenance", "software", "fmu_record", "parameters_in_effect", "column_info", "csv_metadata"]
 
@@ -101,13 +104,14 @@ def provenance(master, source: str) -> dict[str, Any]:
 
 
 def column_info(master, names) -> dict[str, dict[str, str]]:
-    """``{column: {"unit": ..., "description": ...}}`` for ``Component.variable`` columns and time."""
-    info = {"time": {"unit": "s", "description": "simulation time"}}
+    """``{column: {"unit": ..., "description": ..., "type": ...}}`` for ``Component.variable`` columns
+    and time (``type``: the FMI type)."""
+    info = {"time": {"unit": "s", "description": "simulation time", "type": "Real"}}
     for qname in names:
         comp, _, var = qname.partition(".")
         v = master.components[comp].vars[var]
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        info[qname] = {"unit": unit, "description": v.description or ""}
+        info[qname] = {"unit": unit, "description": v.description or "", "type": v.type}
     return info
 
 
@@ -116,7 +120,8 @@ def csv_metadata(csv_name: str, columns: dict[str, dict[str, str]], names) -> di
     cols = []
     for name in ["time", *names]:
         c = columns.get(name, {"unit": "", "description": ""})
-        cols.append({"name": name, "titles": name, "datatype": "double", "schema:unitText": c["unit"],
+        cols.append({"name": name, "titles": name, "datatype": DATATYPES[c.get("type", "Real")],
+                     "schema:unitText": c["unit"],
                      "dc:description": c["description"]})
     return {"@context": ["http://www.w3.org/ns/csvw", {"@language": "en"}], "url": csv_name,
             "dialect": {"header": True, "delimiter": ","}, "tableSchema": {"columns": cols}}

@@ -197,7 +197,7 @@ def _csv_stream(master: Master, path: Path | str | None, output_variables: list[
     names = recorded if output_variables is None else [n for n in output_variables if n != "time"]
     try:
         columns = [recorded.index(n) for n in names]
-        return CsvStream(path, ["time", *names], columns)
+        return CsvStream(path, ["time", *names], columns, types=master.recorded_types, strings=master.strings)
     except (ValueError, OSError):
         return None
 

@@ -12,8 +12,13 @@
  * Python computes it. Gauss-Seidel steps each component in the plan's order (SetReal of its
  * inputs from the buffer, an input whose connection has a Linear transform as factor * value +
  * offset; DoStep; GetReal of its outputs into the buffer); Jacobi makes all SetReal calls, then
- * all DoStep calls, then all GetReal calls. The first status > fmi2Warning
- * stops the loop: *failure holds the component's index in the plan, the call and the status.
+ * all DoStep calls, then all GetReal calls. Integer (and Enumeration) and Boolean variables are
+ * held in the buffer as doubles too (a number, 0 or 1): after SetReal come fmi2SetInteger and
+ * fmi2SetBoolean of the component's discrete inputs (each through its value map, if it has one),
+ * after GetReal fmi2GetInteger and fmi2GetBoolean, whose values are copied into the buffer.
+ * The first status > fmi2Warning stops the loop: *failure holds the component's index in the plan,
+ * the call and the status; a value a strict map does not hold stops it too (call MAP, with the
+ * discrete group, the input and the value).
  * Returns the number of rows recorded; *k is the step count reached (the failing step's). */
 #include <stddef.h>
 #include <stdint.h>
@@ -21,6 +26,27 @@
 typedef int (*cosim_set_real)(void *, const unsigned int *, size_t, const double *);
 typedef int (*cosim_do_step)(void *, double, double, int);
 typedef int (*cosim_get_real)(void *, const unsigned int *, size_t, double *);
+typedef int (*cosim_set_int)(void *, const unsigned int *, size_t, const int *);
+typedef int (*cosim_get_int)(void *, const unsigned int *, size_t, int *);
+
+/* The Integer (and Enumeration) or the Boolean variables of one component. */
+typedef struct {
+    cosim_set_int set;            /* fmi2SetInteger or fmi2SetBoolean */
+    cosim_get_int get;            /* fmi2GetInteger or fmi2GetBoolean */
+    const unsigned int *in_vr;    /* inputs: value references, */
+    int *in_val;                  /* their values, set from the buffer, */
+    const int64_t *in_src;        /* index in the buffer of each input's source, */
+    const int64_t *in_map;        /* each input's value map (-1: none), */
+    size_t n_in;
+    const double *pairs;          /* map m: (from, to) pairs pairs[2 * map_start[m] .. 2 * map_start[m + 1]) */
+    const int64_t *map_start;
+    const int64_t *strict;        /* map m stops the run on a value it does not hold, else passes it on */
+    const unsigned int *out_vr;   /* outputs read: value references, */
+    int *out_val;                 /* their values, */
+    const int64_t *out_dst;       /* and where in the buffer they go */
+    size_t n_out;
+    int64_t boolean;              /* 1: Boolean (the buffer holds 0 or 1, an input gets fmi2True or fmi2False) */
+} cosim_discrete;
 
 typedef struct {
     void *handle;                 /* the fmi2Component */
@@ -37,15 +63,20 @@ typedef struct {
     const unsigned int *out_vr;   /* value references of the outputs read */
     double *out_val;              /* their slice of the buffer */
     size_t n_out;
+    int64_t discrete;             /* 1: the Integer and Boolean groups below have variables */
+    cosim_discrete groups[2];     /* Integer (and Enumeration), Boolean */
 } cosim_component;
 
 typedef struct {
     int64_t component;            /* index in the plan */
-    int64_t call;                 /* 0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal */
+    int64_t call;                 /* SET, STEP, GET, SET_INT, GET_INT, SET_BOOL, GET_BOOL or MAP */
     int64_t status;
+    int64_t group;                /* MAP: the discrete group (0 Integer, 1 Boolean), */
+    int64_t input;                /* the input, */
+    double value;                 /* and the value the map does not hold */
 } cosim_failure;
 
-enum { SET = 0, STEP = 1, GET = 2 };
+enum { SET = 0, STEP = 1, GET = 2, SET_INT = 3, GET_INT = 4, SET_BOOL = 5, GET_BOOL = 6, MAP = 7 };
 
 static int set_inputs(const cosim_component *c, const double *buf) {
     for (size_t j = 0; j < c->n_in; j++) c->in_val[j] = buf[c->in_src[j]];
@@ -56,8 +87,53 @@ static int set_inputs(const cosim_component *c, const double *buf) {
     return c->set_real(c->handle, c->in_vr, c->n_in, c->in_val);
 }
 
+/* Set the discrete inputs of c from the buffer; 0, or 1 after filling *failure (component i). */
+static int set_discrete(const cosim_component *c, int64_t i, const double *buf, cosim_failure *failure) {
+    for (int64_t g = 0; g < 2; g++) {
+        const cosim_discrete *d = &c->groups[g];
+        if (!d->n_in) continue;
+        for (size_t j = 0; j < d->n_in; j++) {
+            double v = buf[d->in_src[j]];
+            int64_t m = d->in_map[j];
+            if (m >= 0) {
+                int64_t p = d->map_start[m], end = d->map_start[m + 1];
+                while (p < end && d->pairs[2 * p] != v) p++;
+                if (p < end) v = d->pairs[2 * p + 1];
+                else if (d->strict[m]) {
+                    failure->component = i; failure->call = MAP; failure->status = 0;
+                    failure->group = g; failure->input = (int64_t)j; failure->value = v;
+                    return 1;
+                }
+            }
+            d->in_val[j] = d->boolean ? (v != 0.0) : (int)v;
+        }
+        int status = d->set(c->handle, d->in_vr, d->n_in, d->in_val);
+        if (status > 1) {
+            failure->component = i; failure->call = g ? SET_BOOL : SET_INT; failure->status = status;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* Get the discrete outputs of c into the buffer; 0, or 1 after filling *failure (component i). */
+static int get_discrete(const cosim_component *c, int64_t i, double *buf, cosim_failure *failure) {
+    for (int64_t g = 0; g < 2; g++) {
+        const cosim_discrete *d = &c->groups[g];
+        if (!d->n_out) continue;
+        int status = d->get(c->handle, d->out_vr, d->n_out, d->out_val);
+        if (status > 1) {
+            failure->component = i; failure->call = g ? GET_BOOL : GET_INT; failure->status = status;
+            return 1;
+        }
+        for (size_t j = 0; j < d->n_out; j++)
+            buf[d->out_dst[j]] = d->boolean ? (d->out_val[j] ? 1.0 : 0.0) : (double)d->out_val[j];
+    }
+    return 0;
+}
+
 /* One step from t; 0, or 1 after filling *failure. */
-static int step(const cosim_component *plan, int64_t n, int jacobi, const double *buf, double t, double h,
+static int step(const cosim_component *plan, int64_t n, int jacobi, double *buf, double t, double h,
                 cosim_failure *failure) {
     int status;
 #define FAIL(i, which) do { failure->component = (i); failure->call = (which); failure->status = status; \
@@ -66,18 +142,24 @@ static int step(const cosim_component *plan, int64_t n, int jacobi, const double
         for (int64_t i = 0; i < n; i++) {
             const cosim_component *c = &plan[i];
             if (c->n_in && (status = set_inputs(c, buf)) > 1) FAIL(i, SET);
+            if (c->discrete && set_discrete(c, i, buf, failure)) return 1;
             if ((status = c->do_step(c->handle, t, h, 1)) > 1) FAIL(i, STEP);
             if (c->n_out && (status = c->get_real(c->handle, c->out_vr, c->n_out, c->out_val)) > 1) FAIL(i, GET);
+            if (c->discrete && get_discrete(c, i, buf, failure)) return 1;
         }
         return 0;
     }
-    for (int64_t i = 0; i < n; i++)
+    for (int64_t i = 0; i < n; i++) {
         if (plan[i].n_in && (status = set_inputs(&plan[i], buf)) > 1) FAIL(i, SET);
+        if (plan[i].discrete && set_discrete(&plan[i], i, buf, failure)) return 1;
+    }
     for (int64_t i = 0; i < n; i++)
         if ((status = plan[i].do_step(plan[i].handle, t, h, 1)) > 1) FAIL(i, STEP);
-    for (int64_t i = 0; i < n; i++)
+    for (int64_t i = 0; i < n; i++) {
         if (plan[i].n_out && (status = plan[i].get_real(plan[i].handle, plan[i].out_vr, plan[i].n_out,
                                                         plan[i].out_val)) > 1) FAIL(i, GET);
+        if (plan[i].discrete && get_discrete(&plan[i], i, buf, failure)) return 1;
+    }
     return 0;
 #undef FAIL
 }

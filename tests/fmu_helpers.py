@@ -156,7 +156,7 @@ def fake_master(algorithm: str, fail=(), step_times: bool = False):
             return fail.get((name, "get"), 0)
 
         return SimpleNamespace(name=name, handle=None, n_in=len(copies), in_vr=(ctypes.c_uint * 1)(7),
-                               copies=copies, scaled=[], in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=(ctypes.c_uint * 1)(),
+                               copies=copies, scaled=[], typed=False, in_val=(ctypes.c_double * 1)(), n_out=1, out_vr=(ctypes.c_uint * 1)(),
                                terminable=True, out_val=(ctypes.c_double * 1).from_buffer(buf, offset * 8),
                                set_real=get_set(set_real), do_step=step(do_step), get_real=get_set(get_real))
 

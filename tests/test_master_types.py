@@ -98,7 +98,7 @@ class Table:
 
     def values_at(self, times):
         self.asked.append(np.array(times))
-        return [np.asarray(self.values[n])[:len(times)] for n in self.names]
+        return [self.values[n][:len(times)] for n in self.names]
 
 
 def open_loop(fmus, loop, signals, **kw):
@@ -149,3 +149,251 @@ def test_input_signal_values_that_cannot_be_set_are_refused_before_the_run(fmus,
     with pytest.raises(ConfigurationError) as err:
         m.run(1e-3)
     assert str(err.value).startswith(wanted)
+
+
+# --- every FMI 2.0 type ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def c_fmus(tmp_path_factory):
+    from tests.c_fmus import build_c_fmu
+
+    folder = tmp_path_factory.mktemp("c_fmus")
+    return {name: build_c_fmu(name, folder) for name in ("IntegerSource", "TypesPassThrough", "Counter")}
+
+
+def test_an_fmu_with_only_integer_outputs_records_them_as_fmpy_does_in_both_loops(c_fmus, native):
+    from fmpy import simulate_fmu
+
+    py, c = both(lambda loop: Master({"S": c_fmus["IntegerSource"]}, step=0.1, loop=loop), 3.0)
+    assert_identical(py, c)
+    assert py.names == ["S.i1", "S.i2"] and py.types == ["Integer", "Integer"]
+    reference = simulate_fmu(str(c_fmus["IntegerSource"]), stop_time=3.0, step_size=0.1, output_interval=0.1)
+    assert py.time.tolist() == reference["time"].tolist()
+    for name in ("i1", "i2"):
+        column = py.column(f"S.{name}")
+        assert column.dtype == np.int64 and column.tolist() == reference[name].tolist()
+    assert py["S.i1"].tolist() == [int(t // 0.5 + 1e-9) for t in py.time]
+
+
+PASS_ALL = [("A.real_out", "B.real_in"), ("A.int_out", "B.int_in"), ("A.enum_out", "B.enum_in"),
+            ("A.bool_out", "B.bool_in"), ("A.string_out", "B.string_in")]
+
+
+class Typed(Table):
+    """Input signals of A's input of every type: k, k % 3 + 1 (an Enumeration), k odd, "k,"."""
+
+    def __init__(self, with_string=True):
+        values = {"A.real_in": lambda k: 0.5 * k, "A.int_in": lambda k: k - 3, "A.enum_in": lambda k: k % 3 + 1,
+                  "A.bool_in": lambda k: k % 2 == 1, "A.string_in": lambda k: f'{k},"q"'}
+        if not with_string:
+            del values["A.string_in"]
+        self.names, self.laws, self.asked = list(values), list(values.values()), []
+
+    def values_at(self, times):
+        return [[law(k) for k in range(len(times))] for law in self.laws]
+
+
+def pass_through(c_fmus, loop, connections=PASS_ALL, signals=None, record=None, **kw):
+    return Master({"A": c_fmus["TypesPassThrough"], "B": c_fmus["TypesPassThrough"]}, connections,
+                  parameters={"A.prefix": "a:", "A.int_offset": 10, "A.invert": True, "B.gain": 2.0},
+                  step=0.25, inputs=signals, record=record, loop=loop, **kw)
+
+
+def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types(c_fmus):
+    """A gets its inputs from input signals, B from A (Gauss-Seidel: A's outputs of this step)."""
+    m = pass_through(c_fmus, "auto", signals=Typed())
+    r = m.run(2.0)
+    assert m.used_loop == "python"                            # String variables: the Python loop
+    assert dict(zip(r.names, r.types)) == {
+        "A.real_out": "Real", "A.x_exact": "Real", "A.int_out": "Integer", "A.enum_out": "Enumeration",
+        "A.bool_out": "Boolean", "A.string_out": "String", "B.real_out": "Real", "B.x_exact": "Real",
+        "B.int_out": "Integer", "B.enum_out": "Enumeration", "B.bool_out": "Boolean", "B.string_out": "String"}
+    k = np.arange(8)                                          # the step from t_k; row k + 1 is after it
+    assert r["A.real_out"][1:].tolist() == (0.5 * k).tolist() and r["B.real_out"][1:].tolist() == (k * 1.0).tolist()
+    assert r["A.int_out"][1:].tolist() == (k - 3 + 10).tolist() == r["B.int_out"][1:].tolist()
+    assert r["A.enum_out"][1:].tolist() == (k % 3 + 1).tolist() == r["B.enum_out"][1:].tolist()
+    assert r["A.bool_out"][1:].tolist() == (k % 2 == 0).tolist() == r["B.bool_out"][1:].tolist()
+    assert r.column("B.bool_out").dtype == bool and r.column("B.int_out").dtype == np.int64
+    assert r["A.string_out"][1:].tolist() == [f'a:{i},"q"' for i in k] == r["B.string_out"][1:].tolist()
+    assert r["A.string_out"][0] == "a:" and r["B.string_out"][0] == ""
+
+
+def test_integer_enumeration_and_boolean_variables_step_bit_for_bit_in_both_loops(c_fmus, native):
+    record = [f"{c}.{v}" for c in "AB" for v in ("real_out", "int_out", "enum_out", "bool_out")]
+    for algorithm in ("gauss-seidel", "jacobi"):
+        py, c = both(lambda loop: pass_through(c_fmus, loop, PASS_ALL[:4], Typed(with_string=False), record,
+                                               algorithm=algorithm), 2.0)
+        assert_identical(py, c)
+        assert py.types == c.types == ["Real", "Integer", "Enumeration", "Boolean"] * 2
+
+
+def test_the_native_loop_refuses_string_variables_by_name(c_fmus):
+    with pytest.raises(ConfigurationError, match=r"the native stepping loop does not step String variables "
+                                                 r"\(A.string_out, B.string_out, B.string_in\): loop='auto'"):
+        pass_through(c_fmus, "native").run(1.0)
+
+
+def test_transforms_connect_different_types_in_both_loops(c_fmus, native):
+    """Integer -> Real through Linear, Boolean -> Integer and Integer -> Enumeration through ValueMaps."""
+    connections = [("A.int_out", "B.real_in", Linear(0.5, 1.0)),
+                   ("A.bool_out", "B.int_in", ValueMap(((False, -1), (True, 7)))),
+                   ("A.int_out", "B.enum_in", ValueMap(tuple((v, v % 3 + 1) for v in range(7, 15)), "error")),
+                   ("A.enum_out", "B.bool_in", ValueMap(((1, False), (2, True), (3, True)), unmapped="error"))]
+    record = ["A.int_out", "A.bool_out", "A.enum_out", "B.real_out", "B.int_out", "B.enum_out", "B.bool_out"]
+    py, c = both(lambda loop: pass_through(c_fmus, loop, connections, Typed(with_string=False), record), 2.0)
+    assert_identical(py, c)
+    a_int, a_bool, a_enum = py["A.int_out"][1:], py["A.bool_out"][1:], py["A.enum_out"][1:]
+    assert py["B.real_out"][1:].tolist() == (2.0 * (0.5 * a_int + 1.0)).tolist()          # B.gain = 2
+    assert py["B.int_out"][1:].tolist() == np.where(a_bool, 7, -1).tolist()
+    assert py["B.enum_out"][1:].tolist() == (a_int % 3 + 1).tolist()
+    assert py["B.bool_out"][1:].tolist() == (a_enum != 1).tolist()
+    kept = [("A.enum_out", "B.int_in", ValueMap(((1, 100),), unmapped="keep"))]       # others passed on
+    py, c = both(lambda loop: pass_through(c_fmus, loop, kept, Typed(with_string=False), ["A.enum_out", "B.int_out"]),
+                 2.0)
+    assert_identical(py, c)
+    assert py["B.int_out"][1:].tolist() == [100 if v == 1 else v for v in py["A.enum_out"][1:]]
+
+
+def test_a_value_a_strict_value_map_does_not_hold_stops_both_loops_alike(c_fmus, native):
+    connections = [("A.int_out", "B.bool_in", ValueMap(((7, False), (8, True)), unmapped="error"))]
+    errors = []
+    for loop in ("python", "native"):
+        with pytest.raises(master.CoSimulationError) as err:
+            pass_through(c_fmus, loop, connections, Typed(with_string=False), ["A.int_out", "B.bool_out"]).run(2.0)
+        errors.append(err.value)
+    for e in errors:                                  # A.int_out = k + 7 after the step from t_k: 9 at k = 2
+        assert str(e) == ("B: the connection A.int_out -> B.bool_in at t = 0.5 s returned a value its ValueMap "
+                          "does not hold: 9 (mapped are 7, 8)")
+        assert len(e.result) == 3 and e.result["B.bool_out"].tolist() == [False, False, True]
+    assert_identical(errors[0].result, errors[1].result)
+
+
+@pytest.mark.parametrize("connection, wanted", [
+    (("A.int_out", "B.real_in"), "A.int_out -> B.real_in: Integer A.int_out -> Real B.real_in connects different "
+                                 "types: give the connection a Linear transform"),
+    (("A.bool_out", "B.int_in"), "connects different types: give the connection a ValueMap"),
+    (("A.string_out", "B.real_in"), "String A.string_out -> Real B.real_in connects different types"),
+    (("A.real_out", "B.int_in", Linear(2.0)), "a Linear transform feeds a Real input from a Real, Integer or "
+                                              "Enumeration output"),
+    (("A.real_out", "B.real_in", ValueMap(((1, 2),))), "a ValueMap connects Integer, Enumeration and Boolean"),
+    (("A.bool_out", "B.int_in", ValueMap(((1, 2),))), "the ValueMap's source value 1 is not a Boolean value: "
+                                                     "give true or false"),
+    (("A.int_out", "B.int_in", ValueMap(((1, 2 ** 31),))), "the ValueMap's destination value 2147483648 is not "
+                                                          "a Integer value"),
+    (("A.int_out", "B.bool_in", ValueMap(((1, True),))), "an unmapped Integer value is no Boolean: give the "
+                                                        "ValueMap unmapped='error'"),
+])
+def test_a_connection_its_types_do_not_allow_is_refused_in_one_line(c_fmus, connection, wanted):
+    with pytest.raises(ConfigurationError) as err:
+        pass_through(c_fmus, "python", [connection])
+    assert wanted in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name, values, wanted", [
+    ("A.int_in", [1.5] * 8, "input signal A.int_in = 1.5 at t = 0 s: A.int_in takes whole numbers"),
+    ("A.bool_in", [0, 1, 2] + [0] * 5, "input signal A.bool_in = 2 at t = 0.5 s: A.bool_in takes true or false"),
+    ("A.string_in", ["a", 3] + ["b"] * 6, "input signal A.string_in = 3 at t = 0.25 s: A.string_in takes strings"),
+])
+def test_input_signal_values_not_of_the_inputs_type_are_refused(c_fmus, name, values, wanted):
+    with pytest.raises(ConfigurationError) as err:
+        pass_through(c_fmus, "python", [], Table({name: values})).run(2.0)
+    assert str(err.value).startswith(wanted)
+
+
+# --- typed results and result.csv -----------------------------------------------------------------
+
+def typed_result():
+    from cosim.result import Result
+
+    strings = ["", "a,b", 'q"x', "line\nbreak", " sp ", "12"]
+    data = np.array([[0.5, 3, 2, 1, 0], [-0.0, -7, 1, 0, 1], [float("nan"), 2**31 - 1, 3, 1, 2],
+                     [1e-7, -2**31, 1, 0, 3], [float("inf"), 0, 2, 1, 4], [2.0, 1, 1, 0, 5]])
+    return Result(np.arange(6) * 0.1, ["A.r", "A.i", "A.e", "A.b", "A.s"], data,
+                  types=["Real", "Integer", "Enumeration", "Boolean", "String"], strings=strings)
+
+
+def test_result_columns_have_their_types():
+    r = typed_result()
+    assert r.column("A.i").dtype == np.int64 and r["A.i"].tolist() == [3, -7, 2**31 - 1, -2**31, 0, 1]
+    assert r["A.e"].tolist() == [2, 1, 3, 1, 2, 1] and r["A.b"].dtype == bool
+    assert r["A.b"].tolist() == [True, False, True, False, True, False]
+    assert r["A.s"].tolist() == ["", "a,b", 'q"x', "line\nbreak", " sp ", "12"]
+    assert r["A.r"].dtype == np.float64 and r.type_of("A.s") == "String" and r.type_of("time") == "Real"
+    picked = r.select(["A.s", "A.b"])
+    assert picked.types == ["String", "Boolean"] and picked["A.s"].tolist() == r["A.s"].tolist()
+
+
+def test_to_csv_writes_integers_booleans_and_quoted_strings_that_any_csv_reader_gets_back(tmp_path):
+    import csv
+
+    path = typed_result().to_csv(tmp_path / "r.csv")
+    text = path.read_text()
+    assert text.splitlines()[:3] == ["time,A.r,A.i,A.e,A.b,A.s", '0.0,0.5,3,2,true,""', "0.1,-0.0,-7,1,false,\"a,b\""]
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert [row[5] for row in rows[1:]] == ["", "a,b", 'q"x', "line\nbreak", " sp ", "12"]
+    assert [row[4] for row in rows[1:]] == ["true", "false", "true", "false", "true", "false"]
+    assert [int(row[2]) for row in rows[1:]] == [3, -7, 2**31 - 1, -2**31, 0, 1]
+
+
+@pytest.mark.parametrize("how", ["metadata", "types", "inferred"])
+def test_from_csv_reads_every_column_back_with_its_type(tmp_path, how):
+    import json
+
+    from cosim.provenance import csv_metadata
+    from cosim.result import Result
+
+    r = typed_result()
+    path = r.to_csv(tmp_path / "result.csv")
+    columns = {n: {"unit": "", "description": "", "type": t} for n, t in zip(r.names, r.types)}
+    if how == "metadata":
+        (tmp_path / "result.csv-metadata.json").write_text(json.dumps(csv_metadata("result.csv", columns, r.names)))
+    back = Result.from_csv(path, types=r.types if how == "types" else None)
+    expected = {"metadata": ["Real", "Integer", "Integer", "Boolean", "String"], "types": r.types,
+                "inferred": ["Real", "Integer", "Integer", "Boolean", "String"]}[how]
+    assert back.types == expected
+    assert back.time.tobytes() == r.time.tobytes() and back["A.r"].tobytes() == r["A.r"].tobytes()
+    for name in ("A.i", "A.e", "A.b", "A.s"):
+        assert back[name].tolist() == r[name].tolist()
+    only_numbers = Result(r.time, ["A.s"], np.zeros((6, 1)), types=["String"], strings=["12"])
+    only_numbers.to_csv(tmp_path / "n.csv")
+    assert Result.from_csv(tmp_path / "n.csv").types == ["Integer"]              # what it looks like
+    assert Result.from_csv(tmp_path / "n.csv", types=["String"])["A.s"].tolist() == ["12"] * 6
+
+
+def test_the_csv_metadata_gives_each_columns_datatype(c_fmus):
+    from cosim.provenance import column_info, csv_metadata
+
+    m = pass_through(c_fmus, "python")
+    meta = csv_metadata("result.csv", column_info(m, m.recorded_names), m.recorded_names)
+    types = {c["name"]: c["datatype"] for c in meta["tableSchema"]["columns"]}
+    assert types == {"time": "double", "A.real_out": "double", "A.x_exact": "double", "A.int_out": "integer",
+                     "A.enum_out": "integer", "A.bool_out": "boolean", "A.string_out": "string",
+                     "B.real_out": "double", "B.x_exact": "double", "B.int_out": "integer",
+                     "B.enum_out": "integer", "B.bool_out": "boolean", "B.string_out": "string"}
+
+
+def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, tmp_path, monkeypatch):
+    from cosim.result import CsvStream
+
+    monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)               # a row at a time
+    m = pass_through(c_fmus, "python", signals=Typed())
+    stream = CsvStream(tmp_path / "s.csv", ["time", *m.recorded_names], types=m.recorded_types, strings=m.strings)
+    r = m.run(2.0, on_rows=stream.rows)
+    assert stream.close() == len(r) == 9
+    assert (tmp_path / "s.csv").read_bytes() == r.to_csv(tmp_path / "r.csv").read_bytes()
+    assert b'"a:3,""q"""' in (tmp_path / "s.csv").read_bytes()
+
+
+def test_the_csv_of_a_real_only_run_is_unchanged(fmus, tmp_path):
+    """The bytes of one polars frame of Float64 columns (the writer of Real-only results before types)."""
+    import io
+
+    import polars as pl
+
+    r = belt(fmus, "native").run(0.01)
+    frame = pl.DataFrame([pl.Series("time", r.time)] + [pl.Series(n, r.data[:, j]) for j, n in enumerate(r.names)])
+    expected = io.BytesIO()
+    frame.write_csv(expected, line_terminator="\n")
+    assert r.to_csv(tmp_path / "r.csv").read_bytes() == expected.getvalue()
+    assert r.types == ["Real"] * len(r.names)
