@@ -161,6 +161,8 @@ def _cmd_run(args) -> int:
           f"real-time factor {r.real_time_factor:.2f}")
     for line in profile_lines(r):
         print(line)
+    if run.error is None and r.status != "ok" and not run.interrupted:
+        print(f"the run ended before its stop time, {r.status}")     # an FMU ended the simulation
     print(f"results in {out}/ ({', '.join(sorted(p.name for p in files.values()))})")
     if signals.signum is not None:
         what = run.status if run.interrupted else f"{signals.pending()} received after the last step"

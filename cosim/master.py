@@ -92,6 +92,20 @@ class CoSimulationError(RuntimeError):
         super().__init__(f"{component}: {call} at t = {time:.6g} s returned {status}: {log}")
 
 
+class _Terminated(Exception):
+    """A component's doStep returned fmi2Discard and its fmi2Terminated status is true: the run ends."""
+
+    def __init__(self, component, time: float, messages: Sequence[str]):
+        super().__init__(component.name, time)
+        self.component, self.time, self.messages = component, time, list(messages)
+
+    @property
+    def status(self) -> str:
+        """``terminated by COMPONENT at t = T s: the FMU's last message``."""
+        last = self.messages[-1].split("] ", 1)[-1] if self.messages else "(the FMU logged no message)"
+        return f"terminated by {self.component.name} at t = {self.time:.9g} s: {last}"
+
+
 #: wall-clock seconds between two calls of a run's progress callback
 _PROGRESS_EVERY = 0.1
 
@@ -700,6 +714,14 @@ class Master:
         about 0.02 s then), about every 0.02 s of the Python loop, at the end and before a failure is raised (so it has seen every
         row of the partial result too). It must not raise or keep the GIL long.
 
+        A component whose doStep returns fmi2Discard with its fmi2Terminated status true ends the
+        run normally (FMI 2.0's terminateSimulation): at its fmi2LastSuccessfulTime T if it gives
+        one within the step, else at the step's end. Its outputs are read and recorded as the last
+        row, at T (the other components' values as last read: in Gauss-Seidel those before it in
+        ``order`` have made that step, those after it have not; in Jacobi none has been read), and
+        the result's status is "terminated by COMPONENT at t = T s: its last log message". A
+        discard without fmi2Terminated stops the run with :class:`CoSimulationError`.
+
         With ``profile``, every FMI call and the recording are timed: ``result.profile``
         maps ``"Component.fmi2DoStep"`` (and SetReal, GetReal), ``"recording"`` and
         ``"loop"`` (the whole stepping loop) to seconds. Timing adds its own overhead,
@@ -818,6 +840,24 @@ class Master:
                 tell()
                 if progress is not None:
                     progress(start_time + k * h, stop_time)
+            except _Terminated as end:
+                try:
+                    self._read_outputs(end.component, end.time)
+                except CoSimulationError:                      # the outputs stay as last read
+                    pass
+                if end.time > times[done - 1]:                 # else the last row is at that time already
+                    times[done] = end.time
+                    np.take(view, keep, out=data[done])
+                    done += 1
+                times, data = times[:done], data[:done]
+                tell()
+                if progress is not None:
+                    try:
+                        progress(end.time, stop_time)
+                    except CoSimulationError:              # the run is complete: nothing left to stop
+                        pass
+                return Result(times, keep_names, data, status=end.status, wall_time=_time.perf_counter() - wall0,
+                              types=self.recorded_types, strings=list(self.strings))
             except CoSimulationError as exc:
                 tell()
                 exc.result = Result(times[:done], keep_names, data[:done],
@@ -1076,11 +1116,43 @@ class Master:
         if call == "map":                                  # the native loop's unmapped value
             group, j, value = status
             raise self._unmapped(comp, comp.discrete[group], j, value, t)
+        if status == 2 and call == "fmi2DoStep":
+            self._check_terminated(comp, t)
         if status > 1:
             if status >= 3:
                 comp.terminable = False
             raise CoSimulationError(comp.name, call, t, _STATUS[status] if status < 6 else str(status),
                                     self._logger.last(comp.name))
+
+    def _check_terminated(self, comp, t) -> None:
+        """Raise :class:`_Terminated` if ``comp``, whose doStep from ``t`` returned fmi2Discard, says
+        fmi2Terminated: at its fmi2LastSuccessfulTime if it gives one, else at the step's end.
+
+        A pythonfmu FMU cannot end a simulation (its Python class has no way to ask for it), and
+        pythonfmu 0.7's export library answers fmi2Terminated with true after every discarded
+        step: its discard is always an error."""
+        slave = getattr(comp, "slave", None)
+        if slave is None or _is_pythonfmu(Path(self._unzip[comp.path])):
+            return
+        try:
+            if not slave.getBooleanStatus(3):                     # fmi2Terminated
+                return
+        except Exception:                                         # no such status: a real discard
+            return
+        try:
+            end = float(slave.getRealStatus(2))                   # fmi2LastSuccessfulTime
+            if not (math.isfinite(end) and t <= end <= t + self.step):
+                end = t + self.step
+        except Exception:
+            end = t + self.step
+        raise _Terminated(comp, end, self._logger.last(comp.name, 1))
+
+    def _read_outputs(self, comp, t) -> None:
+        """Get every output ``comp`` has in the loop into the buffer (after it ended the simulation)."""
+        if comp.n_out:
+            self._check(comp, "fmi2GetReal", t, comp.get_real(comp.handle, comp.out_vr, comp.n_out, comp.out_val))
+        if comp.typed:
+            self._get_typed(comp, t)
 
     def _step(self, plan, t, h):
         buf = self._buffer
@@ -1258,6 +1330,12 @@ def _open_fmu(name: str, path: Path):
     return _EXTRACTED[key]
 
 
+def _is_pythonfmu(unzip: Path) -> bool:
+    """The extracted FMU is a pythonfmu FMU (its export library, or the module file it reads)."""
+    return (unzip / "binaries" / "linux64" / "pythonfmu-export.so").is_file() or \
+        (unzip / "resources" / "slavemodule.txt").exists()
+
+
 def _pythonfmu_problem(unzip: Path) -> str | None:
     """What keeps pythonfmu's export library from finding an extracted FMU's Python class, or None.
 
@@ -1267,7 +1345,7 @@ def _pythonfmu_problem(unzip: Path) -> str | None:
     """
     resources = unzip / "resources"
     listed = resources / "slavemodule.txt"
-    if not (unzip / "binaries" / "linux64" / "pythonfmu-export.so").is_file() and not listed.exists():
+    if not _is_pythonfmu(unzip):
         return None
     wanted = "(its first line must name the FMU's Python module, resources/NAME.py)"
     if not listed.is_file():

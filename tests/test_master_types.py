@@ -397,3 +397,71 @@ def test_the_csv_of_a_real_only_run_is_unchanged(fmus, tmp_path):
     frame.write_csv(expected, line_terminator="\n")
     assert r.to_csv(tmp_path / "r.csv").read_bytes() == expected.getvalue()
     assert r.types == ["Real"] * len(r.names)
+
+
+# --- an FMU that ends the simulation (terminateSimulation) ----------------------------------------
+
+COUNTER_END = "terminated by C at t = 9 s: terminated at t = 9 s: the simulation ends here (fmi2Terminated)"
+
+
+@pytest.mark.parametrize("every", [1, 4])
+def test_an_fmu_that_ends_the_simulation_ends_the_run_normally_as_fmpy_does(c_fmus, native, every):
+    from fmpy import simulate_fmu
+
+    py, c = both(lambda loop: Master({"C": c_fmus["Counter"]}, step=0.25, record_every=every, loop=loop), 10.0)
+    assert_identical(py, c)
+    assert py.status == c.status == COUNTER_END and py.ok
+    assert py.time[-1] == 9.0 and py["C.count"][-1] == 9
+    reference = simulate_fmu(str(c_fmus["Counter"]), stop_time=10.0, step_size=0.25, output_interval=0.25 * every)
+    assert py.time.tolist() == reference["time"].tolist() and py["C.count"].tolist() == reference["count"].tolist()
+
+
+def test_the_run_ends_at_the_fmus_last_successful_time_inside_a_step(c_fmus, native):
+    from fmpy import simulate_fmu
+
+    py, c = both(lambda loop: Master({"C": c_fmus["Counter"]}, parameters={"C.t_end": 9.1}, step=0.4, loop=loop), 10.0)
+    assert_identical(py, c)
+    assert py.status.startswith("terminated by C at t = 9.1 s: ") and py.time[-2:].tolist() == [8.8, 9.1]
+    reference = simulate_fmu(str(c_fmus["Counter"]), stop_time=10.0, step_size=0.4, output_interval=0.4,
+                             start_values={"t_end": 9.1})
+    assert py.time.tolist() == reference["time"].tolist() and py["C.count"].tolist() == reference["count"].tolist()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_component_ending_the_simulation_ends_a_system_run_in_both_loops(c_fmus, native, algorithm):
+    """The last row holds the counter's count at 9 s; P (after it) has not made that step."""
+    def make(loop):
+        return Master({"C": c_fmus["Counter"], "P": c_fmus["TypesPassThrough"]}, [("C.count", "P.int_in")],
+                      step=0.5, algorithm=algorithm, record=["C.count", "P.int_out"], loop=loop)
+    py, c = both(make, 20.0)
+    assert_identical(py, c)
+    assert py.status == c.status == COUNTER_END and len(py) == 19
+    assert py["C.count"][-1] == 9 and py["P.int_out"][-1] == py["P.int_out"][-2]
+
+
+def test_a_discard_that_does_not_end_the_simulation_stays_an_error(fmus):
+    """pythonfmu FMUs cannot end a simulation: their discard (the belt leaving its stroke) is a failure."""
+    exp = get_experiment("belt-sigmoid").with_parameters({"Trajectory.A": 2.0})
+    m = Master({c: fmus[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
+               step=exp.step, order=exp.order)
+    with pytest.raises(master.CoSimulationError) as err:
+        m.run(3.0)
+    assert err.value.status == "discard" and "has left its stroke" in str(err.value)
+    assert err.value.result.status.startswith("failed at t = ") and not err.value.result.ok
+
+
+def test_cosim_run_of_a_system_that_an_fmu_ends_exits_0_with_the_status_in_metrics(c_fmus, tmp_path, capsys):
+    import json
+    import shutil
+
+    from cosim.cli import main
+
+    shutil.copy(c_fmus["Counter"], tmp_path / "Counter.fmu")
+    (tmp_path / "counter.toml").write_text('stop_time = 10.0\nstep = 0.25\n[components]\nC = "Counter.fmu"\n')
+    assert main(["run", str(tmp_path / "counter.toml"), "--out", str(tmp_path / "out")]) == 0
+    assert f"the run ended before its stop time, {COUNTER_END}" in capsys.readouterr().out
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["status"] == COUNTER_END
+    lines = (tmp_path / "out" / "result.csv").read_text().splitlines()
+    assert lines[0] == "time,C.count" and lines[-1] == "9.0,9" and len(lines) == 38
+    meta = json.loads((tmp_path / "out" / "result.csv-metadata.json").read_text())
+    assert [c["datatype"] for c in meta["tableSchema"]["columns"]] == ["double", "integer"]
