@@ -23,12 +23,12 @@ carries the result recorded up to that point.
 The stepping loop runs in C by default (the native loop, ``cosim/stepper.c``): the
 same calls in the same order through the same function pointers, with the same time
 grid, so the results are bit-identical to the Python loop's; only the interpreter's
-work per step is gone. The native loop steps Real, Integer, Enumeration and Boolean
-variables; a system with String variables in the loop (connected, fed or recorded) steps
-in Python under ``loop="auto"`` and is refused under ``loop="native"``. The C source is compiled with the system C compiler (``$CC``,
-else ``gcc`` or ``cc``) on first use into ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi``
-(default ``~/.cache/...``), keyed by a hash of the source and the compiler. Without a
-compiler the master steps in Python. ``Master(loop=...)`` chooses: ``"auto"`` (native
+work per step is gone. The native loop steps every type: it copies each new String value
+an FMU returns into a table of its own (an FMU's string lives only until its next call),
+which the master reads after each call of the loop. The C source is
+compiled with the system C compiler (``$CC``, else ``gcc`` or ``cc``) on first use into
+``$XDG_CACHE_HOME/sliding-mode-neuro-fmi`` (default ``~/.cache/...``), keyed by a hash of
+the source and the compiler. Without a compiler the master steps in Python. ``Master(loop=...)`` chooses: ``"auto"`` (native
 when it can be compiled, else Python), ``"native"`` or ``"python"``; the environment
 variable ``COSIM_LOOP`` (``auto``, ``native`` or ``python``) sets the default, e.g.
 ``COSIM_LOOP=python`` for a machine without a C compiler. A profiled run
@@ -132,6 +132,19 @@ class _DiscretePlan(ctypes.Structure):
                 ("out_dst", ctypes.c_void_p), ("n_out", ctypes.c_size_t), ("boolean", ctypes.c_int64)]
 
 
+class _TextPlan(ctypes.Structure):
+    """The String variables of one component of the native loop (``cosim_text``)."""
+    _fields_ = [("set", ctypes.c_void_p), ("get", ctypes.c_void_p), ("in_vr", ctypes.c_void_p),
+                ("in_val", ctypes.c_void_p), ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t),
+                ("out_vr", ctypes.c_void_p), ("out_val", ctypes.c_void_p), ("out_dst", ctypes.c_void_p),
+                ("n_out", ctypes.c_size_t), ("strings", ctypes.c_void_p)]
+
+
+class _Strings(ctypes.Structure):
+    """The native loop's table of a run's String values (``cosim_strings``: malloc'ed copies)."""
+    _fields_ = [("items", ctypes.POINTER(ctypes.c_char_p)), ("n", ctypes.c_int64), ("cap", ctypes.c_int64)]
+
+
 class _Plan(ctypes.Structure):
     """One component of the native loop's plan (``cosim_component`` in cosim/stepper.c)."""
     _fields_ = [("handle", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
@@ -139,7 +152,7 @@ class _Plan(ctypes.Structure):
                 ("in_src", ctypes.c_void_p), ("n_in", ctypes.c_size_t), ("scaled", ctypes.c_void_p),
                 ("scale", ctypes.c_void_p), ("n_scaled", ctypes.c_size_t), ("out_vr", ctypes.c_void_p),
                 ("out_val", ctypes.c_void_p), ("n_out", ctypes.c_size_t), ("discrete", ctypes.c_int64),
-                ("groups", _DiscretePlan * 2)]
+                ("groups", _DiscretePlan * 2), ("texts", ctypes.c_int64), ("text", _TextPlan)]
 
 
 class _Failure(ctypes.Structure):
@@ -150,7 +163,7 @@ class _Failure(ctypes.Structure):
 
 
 _CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean",
-          "fmi2GetBoolean", "map")
+          "fmi2GetBoolean", "map", "fmi2SetString", "fmi2GetString", "copying the values of fmi2GetString")
 _NATIVE: list = []                      # [(the loaded function or None, why not)] once tried in this process
 
 
@@ -216,7 +229,11 @@ def _load_stepper():
         folder = Path(tempfile.mkdtemp(prefix="cosim_stepper_"))
         atexit.register(shutil.rmtree, str(folder), True)
         path = _compile_stepper(cc, folder)
-    fn = ctypes.CDLL(str(path)).cosim_run_rows          # CDLL: the GIL is released while it runs
+    library = ctypes.CDLL(str(path))
+    fn = library.cosim_run_rows                         # CDLL: the GIL is released while it runs
+    fn.strings_add, fn.strings_free = library.cosim_strings_add, library.cosim_strings_free
+    fn.strings_add.argtypes, fn.strings_add.restype = [ctypes.POINTER(_Strings), ctypes.c_char_p], ctypes.c_int64
+    fn.strings_free.argtypes, fn.strings_free.restype = [ctypes.POINTER(_Strings)], None
     i64, ptr = ctypes.c_int64, ctypes.c_void_p
     fn.argtypes = [ptr, i64, ctypes.c_int, ptr, ctypes.c_double, ctypes.c_double, ctypes.POINTER(i64), i64, i64,
                    i64, i64, ptr, i64, ptr, ptr, i64, ptr, ctypes.POINTER(_Failure)]
@@ -365,7 +382,7 @@ class _Component:
     text: Any = None
     #: it has Integer, Boolean or String variables in the loop
     typed: bool = False
-    groups: Any = None
+    groups: Any = None                    # _wire's list of each group's inputs and outputs, while it wires
     #: initialised and no call answered fmi2Error or fmi2Fatal: fmi2Terminate is allowed (FMI 2.0 call order)
     terminable: bool = False
 
@@ -409,6 +426,20 @@ class _Group:
         self.out_vr = (ctypes.c_uint * self.n_out)(*[v.valueReference for v, _ in outputs])
         self.out_val = (item * self.n_out)()
         self.dst = [(j, slot) for j, (_, slot) in enumerate(outputs)]
+
+    def text_plan(self, strings) -> tuple[_TextPlan, list]:
+        """This String group as the native loop's ``cosim_text`` over the table ``strings``
+        (a :class:`_Strings`), and the arrays it points to."""
+        x = _TextPlan()
+        i64, address = ctypes.c_int64, ctypes.addressof
+        in_src = (i64 * max(self.n_in, 1))(*[src for _, src, _, _ in self.copies])
+        out_dst = (i64 * max(self.n_out, 1))(*[slot for _, slot in self.dst])
+        x.set, x.get = (ctypes.cast(f, ctypes.c_void_p).value for f in (self.set, self.get))
+        x.in_vr, x.in_val, x.in_src, x.n_in = address(self.in_vr), address(self.in_val), address(in_src), self.n_in
+        x.out_vr, x.out_val, x.out_dst, x.n_out = address(self.out_vr), address(self.out_val), address(out_dst), \
+            self.n_out
+        x.strings = address(strings)
+        return x, [in_src, out_dst]
 
     def plan(self) -> tuple[_DiscretePlan, list]:
         """This group as the native loop's ``cosim_discrete``, and the arrays it points to."""
@@ -655,13 +686,23 @@ class Master:
                                  f"{qname} takes {accepted}")
 
     def _intern(self, value: bytes) -> int:
-        """The index in :attr:`strings` of a String value, appended if it is new."""
+        """The index in :attr:`strings` of an input signal's String value, added if it is new."""
         code = self._string_codes.get(value)
         if code is None:
-            code = self._string_codes[value] = len(self.strings)
-            self.strings.append(value.decode("utf-8", "replace"))
-            self._string_bytes.append(value)
+            code = self._string_codes[value] = self._add_string(value)
         return code
+
+    def _add_string(self, value: bytes) -> int:
+        """Add a String value to :attr:`strings`; its index."""
+        self.strings.append(value.decode("utf-8", "replace"))
+        self._string_bytes.append(value)
+        return len(self._string_bytes) - 1
+
+    def _native_strings(self, table: "_Strings") -> None:
+        """Take the String values the native loop has added to its ``table`` since the last call."""
+        texts = self._string_bytes
+        for i in range(len(texts), table.n):
+            self._add_string(table.items[i])
 
     @property
     def recorded_names(self) -> list[str]:
@@ -743,11 +784,8 @@ class Master:
         for kept in (self.strings, self._string_bytes, self._string_codes):   # in place: a CsvStream reads them
             kept.clear()
         signals = self._signal_values(start_time + np.arange(n_steps, dtype=float) * h)
-        stepper, strings = None, self.string_variables
-        if strings and self.loop == "native":
-            raise ConfigurationError(f"the native stepping loop does not step String variables "
-                                     f"({', '.join(strings)}): loop='auto' or COSIM_LOOP=python steps them in Python")
-        if not profile and self.loop != "python" and not strings:
+        stepper, table = None, None
+        if not profile and self.loop != "python":
             stepper, why = native_stepper()
             if stepper is None and self.loop == "native":
                 raise ConfigurationError(f"the native stepping loop is not available: {why} "
@@ -790,13 +828,20 @@ class Master:
             tell_at = loop0 + _TELL_EVERY
             try:
                 if stepper is not None:
-                    native = self._native_plan(plan, buffer, keep, data, signals)
+                    if self.string_variables:                  # the C loop's table, from Python's values
+                        table = _Strings()
+                        for value in self._string_bytes:
+                            if stepper.strings_add(table, value) < 0:
+                                raise MemoryError("no memory for the String values of the native loop")
+                    native = self._native_plan(plan, buffer, keep, data, signals, table)
                     rows, row_seconds = 1, None                # rows in the next call, seconds per row
                     while done < n_rows:
                         rows = min(rows, n_rows - done)
                         c0 = clock()
                         got, k, failed = self._native_rows(stepper, native, plan, start_time, h, k, n_steps,
                                                            every, done, done + rows)
+                        if table is not None:
+                            self._native_strings(table)
                         now = clock()
                         done += got
                         tell()
@@ -873,6 +918,8 @@ class Master:
             return result
         finally:
             self._free()
+            if table is not None:
+                stepper.strings_free(table)
 
     def _native_rows(self, stepper, native, plan, start_time, h, k, n_steps, every, row0, row1):
         """Step from step count ``k`` through rows ``row0 .. row1 - 1`` in C (see cosim/stepper.c).
@@ -892,15 +939,17 @@ class Master:
         call = _CALLS[failure.call]
         t = start_time + k * h
         status = (failure.group, failure.input, failure.value) if call == "map" else failure.status
-        return got, k, (plan[failure.component], call, t + h if call.startswith("fmi2Get") else t, status)
+        return got, k, (plan[failure.component], call, t + h if call.startswith(("fmi2Get", "copying")) else t,
+                        status)
 
-    def _native_plan(self, plan, buffer, keep, data, signals=None) -> dict:
+    def _native_plan(self, plan, buffer, keep, data, signals=None, strings=None) -> dict:
         """The native loop's arguments before and after the time ones, and the arrays they point to.
 
         ``head``: the plan (one :class:`_Plan` per component, in stepping order), its length, Jacobi
         or not, the output buffer; ``tail``: the recorded columns' buffer indices, their number and
         the result array (C order, a row per record), the input signals' values (a row per step,
-        or None) and their number; they fill the last slots of the buffer.
+        or None) and their number; they fill the last slots of the buffer. ``strings`` is the run's
+        table of String values (a :class:`_Strings`) if String variables are in the loop.
         """
         structs = (_Plan * len(plan))()
         sources = []
@@ -921,6 +970,10 @@ class Master:
             s.discrete = int(bool(discrete))
             for i, g in enumerate(discrete):
                 s.groups[i], arrays = g.plan()
+                sources += arrays
+            if getattr(c, "text", None) is not None:
+                s.texts = 1
+                s.text, arrays = c.text.text_plan(strings)
                 sources += arrays
         columns = np.ascontiguousarray(keep, dtype=np.int64)
         if not (data.flags.c_contiguous and data.flags.writeable and data.dtype == np.float64):
@@ -1076,7 +1129,8 @@ class Master:
         if g is not None and g.n_in:
             vals, texts = g.in_val, self._string_bytes
             for j, src, _, _ in g.copies:
-                vals[j] = texts[int(buf[src])]
+                code = int(buf[src])
+                vals[j] = texts[code] if 0 <= code < len(texts) else b""
             status = g.set(c.handle, g.in_vr, g.n_in, vals)
             if status > 1:
                 self._check(c, g.set_name, t, status)
@@ -1101,9 +1155,11 @@ class Master:
             status = g.get(c.handle, g.out_vr, g.n_out, g.out_val)
             if status > 1:
                 self._check(c, g.get_name, t, status)
-            vals = g.out_val
-            for j, slot in g.dst:
-                buf[slot] = self._intern(vals[j] or b"")
+            vals, texts = g.out_val, self._string_bytes
+            for j, slot in g.dst:                      # a value new to its slot is added (as in C)
+                value, code = vals[j] or b"", int(buf[slot])
+                if not (0 <= code < len(texts) and texts[code] == value):
+                    buf[slot] = self._add_string(value)
 
     def _unmapped(self, c, g, j, value, t) -> "CoSimulationError":
         """The error of a value a strict ValueMap of an input of ``c`` does not hold."""

@@ -16,18 +16,73 @@
  * held in the buffer as doubles too (a number, 0 or 1): after SetReal come fmi2SetInteger and
  * fmi2SetBoolean of the component's discrete inputs (each through its value map, if it has one),
  * after GetReal fmi2GetInteger and fmi2GetBoolean, whose values are copied into the buffer.
+ * String variables are held in the buffer as their index in the run's table of String values
+ * (cosim_strings, shared with Python): fmi2SetString comes last of the sets, with the table's
+ * copies of the sources' values; fmi2GetString last of the gets, each value copied into the
+ * table unless it equals the one its slot holds (an FMU's string is valid only until its next call).
  * The first status > fmi2Warning stops the loop: *failure holds the component's index in the plan,
  * the call and the status; a value a strict map does not hold stops it too (call MAP, with the
  * discrete group, the input and the value).
  * Returns the number of rows recorded; *k is the step count reached (the failing step's). */
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
 
 typedef int (*cosim_set_real)(void *, const unsigned int *, size_t, const double *);
 typedef int (*cosim_do_step)(void *, double, double, int);
 typedef int (*cosim_get_real)(void *, const unsigned int *, size_t, double *);
 typedef int (*cosim_set_int)(void *, const unsigned int *, size_t, const int *);
 typedef int (*cosim_get_int)(void *, const unsigned int *, size_t, int *);
+
+typedef int (*cosim_set_str)(void *, const unsigned int *, size_t, const char *const *);
+typedef int (*cosim_get_str)(void *, const unsigned int *, size_t, const char **);
+
+/* The String values of a run: items[0 .. n - 1], each a malloc'ed copy. */
+typedef struct {
+    char **items;
+    int64_t n, cap;
+} cosim_strings;
+
+/* The String variables of one component. */
+typedef struct {
+    cosim_set_str set;            /* fmi2SetString */
+    cosim_get_str get;            /* fmi2GetString */
+    const unsigned int *in_vr;    /* inputs: value references, */
+    const char **in_val;          /* their values (the table's copies), */
+    const int64_t *in_src;        /* index in the buffer of each input's source */
+    size_t n_in;
+    const unsigned int *out_vr;   /* outputs read: value references, */
+    const char **out_val;         /* the FMU's strings, */
+    const int64_t *out_dst;       /* and where in the buffer their index goes */
+    size_t n_out;
+    cosim_strings *strings;       /* the run's table */
+} cosim_text;
+
+/* Append a copy of s to the table: its index, or -1 without memory. */
+int64_t cosim_strings_add(cosim_strings *t, const char *s) {
+    if (t->n == t->cap) {
+        int64_t cap = t->cap ? 2 * t->cap : 64;
+        char **items = realloc(t->items, (size_t)cap * sizeof *items);
+        if (!items) return -1;
+        t->items = items;
+        t->cap = cap;
+    }
+    size_t len = strlen(s);
+    char *copy = malloc(len + 1);
+    if (!copy) return -1;
+    memcpy(copy, s, len + 1);
+    t->items[t->n] = copy;
+    return t->n++;
+}
+
+/* Free the table's copies (the table is empty again). */
+void cosim_strings_free(cosim_strings *t) {
+    for (int64_t i = 0; i < t->n; i++) free(t->items[i]);
+    free(t->items);
+    t->items = NULL;
+    t->n = t->cap = 0;
+}
 
 /* The Integer (and Enumeration) or the Boolean variables of one component. */
 typedef struct {
@@ -65,18 +120,22 @@ typedef struct {
     size_t n_out;
     int64_t discrete;             /* 1: the Integer and Boolean groups below have variables */
     cosim_discrete groups[2];     /* Integer (and Enumeration), Boolean */
+    int64_t texts;                /* 1: the String group below has variables */
+    cosim_text text;
 } cosim_component;
 
 typedef struct {
     int64_t component;            /* index in the plan */
-    int64_t call;                 /* SET, STEP, GET, SET_INT, GET_INT, SET_BOOL, GET_BOOL or MAP */
+    int64_t call;                 /* SET, STEP, GET, SET_INT, GET_INT, SET_BOOL, GET_BOOL, MAP, SET_STR,
+                                     GET_STR, or NO_MEMORY (a String could not be copied) */
     int64_t status;
     int64_t group;                /* MAP: the discrete group (0 Integer, 1 Boolean), */
     int64_t input;                /* the input, */
     double value;                 /* and the value the map does not hold */
 } cosim_failure;
 
-enum { SET = 0, STEP = 1, GET = 2, SET_INT = 3, GET_INT = 4, SET_BOOL = 5, GET_BOOL = 6, MAP = 7 };
+enum { SET = 0, STEP = 1, GET = 2, SET_INT = 3, GET_INT = 4, SET_BOOL = 5, GET_BOOL = 6, MAP = 7, SET_STR = 8,
+       GET_STR = 9, NO_MEMORY = 10 };
 
 static int set_inputs(const cosim_component *c, const double *buf) {
     for (size_t j = 0; j < c->n_in; j++) c->in_val[j] = buf[c->in_src[j]];
@@ -132,6 +191,45 @@ static int get_discrete(const cosim_component *c, int64_t i, double *buf, cosim_
     return 0;
 }
 
+/* Set the String inputs of c (component i) from the buffer; 0, or 1 after filling *failure. */
+static int set_text(const cosim_component *c, int64_t i, const double *buf, cosim_failure *failure) {
+    const cosim_text *x = &c->text;
+    if (!x->n_in) return 0;
+    for (size_t j = 0; j < x->n_in; j++) {
+        int64_t code = (int64_t)buf[x->in_src[j]];
+        x->in_val[j] = code >= 0 && code < x->strings->n ? x->strings->items[code] : "";
+    }
+    int status = x->set(c->handle, x->in_vr, x->n_in, x->in_val);
+    if (status <= 1) return 0;
+    failure->component = i; failure->call = SET_STR; failure->status = status;
+    return 1;
+}
+
+/* Get the String outputs of c (component i) into the table and their indices into the buffer. */
+static int get_text(const cosim_component *c, int64_t i, double *buf, cosim_failure *failure) {
+    const cosim_text *x = &c->text;
+    if (!x->n_out) return 0;
+    int status = x->get(c->handle, x->out_vr, x->n_out, x->out_val);
+    failure->component = i;
+    if (status > 1) {
+        failure->call = GET_STR; failure->status = status;
+        return 1;
+    }
+    cosim_strings *t = x->strings;
+    for (size_t j = 0; j < x->n_out; j++) {
+        const char *s = x->out_val[j] ? x->out_val[j] : "";
+        double *slot = &buf[x->out_dst[j]];
+        int64_t code = (int64_t)*slot;
+        if (code >= 0 && code < t->n && strcmp(t->items[code], s) == 0) continue;
+        if ((code = cosim_strings_add(t, s)) < 0) {
+            failure->call = NO_MEMORY; failure->status = 3;
+            return 1;
+        }
+        *slot = (double)code;
+    }
+    return 0;
+}
+
 /* One step from t; 0, or 1 after filling *failure. */
 static int step(const cosim_component *plan, int64_t n, int jacobi, double *buf, double t, double h,
                 cosim_failure *failure) {
@@ -143,15 +241,18 @@ static int step(const cosim_component *plan, int64_t n, int jacobi, double *buf,
             const cosim_component *c = &plan[i];
             if (c->n_in && (status = set_inputs(c, buf)) > 1) FAIL(i, SET);
             if (c->discrete && set_discrete(c, i, buf, failure)) return 1;
+            if (c->texts && set_text(c, i, buf, failure)) return 1;
             if ((status = c->do_step(c->handle, t, h, 1)) > 1) FAIL(i, STEP);
             if (c->n_out && (status = c->get_real(c->handle, c->out_vr, c->n_out, c->out_val)) > 1) FAIL(i, GET);
             if (c->discrete && get_discrete(c, i, buf, failure)) return 1;
+            if (c->texts && get_text(c, i, buf, failure)) return 1;
         }
         return 0;
     }
     for (int64_t i = 0; i < n; i++) {
         if (plan[i].n_in && (status = set_inputs(&plan[i], buf)) > 1) FAIL(i, SET);
         if (plan[i].discrete && set_discrete(&plan[i], i, buf, failure)) return 1;
+        if (plan[i].texts && set_text(&plan[i], i, buf, failure)) return 1;
     }
     for (int64_t i = 0; i < n; i++)
         if ((status = plan[i].do_step(plan[i].handle, t, h, 1)) > 1) FAIL(i, STEP);
@@ -159,6 +260,7 @@ static int step(const cosim_component *plan, int64_t n, int jacobi, double *buf,
         if (plan[i].n_out && (status = plan[i].get_real(plan[i].handle, plan[i].out_vr, plan[i].n_out,
                                                         plan[i].out_val)) > 1) FAIL(i, GET);
         if (plan[i].discrete && get_discrete(&plan[i], i, buf, failure)) return 1;
+        if (plan[i].texts && get_text(&plan[i], i, buf, failure)) return 1;
     }
     return 0;
 #undef FAIL

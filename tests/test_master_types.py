@@ -199,11 +199,12 @@ def pass_through(c_fmus, loop, connections=PASS_ALL, signals=None, record=None, 
                   step=0.25, inputs=signals, record=record, loop=loop, **kw)
 
 
-def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types(c_fmus):
+@pytest.mark.parametrize("loop", ["python", "native"])
+def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types(c_fmus, native, loop):
     """A gets its inputs from input signals, B from A (Gauss-Seidel: A's outputs of this step)."""
-    m = pass_through(c_fmus, "auto", signals=Typed())
+    m = pass_through(c_fmus, loop, signals=Typed())
     r = m.run(2.0)
-    assert m.used_loop == "python"                            # String variables: the Python loop
+    assert m.used_loop == loop
     assert dict(zip(r.names, r.types)) == {
         "A.real_out": "Real", "A.x_exact": "Real", "A.int_out": "Integer", "A.enum_out": "Enumeration",
         "A.bool_out": "Boolean", "A.string_out": "String", "B.real_out": "Real", "B.x_exact": "Real",
@@ -218,19 +219,20 @@ def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types
     assert r["A.string_out"][0] == "a:" and r["B.string_out"][0] == ""
 
 
-def test_integer_enumeration_and_boolean_variables_step_bit_for_bit_in_both_loops(c_fmus, native):
-    record = [f"{c}.{v}" for c in "AB" for v in ("real_out", "int_out", "enum_out", "bool_out")]
-    for algorithm in ("gauss-seidel", "jacobi"):
-        py, c = both(lambda loop: pass_through(c_fmus, loop, PASS_ALL[:4], Typed(with_string=False), record,
-                                               algorithm=algorithm), 2.0)
-        assert_identical(py, c)
-        assert py.types == c.types == ["Real", "Integer", "Enumeration", "Boolean"] * 2
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_every_type_steps_bit_for_bit_in_both_loops(c_fmus, native, algorithm):
+    """The same columns, values and String table; a String that comes back is added again, in both."""
+    class Back(Typed):                                        # "x" and "y" by turns: A.string_out changes each step
+        def values_at(self, times):
+            values = super().values_at(times)
+            values[-1] = ["xy"[k % 2] for k in range(len(times))]
+            return values
 
-
-def test_the_native_loop_refuses_string_variables_by_name(c_fmus):
-    with pytest.raises(ConfigurationError, match=r"the native stepping loop does not step String variables "
-                                                 r"\(A.string_out, B.string_out, B.string_in\): loop='auto'"):
-        pass_through(c_fmus, "native").run(1.0)
+    py, c = both(lambda loop: pass_through(c_fmus, loop, signals=Back(), algorithm=algorithm), 5.0)
+    assert_identical(py, c)
+    assert py.types == c.types and py.strings == c.strings
+    assert py["B.string_out"].tolist() == c["B.string_out"].tolist()
+    assert len(py.strings) > 20 and set(py.strings) == {"", "a:", "x", "y", "a:x", "a:y"}
 
 
 def test_transforms_connect_different_types_in_both_loops(c_fmus, native):
@@ -373,11 +375,13 @@ def test_the_csv_metadata_gives_each_columns_datatype(c_fmus):
                      "B.enum_out": "integer", "B.bool_out": "boolean", "B.string_out": "string"}
 
 
-def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, tmp_path, monkeypatch):
+@pytest.mark.parametrize("loop", ["python", "native"])
+def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, native, tmp_path, monkeypatch,
+                                                                              loop):
     from cosim.result import CsvStream
 
     monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)               # a row at a time
-    m = pass_through(c_fmus, "python", signals=Typed())
+    m = pass_through(c_fmus, loop, signals=Typed())
     stream = CsvStream(tmp_path / "s.csv", ["time", *m.recorded_names], types=m.recorded_types, strings=m.strings)
     r = m.run(2.0, on_rows=stream.rows)
     assert stream.close() == len(r) == 9
