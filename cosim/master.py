@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import difflib
 import hashlib
 import itertools
 import logging
@@ -248,14 +249,23 @@ def _qualified(name: str) -> tuple[str, str]:
 
 
 def no_such_variable(comp: str, kind: str, var: str, valid: Sequence[str], model: str, path) -> str:
-    """The message for a name the component's FMU lacks: the valid names, or what the file holds instead."""
+    """The message for a name the component's FMU lacks: the valid names and the closest of them; for a
+    file named like one of the project's FMUs that holds another model, what the file holds."""
+    from cosim.build import FMU_SOURCES
+
     path = Path(path)
-    if model != path.stem:
+    if model != path.stem and path.stem in FMU_SOURCES:
         return (f"{comp} has no {kind} {var!r}: its FMU file {str(path)!r} holds the model {model!r}, "
                 f"not {path.stem!r}, and {model!r} has no such variable")
     if not valid:
         return f"{comp} has no {kind} {var!r}: the model {model!r} has no {kind} at all"
-    return f"{comp} has no {kind} {var!r}: valid names are {', '.join(valid)}"
+    return f"{comp} has no {kind} {var!r}: valid names are {', '.join(valid)}{_closest(var, valid)}"
+
+
+def _closest(name: str, valid: Sequence[str]) -> str:
+    """`` (did you mean 'x'?)`` for the valid name closest to a misspelt one, else ``""``."""
+    close = difflib.get_close_matches(name, list(valid), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 @dataclass
@@ -406,7 +416,7 @@ class Master:
                 raise ConfigurationError(f"{sc}.{sv.name} -> {dc}.{dv.name}: only Real connections are supported")
         self.parameters = []
         for qname, value in (parameters or {}).items():
-            comp, var = self._variable(qname, ("parameter", "input"))
+            comp, var = self._start_variable(qname)
             self.parameters.append((comp, var, _convert(qname, var, value, self.components[comp].md.modelName)))
         if record is None:
             record = [f"{c.name}.{v.name}" for c in self.components.values()
@@ -427,7 +437,7 @@ class Master:
         comp, var = _qualified(qname)
         if comp not in self.components:
             raise ConfigurationError(f"unknown component {comp!r} in {qname!r}: components are "
-                                     f"{', '.join(self.components)}")
+                                     f"{', '.join(self.components)}{_closest(comp, list(self.components))}")
         variables = self.components[comp].vars
         wanted = (causality,) if isinstance(causality, str) else causality
         if var not in variables or (wanted and variables[var].causality not in wanted):
@@ -436,6 +446,24 @@ class Master:
             c = self.components[comp]
             raise ConfigurationError(no_such_variable(comp, kind, var, valid, c.md.modelName, c.path))
         return comp, variables[var]
+
+    def _start_variable(self, qname: str):
+        """The component and variable of a start value's name: one that FMI 2.0 lets a host set before
+        initialisation (:func:`start_value_refusal`), else ConfigurationError saying why not."""
+        comp, name = _qualified(qname)
+        if comp in self.components and name in self.components[comp].vars:
+            var = self.components[comp].vars[name]
+            why = start_value_refusal(var)
+            if why is not None:
+                raise ConfigurationError(f"{qname} takes no start value: it {why}; FMI 2.0 lets a host set "
+                                         "parameters, inputs and variables with initial exact or approx")
+            return comp, var
+        c = self.components.get(comp)
+        if c is None:
+            return self._variable(qname, None)              # names the unknown component
+        valid = sorted(v for v, sv in c.vars.items() if sv.causality in ("parameter", "input")
+                       and start_value_refusal(sv) is None)
+        raise ConfigurationError(no_such_variable(comp, "parameter or input", name, valid, c.md.modelName, c.path))
 
     # --- running -------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0,
@@ -633,6 +661,14 @@ class Master:
                 f"use --output-interval or a shorter --stop-time")
 
     def _instantiate(self, start_time):
+        """Instantiate and initialise every component, in FMI 2.0's order (as fmpy does).
+
+        Per component fmi2Instantiate and fmi2SetupExperiment, then the start values
+        (:attr:`parameters`), then fmi2EnterInitializationMode of every component, the
+        initialisation exchange (:meth:`_exchange_initial_values`) and fmi2ExitInitializationMode
+        of every component. An FMU that logs an error while it exits initialisation has refused
+        its parameters, even if the call returns fmi2OK.
+        """
         self._callbacks = cb = _callbacks(self._logger)
         for comp in self.components.values():
             md = comp.md
@@ -642,23 +678,106 @@ class Master:
                        lambda s=comp.slave: s.instantiate(callbacks=cb, loggingOn=True))
             self._call(comp, "fmi2SetupExperiment", start_time,
                        lambda s=comp.slave: s.setupExperiment(startTime=start_time))
-            self._call(comp, "fmi2EnterInitializationMode", start_time, comp.slave.enterInitializationMode)
         for comp_name, var, value in self.parameters:
             comp = self.components[comp_name]
-            setter = {"Real": comp.slave.setReal, "Integer": comp.slave.setInteger,
-                      "Boolean": comp.slave.setBoolean, "String": comp.slave.setString}[var.type]
             self._call(comp, f"set {var.name} = {value!r}", start_time,
-                       lambda: setter([var.valueReference], [value]))
+                       lambda: _set_value(comp.slave, var, value))
+        for comp in self.components.values():
+            self._call(comp, "fmi2EnterInitializationMode", start_time, comp.slave.enterInitializationMode)
+        self._exchange_initial_values(start_time)
         for comp in self.components.values():
             before = len(self._logger.messages.get(comp.name, []))
             self._call(comp, "fmi2ExitInitializationMode", start_time, comp.slave.exitInitializationMode)
             comp.terminable = True
-            # an FMU that logs an error here has refused its parameters even if the call says OK
             logged = self._logger.messages.get(comp.name, [])[before:]
             errors = [m for m in logged if m.startswith(("[error]", "[fatal]"))]
             if errors:
                 comp.terminable = False
                 raise CoSimulationError(comp.name, "fmi2ExitInitializationMode", start_time, "error", errors)
+
+    def _links(self) -> list[tuple]:
+        """Each connection as (source component, its variable, destination component, its variable,
+        transform or None)."""
+        return [(c[0][0], c[0][1], c[1][0], c[1][1], c[2] if len(c) > 2 else None) for c in self.connections]
+
+    def _exchange_initial_values(self, t: float) -> None:
+        """In initialisation mode, hand every connected output to its inputs in dependency order.
+
+        The order is a topological one of the graph whose edges run from each output to the
+        inputs it is connected to and from each input to the outputs of its component that
+        depend on it at initialisation (:func:`initial_dependencies`): each output is read once
+        the inputs it depends on are set, so the first row is consistent. Values of every FMI 2.0
+        type pass, through the connection's transform if it has one. An algebraic loop (outputs
+        that depend, through connections, on themselves) is solved by fixed-point iteration, its
+        components in stepping order, until no output in it changes by more than
+        :data:`INIT_RTOL` relative plus :data:`INIT_ATOL` (discrete values: not at all) from one
+        sweep to the next; one that has not converged after :data:`INIT_SWEEPS` sweeps is a
+        ConfigurationError naming the loop's variables.
+        """
+        links = self._links()
+        if not links:
+            return
+        feeds = {(dc, dv.name): (sc, sv, transform) for sc, sv, dc, dv, transform in links}
+        variables = {("out", sc, sv.name): sv for sc, sv, _, _, _ in links}
+        variables.update({("in", dc, dv.name): dv for _, _, dc, dv, _ in links})
+        edges = {node: [] for node in variables}
+        for sc, sv, dc, dv, _ in links:
+            if ("in", dc, dv.name) not in edges[("out", sc, sv.name)]:
+                edges[("out", sc, sv.name)].append(("in", dc, dv.name))
+        depends = {}
+        for kind, comp, name in list(variables):
+            if kind == "out":
+                if comp not in depends:
+                    depends[comp] = initial_dependencies(self.components[comp].md)
+                for u in sorted(depends[comp].get(name, ())):
+                    if ("in", comp, u) in edges:
+                        edges[("in", comp, u)].append(("out", comp, name))
+        values: dict[tuple[str, str], Any] = {}          # (component, output) -> its value now
+
+        def get(comp_name, var):
+            comp = self.components[comp_name]
+            values[(comp_name, var.name)] = self._call(comp, f"fmi2Get{_fmi_type(var)} {var.name}", t,
+                                                       lambda: _get_value(comp.slave, var))
+
+        def put(comp_name, var):
+            sc, sv, transform = feeds[(comp_name, var.name)]
+            value = values[(sc, sv.name)]
+            comp = self.components[comp_name]
+            if transform is not None:
+                try:
+                    value = transform(value)
+                except (KeyError, ValueError, TypeError) as exc:
+                    raise CoSimulationError(comp_name, f"{sc}.{sv.name} -> {comp_name}.{var.name}", t, "error",
+                                            [str(exc.args[0]) if exc.args else str(exc)]) from None
+            self._call(comp, f"fmi2Set{_fmi_type(var)} {var.name}", t, lambda: _set_value(comp.slave, var, value))
+
+        for group in _strongly_connected(edges):
+            if len(group) == 1:
+                kind, comp_name, name = group[0]
+                (get if kind == "out" else put)(comp_name, variables[group[0]])
+                continue
+            outputs = [n for n in group if n[0] == "out"]
+            for _, comp_name, name in outputs:
+                get(comp_name, variables[("out", comp_name, name)])
+            members = [c for c in self.order if any(n[1] == c for n in group)]
+            for _ in range(INIT_SWEEPS):
+                before = {(c, n): values[(c, n)] for _, c, n in outputs}
+                for comp_name in members:
+                    for node in group:
+                        if node[0] == "in" and node[1] == comp_name:
+                            put(comp_name, variables[node])
+                    for node in group:
+                        if node[0] == "out" and node[1] == comp_name:
+                            get(comp_name, variables[node])
+                if all(_settled(before[key], values[key]) for key in before):
+                    break
+            else:
+                worst = max(before, key=lambda key: _change(before[key], values[key]))
+                names = ", ".join(f"{c}.{n}" for _, c, n in group)
+                raise ConfigurationError(
+                    f"the algebraic loop at initialisation through {names} has not converged after {INIT_SWEEPS} "
+                    f"sweeps (relative tolerance {INIT_RTOL:g}, absolute {INIT_ATOL:g}): {worst[0]}.{worst[1]} went "
+                    f"from {before[worst]!r} to {values[worst]!r} in the last one")
 
     def _call(self, comp, call, t, fn):
         try:
@@ -934,17 +1053,23 @@ VALUE_NAMES: dict[tuple[str, str], tuple[str, ...]] = {
 
 def _named(qname: str, value, names: Sequence[str]) -> int:
     """The code of a named Integer value (a name or one of the integers), or a one-line ConfigurationError."""
-    if isinstance(value, str) and value.strip() in names:
-        return names.index(value.strip())
+    return _choice(qname, value, [(name, code) for code, name in enumerate(names)])
+
+
+def _choice(qname: str, value, items: Sequence[tuple[str, int]]) -> int:
+    """The code of one of ``items`` (name, code), given by its name or its code, or ConfigurationError."""
+    codes = dict(items)
+    if isinstance(value, str) and value.strip() in codes:
+        return codes[value.strip()]
     try:
         if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
             raise ValueError
         code = int(value, 10) if isinstance(value, str) else int(value)
-        if 0 <= code < len(names):
+        if code in codes.values():
             return code
     except (TypeError, ValueError):
         pass
-    accepted = ", ".join(f"{name} ({code})" for code, name in enumerate(names))
+    accepted = ", ".join(f"{name} ({code})" for name, code in items)
     raise ConfigurationError(f"{qname} = {value!r} is not a known value: give one of {accepted}")
 
 
@@ -953,45 +1078,199 @@ INT32 = (-2**31, 2**31 - 1)
 
 
 def _convert(qname: str, var, value, model: str | None = None):
-    """A parameter value of the variable's FMI type, or ConfigurationError.
+    """A start value of the variable's FMI type within its declared range, or ConfigurationError.
 
-    ``model`` is the FMU's model name: an Integer in :data:`VALUE_NAMES` also takes its names.
+    ``model`` is the FMU's model name: an Integer in :data:`VALUE_NAMES` also takes its names. An
+    Enumeration takes an item's name or its number. The range is the variable's ``min`` and ``max``
+    (else its declared type's).
     """
     t = var.type
     names = VALUE_NAMES.get((model, var.name)) if t == "Integer" else None
     if names is not None:
-        return _named(qname, value, names)
+        return _in_range(qname, var, _named(qname, value, names))
+    if t == "Enumeration":
+        items = getattr(getattr(var, "declaredType", None), "items", None) or []
+        return _in_range(qname, var, _choice(qname, value, [(item.name, int(item.value)) for item in items]))
+    converted = _of_type(t, value)
+    if converted is None:
+        accepted = {"Real": "a finite number", "Integer": f"a whole number from {INT32[0]} to {INT32[1]}",
+                    "Boolean": "true or false", "String": "a string"}.get(t, t)
+        raise ConfigurationError(f"{qname} = {value!r}: {qname} is {t}, give {accepted}")
+    return _in_range(qname, var, converted) if t in ("Real", "Integer") else converted
+
+
+def _of_type(t: str, value):
+    """``value`` as a Real (finite float), Integer (int32), Boolean or String; None if it is none."""
     try:
         if t == "Real":
             if isinstance(value, bool):
-                raise ValueError
+                return None
             v = float(value)
-            if not math.isfinite(v):
-                raise ValueError
-            return v
+            return v if math.isfinite(v) else None
         if t == "Integer":
             if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError
+                return None
             code = int(value) if not isinstance(value, str) else int(value, 10)
-            if not INT32[0] <= code <= INT32[1]:             # an fmi2Integer is a C int: it would wrap
-                raise ValueError
-            return code
+            return code if INT32[0] <= code <= INT32[1] else None   # an fmi2Integer is a C int: it would wrap
         if t == "Boolean":
             if isinstance(value, str):
-                lowered = value.strip().lower()
-                if lowered in ("true", "1", "yes", "on"):
-                    return True
-                if lowered in ("false", "0", "no", "off"):
-                    return False
-                raise ValueError
-            if value in (0, 1, True, False):
-                return bool(value)
-            raise ValueError
+                return {"true": True, "1": True, "yes": True, "on": True,
+                        "false": False, "0": False, "no": False, "off": False}.get(value.strip().lower())
+            return bool(value) if value in (0, 1, True, False) else None
         if t == "String":
             return str(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         pass
-    accepted = {"Real": "a finite number", "Integer": f"a whole number from {INT32[0]} to {INT32[1]}",
-                "Boolean": "true or false",
-                "String": "a string"}.get(t, t)
-    raise ConfigurationError(f"{qname} = {value!r}: {qname} is {t}, give {accepted}")
+    return None
+
+
+def _number(x) -> str:
+    """A number as a user wrote it: 2 for 2.0, 0.3 for 0.3."""
+    if isinstance(x, float) and x.is_integer() and abs(x) < 1e16:
+        return str(int(x))
+    return repr(x)
+
+
+def declared_range(var) -> tuple[Any, Any]:
+    """The ``min`` and ``max`` of a Real, Integer or Enumeration variable (else of its declared type), of
+    the variable's Python type; None where none is declared (or it is no number)."""
+    kind = float if var.type == "Real" else int
+    bounds = []
+    for side in ("min", "max"):
+        text = getattr(var, side, None)
+        if text is None:
+            text = getattr(getattr(var, "declaredType", None), side, None)
+        try:
+            bounds.append(None if text is None else kind(float(text)) if kind is int else kind(text))
+        except (TypeError, ValueError):
+            bounds.append(None)
+    return bounds[0], bounds[1]
+
+
+def _in_range(qname: str, var, value):
+    """``value`` if it lies within the variable's declared range, else ConfigurationError naming the range
+    (in the variable's unit, if it declares one other than 1)."""
+    lo, hi = declared_range(var)
+    if (lo is None or value >= lo) and (hi is None or value <= hi):
+        return value
+    unit = getattr(var, "unit", None) or getattr(getattr(var, "declaredType", None), "unit", None)
+    unit = f" {unit}" if unit and unit != "1" else ""
+    span = f" (range {_number(lo)} to {_number(hi)}{unit})" if lo is not None and hi is not None else ""
+    below = lo is not None and value < lo
+    raise ConfigurationError(f"{qname} = {_number(value)}{unit} is {'below its minimum' if below else 'above its maximum'} "
+                             f"{_number(lo if below else hi)}{unit}{span}")
+
+
+def start_value_refusal(var) -> str | None:
+    """Why FMI 2.0 lets no host give ``var`` a start value, or None if it does.
+
+    A host may set, before initialisation, parameters (variability fixed or tunable), inputs, and
+    variables with ``initial`` exact or approx (an output with initial exact, for one).
+    """
+    if var.variability == "constant":
+        return f"is a constant (its value {var.start} is fixed by the FMU)"
+    if var.causality == "independent":
+        return "is the independent variable (time): give the start time instead"
+    if var.causality == "calculatedParameter":
+        return "is a calculatedParameter: the FMU computes it from its parameters"
+    if var.causality in ("parameter", "input") or var.initial in ("exact", "approx"):
+        return None
+    return f"is {_article(var.causality)} {var.causality} the FMU calculates (initial=\"{var.initial or 'calculated'}\")"
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
+#: the initialisation exchange's algebraic loops: relative and absolute tolerance, most sweeps
+INIT_RTOL, INIT_ATOL, INIT_SWEEPS = 1e-10, 1e-12, 100
+
+
+def _settled(old, new) -> bool:
+    """Whether an output in an algebraic loop has stopped changing: Reals within the tolerances."""
+    if isinstance(new, float) and isinstance(old, float):
+        return abs(new - old) <= INIT_ATOL + INIT_RTOL * abs(new)
+    return new == old
+
+
+def _change(old, new) -> float:
+    if isinstance(new, float) and isinstance(old, float):
+        return abs(new - old) if math.isfinite(new - old) else math.inf
+    return 0.0 if new == old else math.inf
+
+
+def initial_dependencies(md) -> dict[str, set[str]]:
+    """Per output of a model description: the inputs its value depends on in initialisation mode.
+
+    From the output's ModelStructure ``InitialUnknowns`` entry, else its ``Outputs`` entry: no
+    ``dependencies`` attribute (or no entry) means every input, an empty one none.
+    """
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    listed = {u.variable.name: u.dependencies for u in md.outputs}
+    listed.update({u.variable.name: u.dependencies for u in md.initialUnknowns if u.variable.causality == "output"})
+    return {v.name: set(inputs) if listed.get(v.name) is None else {d.name for d in listed[v.name]} & inputs
+            for v in md.modelVariables if v.causality == "output"}
+
+
+def _strongly_connected(edges: Mapping[Any, Sequence[Any]]) -> list[list]:
+    """The strongly connected components of a directed graph, in topological order (Kosaraju's
+    algorithm, without recursion); nodes within one in the order ``edges`` lists them."""
+    finished, seen = [], set()
+    for root in edges:
+        if root in seen:
+            continue
+        seen.add(root)
+        stack = [(root, iter(edges[root]))]
+        while stack:
+            node, rest = stack[-1]
+            for nxt in rest:
+                if nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, iter(edges[nxt])))
+                    break
+            else:
+                stack.pop()
+                finished.append(node)
+    reverse = {node: [] for node in edges}
+    for node, targets in edges.items():
+        for nxt in targets:
+            reverse[nxt].append(node)
+    rank = {node: i for i, node in enumerate(edges)}
+    groups, done = [], set()
+    for root in reversed(finished):
+        if root in done:
+            continue
+        done.add(root)
+        group, todo = [], [root]
+        while todo:
+            node = todo.pop()
+            group.append(node)
+            for prev in reverse[node]:
+                if prev not in done:
+                    done.add(prev)
+                    todo.append(prev)
+        groups.append(sorted(group, key=rank.__getitem__))
+    return groups
+
+
+def _fmi_type(var) -> str:
+    """The FMI 2.0 access functions' type of a variable: an Enumeration is an Integer."""
+    return "Integer" if var.type == "Enumeration" else var.type
+
+
+def _get_value(slave: FMU2Slave, var):
+    """One variable's value, of its Python type (float, int, bool, str)."""
+    t = _fmi_type(var)
+    value = getattr(slave, f"get{t}")([var.valueReference])[0]
+    if t == "Boolean":
+        return bool(value)
+    if t == "String":
+        return value.decode("utf-8", "replace") if value is not None else ""
+    return value
+
+
+def _set_value(slave: FMU2Slave, var, value) -> None:
+    """Set one variable of any FMI 2.0 type."""
+    t = _fmi_type(var)
+    kind = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[t]
+    getattr(slave, f"set{t}")([var.valueReference], [kind(value)])

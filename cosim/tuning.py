@@ -210,7 +210,8 @@ class GbEstimate:
     window : tuple of float
         The fitted time window [s].
     unit : str
-        GB's unit from the model description, ``"m/(A.s2)"`` (``"?"`` for a variable without one).
+        GB's unit from the model description, ``"m/(A.s2)"``; where the FMU declares no unit for the
+        output or the input, which: ``"(the FMU declares no units for y and u)"``.
     """
 
     GB: float
@@ -315,7 +316,10 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
         raise ValueError(f"GB = {GB:.4g}: the acceleration did not grow with the input ({accelerations[0]:.4g} at "
                          f"{amplitudes[0]!r}, {accelerations[1]:.4g} at {amplitudes[1]!r}); try a larger amplitude "
                          "or a shorter duration")
-    unit = f"{units[output] or '?'}/({units[input] or '?'}.s2)"
+    missing = [name for name in (output, input) if not units[name]]
+    unit = (f"{units[output]}/({units[input]}.s2)" if not missing else
+            f"(the FMU declares no unit for {missing[0]})" if len(missing) == 1 else
+            f"(the FMU declares no units for {output} and {input})")
     return GbEstimate(GB=float(GB), amplitudes=amplitudes, accelerations=tuple(accelerations),
                       window=(float(skip), float(duration)), unit=unit)
 

@@ -385,7 +385,7 @@ def test_no_such_variable_messages():
     assert no_such_variable("B", "input", "i", ["a", "b"], "B", "f/B.fmu") == "B has no input 'i': valid names are a, b"
     assert no_such_variable("B", "input", "i", [], "B", "f/B.fmu") == \
         "B has no input 'i': the model 'B' has no input at all"
-    assert "holds the model 'T', not 'B'" in no_such_variable("B", "input", "i", ["a"], "T", "f/B.fmu")
+    assert "holds the model 'T', not 'BeltDrive'" in no_such_variable("B", "input", "i", ["a"], "T", "f/BeltDrive.fmu")
 
 
 def test_range_messages_leave_out_a_unit_of_one():
@@ -398,7 +398,7 @@ def test_range_messages_leave_out_a_unit_of_one():
 
 def test_cli_range_message_has_no_unit_of_one(fmus, tmp_path):
     proc = cosim("run", "belt-sigmoid", "--set", "BeltDrive.substeps=0", "--out", str(tmp_path / "o"))
-    one_line_error(proc, "substeps = 0 is out of range: must be >= 1")
+    one_line_error(proc, "BeltDrive.substeps = 0 is below its minimum 1")   # the declared range, checked first
 
 
 def _fake_study(statuses):

@@ -155,7 +155,7 @@ def test_closed_loop_in_a_c_process_equals_our_master_bit_for_bit(name, algorith
 
 
 def test_c_host_reports_the_call_an_fmu_refuses_with_its_log_message(loop_host, fmus, unzip_root, tmp_path):
-    exp = replace(get_experiment("belt-sigmoid").with_parameters({"BeltDrive.m_load": -1.0}), stop_time=0.01)
+    exp = replace(get_experiment("belt-sigmoid").with_parameters({"BeltDrive.c_spec": 0.0}), stop_time=0.01)
     system = tmp_path / "system.txt"
     write_system(exp, fmus, unzip_root, system, ["BeltDrive.y_true"])
     done = run_loop_host(loop_host, system)
@@ -166,7 +166,7 @@ def test_c_host_reports_the_call_an_fmu_refuses_with_its_log_message(loop_host, 
     assert done.returncode == 1, done.stderr
     assert done.stdout == "", "no row after a failed initialisation"
     assert "host: fmi2ExitInitializationMode of BeltDrive at t = 0 returned status 3" in done.stderr, done.stderr
-    assert "m_load = -1.0 kg is out of range" in done.stderr, done.stderr
+    assert "c_spec = 0.0 N is out of range" in done.stderr, done.stderr
     for message in err.messages:               # the FMU's own words reach the C logger as our master's
         assert message.split("] ", 1)[1] in done.stderr
     assert not NULL_SEEN.search(done.stderr), done.stderr

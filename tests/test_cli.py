@@ -32,7 +32,7 @@ def cosim(*args, cwd=ROOT):
     (["run", "belt-sigmoid", "--stop-time", "0"], "--stop-time 0.0: must be > 0"),
     (["run", "belt-sigmoid", "--stop-time", "0.00015"], "does not divide the run"),
     (["run", "belt-sigmoid", "--out", "/proc/no-such-folder"], "cannot write there"),
-    (["run", "belt-sigmoid", "--set", "BeltDrive.m_load=-1"], "m_load = -1.0 kg is out of range: must be >= 0"),
+    (["run", "belt-sigmoid", "--set", "BeltDrive.m_load=-1"], "BeltDrive.m_load = -1 kg is below its minimum 0 kg"),
     (["run", "belt-sigmoid", "--set", "Trajectory.shape=square"],
      "Trajectory.shape = 'square' is not a known value: give one of sigmoid (0), pulse (1), sine (2)"),
     (["run", "belt-sigmoid", "--set", "Trajectory.shape=3"], "give one of sigmoid (0), pulse (1), sine (2)"),

@@ -80,8 +80,8 @@ def test_fmu_error_mid_run_names_fmu_call_time_and_message_and_keeps_the_result(
 
 
 def test_initialisation_error_is_reported_with_the_parameter(fmus):
-    m = Master({"BeltDrive": fmus["BeltDrive"]}, parameters={"BeltDrive.m_load": -3.0})
-    with pytest.raises(CoSimulationError, match=r"m_load = -3.0 kg is out of range: must be >= 0"):
+    m = Master({"BeltDrive": fmus["BeltDrive"]}, parameters={"BeltDrive.c_spec": 0.0})   # declared min 0 holds
+    with pytest.raises(CoSimulationError, match=r"c_spec = 0.0 N is out of range: must be > 0"):
         m.run(0.01)
 
 

@@ -19,7 +19,7 @@ import pytest
 from fmpy import read_model_description
 
 from cosim.experiments import EXPERIMENTS, Channel, Experiment, load_experiment
-from cosim.master import CoSimulationError, Master
+from cosim.master import CoSimulationError, ConfigurationError, Master
 from cosim.runner import run_experiment
 from cosim.ssp import export_ssp, load_ssp
 from cosim.sweep import sweep
@@ -125,15 +125,23 @@ def test_the_c_plant_follows_its_equations_and_sticks_below_breakaway(carriage):
 
 
 @pytest.mark.parametrize("name, value, message", [
-    ("m", -1.0, "m = -1 kg is out of range"),
+    ("m", 0.0, "m = 0 kg is out of range"),
     ("Kf", 0.0, "Kf = 0 N/A is out of range"),
-    ("b", -1.0, "b = -1 N.s/m is out of range"),
-    ("F_c", -0.5, "F_c = -0.5 N is out of range"),
-    ("substeps", 0, "substeps = 0 is out of range"),
 ])
 def test_the_c_plant_refuses_a_bad_parameter_by_name(carriage, name, value, message):
     with pytest.raises(CoSimulationError, match=message):
         Master({"P": carriage}, (), parameters={f"P.{name}": value}).run(0.01)
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("m", -1.0, "P.m = -1 kg is below its minimum 0 kg"),
+    ("b", -1.0, "P.b = -1 N.s/m is below its minimum 0 N.s/m"),
+    ("F_c", -0.5, "P.F_c = -0.5 N is below its minimum 0 N"),
+    ("substeps", 0, "P.substeps = 0 is below its minimum 1"),
+])
+def test_a_value_below_the_c_plants_declared_minimum_is_refused_before_the_run(carriage, name, value, message):
+    with pytest.raises(ConfigurationError, match=f"^{message}$"):
+        Master({"P": carriage}, (), parameters={f"P.{name}": value})
 
 
 # --- the user's gains ------------------------------------------------------------------------

@@ -63,7 +63,7 @@ def test_sweep_on_a_local_cluster_records_failures_and_reproduces(fmus, cluster,
                   progress=False)
     assert [r["run"] for r in first] == [0, 1, 2, 3]
     assert [r["status"] for r in first] == ["ok", "failed", "ok", "ok"]
-    assert "m_load = -1.0 kg is out of range" in first[1]["error"]        # the FMU refused it
+    assert "BeltDrive.m_load = -1 kg is below its minimum 0 kg" in first[1]["error"]   # its declared range
     # each ok row holds the metrics of that run: the same point run here, its metrics recomputed
     # from its own result, and e_rms written out from the recorded columns
     for row, point in zip(first, POINTS):
