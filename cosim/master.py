@@ -792,7 +792,7 @@ class Master:
     def _links(self) -> list[tuple]:
         """Each connection as (source component, its variable, destination component, its variable,
         transform or None)."""
-        return [(c[0][0], c[0][1], c[1][0], c[1][1], c[2] if len(c) > 2 else None) for c in self.connections]
+        return [(sc, sv, dc, dv, self.transforms.get((dc, dv.name))) for (sc, sv), (dc, dv) in self.connections]
 
     def _exchange_initial_values(self, t: float) -> None:
         """In initialisation mode, hand every connected output to its inputs in dependency order.
