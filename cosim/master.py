@@ -783,7 +783,7 @@ class Master:
         self.used_loop = "python" if stepper is None else "native"
         wall0 = _time.perf_counter()
         try:
-            self._instantiate(start_time)
+            self._instantiate(start_time, None if signals is None else signals[0])
             buffer, names = self._wire()
             view = np.frombuffer(buffer, dtype=np.float64) if len(buffer) else np.zeros(0)
             keep_names = self.recorded_names
@@ -972,14 +972,15 @@ class Master:
                 f"t = {stop_time:g} s) needs {_bytes(need)}, more than {what} ({_bytes(budget)}): "
                 f"use --output-interval or a shorter --stop-time")
 
-    def _instantiate(self, start_time):
+    def _instantiate(self, start_time, signals=None):
         """Instantiate and initialise every component, in FMI 2.0's order (as fmpy does).
 
         Per component fmi2Instantiate and fmi2SetupExperiment, then the start values
-        (:attr:`parameters`), then fmi2EnterInitializationMode of every component, the
-        initialisation exchange (:meth:`_exchange_initial_values`) and fmi2ExitInitializationMode
-        of every component. An FMU that logs an error while it exits initialisation has refused
-        its parameters, even if the call returns fmi2OK.
+        (:attr:`parameters`), then fmi2EnterInitializationMode of every component, the input
+        signals' values at the start time (``signals``: one per :attr:`inputs`, as the loop holds
+        them), the initialisation exchange (:meth:`_exchange_initial_values`) and
+        fmi2ExitInitializationMode of every component. An FMU that logs an error while it exits
+        initialisation has refused its parameters, even if the call returns fmi2OK.
         """
         self._callbacks = cb = _callbacks(self._logger)
         for comp in self.components.values():
@@ -996,6 +997,11 @@ class Master:
                        lambda: _set_value(comp.slave, var, value))
         for comp in self.components.values():
             self._call(comp, "fmi2EnterInitializationMode", start_time, comp.slave.enterInitializationMode)
+        for (comp_name, var), value in zip(self.inputs, [] if signals is None else signals):
+            comp = self.components[comp_name]
+            value = self.strings[int(value)] if var.type == "String" else value
+            self._call(comp, f"fmi2Set{_fmi_type(var)} {var.name}", start_time,
+                       lambda: _set_value(comp.slave, var, value))
         self._exchange_initial_values(start_time)
         for comp in self.components.values():
             before = len(self._logger.messages.get(comp.name, []))
@@ -1055,12 +1061,13 @@ class Master:
             sc, sv, transform = feeds[(comp_name, var.name)]
             value = values[(sc, sv.name)]
             comp = self.components[comp_name]
+            if isinstance(transform, ValueMap) and transform.unmapped == "error" and value not in transform.table:
+                shown = ", ".join(_discrete_text(v, sv.type) for v in transform.table)
+                raise CoSimulationError(comp_name, f"the connection {sc}.{sv.name} -> {comp_name}.{var.name}", t,
+                                        "a value its ValueMap does not hold",
+                                        [f"{_discrete_text(value, sv.type)} (mapped are {shown})"])
             if transform is not None:
-                try:
-                    value = transform(value)
-                except (KeyError, ValueError, TypeError) as exc:
-                    raise CoSimulationError(comp_name, f"{sc}.{sv.name} -> {comp_name}.{var.name}", t, "error",
-                                            [str(exc.args[0]) if exc.args else str(exc)]) from None
+                value = transform(value)
             self._call(comp, f"fmi2Set{_fmi_type(var)} {var.name}", t, lambda: _set_value(comp.slave, var, value))
 
         for group in _strongly_connected(edges):

@@ -23,11 +23,11 @@ from tests.test_bad_input import cosim, one_line_error, rewrite
 @pytest.fixture(scope="module")
 def c_fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("c_fmus")
-    return {name: build_c_fmu(name, out) for name in ("TypesPassThrough", "Feedthrough")}
+    return {name: build_c_fmu(name, out) for name in ("TypesPassThrough", "Feedthrough", "IntegerSource")}
 
 
 def first_row(result) -> dict:
-    return {name: float(result[name][0]) for name in result.names}
+    return {name: result[name][0] for name in result.names}
 
 
 # --- start values -----------------------------------------------------------------------------
@@ -51,11 +51,14 @@ def test_start_values_of_every_type_and_of_an_exact_output_give_the_first_row_fm
             "enum_in": "fast", "bool_in": "true", "invert": "1", "string_in": "x", "prefix": "p-"}
     theirs = {**ours, "enum_in": 3, "bool_in": True, "invert": True}
     result = Master({"T": path}, parameters={f"T.{k}": v for k, v in ours.items()}, step=0.1).run(0.5)
+    outputs = ["real_out", "x_exact", "int_out", "enum_out", "bool_out", "string_out"]
     reference = simulate_fmu(str(path), start_values=theirs, stop_time=0.5, step_size=0.1, output_interval=0.1,
-                             output=["real_out", "x_exact"])
+                             output=outputs)
     row = first_row(result)
-    assert row["T.real_out"] == reference["real_out"][0] == 6.5
-    assert row["T.x_exact"] == reference["x_exact"][0] == 2.0
+    assert {name: row[f"T.{name}"] for name in outputs} == {
+        "real_out": 6.5, "x_exact": 2.0, "int_out": 7, "enum_out": 3, "bool_out": False, "string_out": "p-x"}
+    assert {name: row[f"T.{name}"] for name in outputs if name != "string_out"} == \
+        {name: reference[name][0] for name in outputs if name != "string_out"}
     assert result["T.x_exact"] == pytest.approx(reference["x_exact"], rel=1e-12)   # e real_in integrated from 2
 
 
@@ -182,6 +185,47 @@ def test_an_algebraic_loop_that_does_not_converge_is_refused_naming_its_variable
     assert set(message.split(" through ")[1].split(" has ")[0].split(", ")) == {"F.y", "G.u", "G.y", "F.u"}
     assert "has not converged after 100 sweeps (relative tolerance 1e-10, absolute 1e-12)" in message
     assert "\n" not in message
+
+
+def test_values_of_every_type_pass_at_initialisation(c_fmus):
+    """A's outputs from its start values; B's t = 0 row from A's, through connections of every type."""
+    fmus = {"B": c_fmus["TypesPassThrough"], "A": c_fmus["TypesPassThrough"]}
+    links = [(f"A.{t}_out", f"B.{t}_in") for t in ("real", "int", "enum", "bool", "string")]
+    start = {"A.real_in": 1.5, "A.int_in": 4, "A.enum_in": "slow", "A.bool_in": True, "A.string_in": "s",
+             "A.prefix": "a:", "B.prefix": "b:", "B.int_offset": 10, "B.invert": True, "B.gain": 3.0}
+    row = first_row(Master(fmus, links, parameters=start, step=0.1, loop="python").run(0.1))
+    assert {k: row[k] for k in ("B.real_out", "B.int_out", "B.enum_out", "B.bool_out", "B.string_out")} == {
+        "B.real_out": 4.5, "B.int_out": 14, "B.enum_out": 2, "B.bool_out": False, "B.string_out": "b:a:s"}
+
+
+class AtStart:
+    """Input signals that hold one value each (``values``: name -> value)."""
+
+    def __init__(self, values):
+        self.names, self.values = list(values), list(values.values())
+
+    def values_at(self, times):
+        return [[v] * len(times) for v in self.values]
+
+
+def test_input_signals_hold_their_start_values_in_initialisation_mode(c_fmus):
+    """An input signal's value at t0 is set before the exchange: A.y(0) = 3 * 2 + 1, and it reaches B."""
+    fmus = {"A": c_fmus["Feedthrough"], "B": c_fmus["Feedthrough"]}
+    m = Master(fmus, [("A.y", "B.u")], parameters={"A.k": 3.0, "A.b": 1.0}, step=0.1, inputs=AtStart({"A.u": 2.0}))
+    assert first_row(m.run(0.2)) == {"A.y": 7.0, "B.y": 7.0}
+
+
+def test_a_value_a_strict_value_map_does_not_hold_at_initialisation_stops_the_run_at_t0(c_fmus):
+    """S.i1 is 0 at t = 0 and 1 after the first step, which is all B gets while stepping (Gauss-Seidel)."""
+    from cosim.coupling import ValueMap
+    from cosim.master import CoSimulationError
+
+    fmus = {"S": c_fmus["IntegerSource"], "B": c_fmus["TypesPassThrough"]}
+    m = Master(fmus, [("S.i1", "B.bool_in", ValueMap(((1, True),), unmapped="error"))], step=0.5)
+    with pytest.raises(CoSimulationError) as err:
+        m.run(0.5)
+    assert str(err.value) == ("B: the connection S.i1 -> B.bool_in at t = 0 s returned a value its ValueMap "
+                              "does not hold: 0 (mapped are 1)")
 
 
 # --- messages -----------------------------------------------------------------------------------------

@@ -215,7 +215,7 @@ def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types
     assert r["A.bool_out"][1:].tolist() == (k % 2 == 0).tolist() == r["B.bool_out"][1:].tolist()
     assert r.column("B.bool_out").dtype == bool and r.column("B.int_out").dtype == np.int64
     assert r["A.string_out"][1:].tolist() == [f'a:{i},"q"' for i in k] == r["B.string_out"][1:].tolist()
-    assert r["A.string_out"][0] == "a:" and r["B.string_out"][0] == ""
+    assert r["A.string_out"][0] == 'a:0,"q"' == r["B.string_out"][0]     # the initialisation exchange
 
 
 def test_integer_enumeration_and_boolean_variables_step_bit_for_bit_in_both_loops(c_fmus, native):
