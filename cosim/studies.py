@@ -49,6 +49,7 @@ from cosim.tuning import baseline_gains
 from plant_models.belt_drive import BeltDriveParameters
 
 __all__ = ["controllers_study", "CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
+           "project_fmu",
            "Variant", "BELT_VARIANTS", "PIEZO_VARIANTS", "belt_study", "hold_study", "piezo_study",
            "draw_run_figures", "hold_metrics", "RAW", "eta_for_gain"]
 
@@ -96,9 +97,29 @@ def _fmu_variables(fmu: str) -> dict[str, str]:
     return {v.name: v.causality for v in getattr(module, fmu).variables}
 
 
+def project_fmu(fmu: str) -> str | None:
+    """The project FMU that a component's FMU is: a project FMU's name as it is, or for an ``.fmu``
+    file that this project built (its generationTool says so: an FMU of an SSP archive, say) the
+    name of its model; None for any other FMU."""
+    from cosim.build import FMU_SOURCES, built_by_us
+
+    if fmu in FMU_SOURCES:
+        return fmu
+    if not fmu.endswith(".fmu") or not built_by_us(fmu):
+        return None
+    import zipfile
+    from xml.etree import ElementTree
+
+    with zipfile.ZipFile(fmu) as z:
+        model = ElementTree.fromstring(z.read("modelDescription.xml")).get("modelName")
+    return model if model in FMU_SOURCES else None
+
+
 def controller_component(experiment: Experiment) -> tuple[str, str]:
-    """``(component, family)`` of the experiment's controller; family is "siso" or "mimo"."""
-    found = [(c, fam) for c, f in experiment.fmus.items() for fam, fmus in CONTROLLER_FMUS.items() if f in fmus]
+    """``(component, family)`` of the experiment's controller (a project controller FMU, by name or
+    as a file this project built); family is "siso" or "mimo"."""
+    found = [(c, fam) for c, f in experiment.fmus.items() for fam, fmus in CONTROLLER_FMUS.items()
+             if project_fmu(f) in fmus]
     if len(found) != 1:
         raise ValueError(f"experiment {experiment.name!r} has {len(found)} controller components: "
                          "a controller swap needs exactly one")
@@ -108,7 +129,8 @@ def controller_component(experiment: Experiment) -> tuple[str, str]:
 def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = None) -> Experiment:
     """The experiment with its controller replaced by the FMU ``fmu`` (component renamed to ``fmu``).
 
-    Connections, order, channels, controls, weights and the step response's sigma are
+    A controller that already is that project FMU (an SSP archive's copy of it, say) keeps its
+    component name, its FMU file and all its parameters. Otherwise connections, order, channels, controls, weights and the step response's sigma are
     renamed; the old controller's parameters are dropped except the :data:`SHARED` ones
     the new FMU has; controls and weights the new FMU lacks are dropped (and so is a
     step response whose sigma it lacks). ``parameters`` (plain names) are then set on
@@ -125,7 +147,8 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
                          f"{', '.join(CONTROLLER_FMUS[family])}")
     variables = _fmu_variables(fmu)
     outputs = {n for n, c in variables.items() if c == "output"}
-    new = fmu
+    same = fmu == project_fmu(experiment.fmus[old])       # the same FMU: component, file and values kept
+    new = old if same else fmu
     if new != old and new in experiment.fmus:
         raise ValueError(f"experiment {experiment.name!r} already has a component named {new!r}")
 
@@ -137,7 +160,7 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
         comp, _, var = col.partition(".")
         return comp != old or var in outputs
 
-    if new == old:
+    if same:
         params = dict(experiment.parameters)
     else:
         params = {}
@@ -151,7 +174,7 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
         if variables.get(k) != "parameter":
             raise ValueError(f"{fmu} has no parameter {k!r}")
         params[f"{new}.{k}"] = v
-    for src, dst in experiment.connections:
+    for src, dst, *_ in experiment.connections:
         for col, kind in ((src, "output"), (dst, "input")):
             comp, _, var = col.partition(".")
             if comp == old and variables.get(var) != kind:
@@ -161,8 +184,8 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
         step = replace(step, sigma=ren(step.sigma)) if has(step.sigma) else None
     return replace(
         experiment,
-        fmus={(new if c == old else c): (fmu if c == old else f) for c, f in experiment.fmus.items()},
-        connections=tuple((ren(s), ren(d)) for s, d in experiment.connections),
+        fmus={(new if c == old else c): (fmu if c == old and not same else f) for c, f in experiment.fmus.items()},
+        connections=tuple((ren(c[0]), ren(c[1]), *c[2:]) for c in experiment.connections),
         parameters=params,
         order=tuple(new if c == old else c for c in experiment.order),
         channels=tuple(replace(ch, reference=ren(ch.reference), output=ren(ch.output)) for ch in experiment.channels),
@@ -180,7 +203,7 @@ def _nominal(experiment: Experiment, component: str) -> dict:
     """The :data:`NOMINAL` values of the experiment's controller: its parameters, else the FMU's defaults."""
     from cosim.build import FMU_SOURCES
 
-    fmu = experiment.fmus[component]
+    fmu = project_fmu(experiment.fmus[component])
     module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
     defaults = {v.name: v.start for v in getattr(module, fmu).variables}
     values = {n: experiment.parameters.get(f"{component}.{n}", defaults[n]) for n in NOMINAL if n in defaults}
@@ -204,7 +227,7 @@ def apply_controller(experiment: Experiment | str, choice: str) -> Experiment:
         raise KeyError(f"unknown controller {choice!r}: choices are {', '.join(CONTROLLERS)}")
     old, family = controller_component(exp)
     fmu, params = CONTROLLERS[choice][family]
-    derived = baseline_gains(fmu, _nominal(exp, old)) if fmu != exp.fmus[old] else {}
+    derived = baseline_gains(fmu, _nominal(exp, old)) if fmu != project_fmu(exp.fmus[old]) else {}
     swapped = with_controller(exp, fmu, {**derived, **params})
     return replace(swapped, name=f"{exp.name}+{choice}",
                    description=f"{exp.description} [controller: {choice}, {fmu}]")
