@@ -122,7 +122,10 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
         comp, sv = lookup(qname, ("parameter", "input"))
         parameters.append((comp, sv, _convert(qname, sv, value, models[comp].modelName)))
     connections = []
-    for src, dst in exp.connections:
+    for src, dst, *transform in exp.connections:
+        if transform:
+            raise ConfigurationError(f"{src} -> {dst} carries a transform ({transform[0]}), which libcosim, the "
+                                     "container FMU and export-ssp do not apply: run it in our master (cosim run)")
         s, d = lookup(src, ("output",)), lookup(dst, ("input",))
         if s[1].type != "Real" or d[1].type != "Real":
             raise ConfigurationError(f"{src} -> {dst}: only Real connections are supported")

@@ -104,6 +104,40 @@ def _archive(path, fmus, stage, ssd=SSD, extra=None):
     return path
 
 
+#: the same system as an experiment file (the FMU paths filled in)
+TOML = """name = "stage"
+stop_time = 0.3
+step = 1e-4
+order = ["Controller", "Stage", "Reference"]
+connections = [["Reference.y", "Controller.y_ref"], ["Reference.dy", "Controller.dy_ref"],
+               ["Stage.y", "Controller.y"], ["Controller.u", "Stage.u"]]
+[components]
+Controller = "AdalineSmc"
+Stage = "{stage}"
+Reference = "Trajectory"
+[parameters.Controller]
+GB = 10.0
+eta = 3.969e-4
+f_velocity = 500.0
+anti_windup = true
+[parameters.Stage]
+m = 2.0
+[parameters.Reference]
+A = 0.02
+a = 40.0
+t0 = 0.15
+shape = 0
+"""
+
+
+def _same_csv(a, b):
+    """Two result.csv files hold the same columns and values."""
+    ra, rb = Result.from_csv(a), Result.from_csv(b)
+    assert ra.names == rb.names
+    np.testing.assert_array_equal(ra.data, rb.data)
+    return ra
+
+
 def test_a_hand_written_archive_runs_in_our_master(fmus, stage_fmu, tmp_path, capsys):
     ssp = _archive(tmp_path / "stage.ssp", fmus, stage_fmu)
     exp = load_ssp(ssp, step=1e-4, extract_to=tmp_path / "x")
@@ -112,23 +146,26 @@ def test_a_hand_written_archive_runs_in_our_master(fmus, stage_fmu, tmp_path, ca
     assert exp.parameters["Controller.anti_windup"] is True                # inline, with its type
     assert exp.parameters["Reference.A"] == 0.02                           # system level, system name dropped
     assert exp.start_time == 0.0 and exp.stop_time == 0.3
+    toml = tmp_path / "stage.toml"
+    toml.write_text(TOML.format(stage=stage_fmu))
     out = tmp_path / "out"
     assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(out)]) == 0
-    r = Result.from_csv(out / "result.csv")
+    assert main(["run", str(toml), "--out", str(tmp_path / "toml")]) == 0
+    r = _same_csv(out / "result.csv", tmp_path / "toml" / "result.csv")      # the TOML system, value for value
     e = r["Reference.y"] - r["Stage.y"]
     assert len(r) == 3001
-    # the controller tracks the 20 mm sigmoid on the 2 kg stage: 40 um rms, 22 um at the end
-    # (measured); bounds 2x and 2.2x
-    assert np.sqrt(np.mean(e ** 2)) < 8e-5 and abs(e[-1]) < 5e-5
-    assert np.max(np.abs(r["Stage.y"])) > 0.019                            # it did move
+    # the controller tracks the 20 mm sigmoid on the 2 kg stage (measured: e_rms 40.0 um, 22.4 um at the end)
+    assert np.sqrt(np.mean(e ** 2)) == pytest.approx(3.998e-5, rel=1e-3)
+    assert abs(e[-1]) == pytest.approx(2.235e-5, rel=1e-3)
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["provenance"]["experiment_source"] == str(ssp.resolve())
     assert summary["parameters"]["Stage.m"] == 2.0
-    # the same with another algorithm and order, as a user asks for them
-    assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(tmp_path / "j"), "--algorithm", "jacobi",
-                 "--stop-time", "0.05"]) == 0
-    assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(tmp_path / "o"), "--order",
-                 "Reference,Controller,Stage", "--stop-time", "0.05"]) == 0
+    # another algorithm and another order, as a user asks for them: the TOML system's run with the same
+    for extra, name in ((["--algorithm", "jacobi"], "j"), (["--order", "Reference,Controller,Stage"], "o")):
+        more = [*extra, "--stop-time", "0.05"]
+        assert main(["run", str(ssp), "--step-size", "1e-4", "--out", str(tmp_path / name), *more]) == 0
+        assert main(["run", str(toml), "--out", str(tmp_path / f"{name}-toml"), *more]) == 0
+        _same_csv(tmp_path / name / "result.csv", tmp_path / f"{name}-toml" / "result.csv")
 
 
 def test_the_export_round_trip_is_the_experiment_bit_for_bit(fmus, tmp_path):
@@ -150,7 +187,7 @@ def test_the_export_round_trip_is_the_experiment_bit_for_bit(fmus, tmp_path):
     (lambda s: s.replace("resources/stage.ssv", "resources/none.ssv"),
      "the parameter binding's source 'resources/none.ssv' is not in the archive"),
     (lambda s: s.replace('<ssd:Component name="Reference" source="resources/Trajectory.fmu"/>',
-                         '<ssd:System name="inner"/>'), "element 'inner' is a sub-system"),
+                         '<ssd:System name="inner"/>'), "element 'inner' uses a nested ssd:System"),
     (lambda s: s.replace('"Reference.a"', '"Ref.a"'), "system parameter 'Ref.a' names no component"),
     (lambda s: s.replace('<ssv:Real value="10.0"/>', '<ssv:Real value="much"/>'), "'much' is not a valid ssv:Real value"),
 ])
