@@ -548,21 +548,21 @@ def _mapping(where: str, el, kind: str, source_var, target_var) -> ValueMap:
     pairs = []
     for entry in el.findall("ssc:MapEntry", NAMESPACES):
         s, t = entry.get("source"), entry.get("target")
+        if kind == "EnumerationMappingTransformation":
+            names_s, names_t = enum_values(source_var), enum_values(target_var)
+            if s not in names_s or t not in names_t:
+                bad, var, names = (s, source_var, names_s) if s not in names_s else (t, target_var, names_t)
+                raise ConfigurationError(f"{where}: ssc:MapEntry names the item {bad!r}, which the enumeration "
+                                         f"of {var.name} does not have (items: {', '.join(names) or 'none'})")
+            pairs.append((names_s[s], names_t[t]))
+            continue
         try:
             if kind == "BooleanMappingTransformation":
                 if s not in ("true", "false", "1", "0") or t not in ("true", "false", "1", "0"):
                     raise ValueError
                 pairs.append((s in ("true", "1"), t in ("true", "1")))
-            elif kind == "IntegerMappingTransformation":
-                pairs.append((int(s), int(t)))
             else:
-                names_s, names_t = enum_values(source_var), enum_values(target_var)
-                if s not in names_s or t not in names_t:
-                    bad, var, names = (s, source_var, names_s) if s not in names_s else (t, target_var, names_t)
-                    raise ConfigurationError(f"{where}: ssc:MapEntry names the item {bad!r}, which the "
-                                             f"enumeration of {var.name} does not have (items: "
-                                             f"{', '.join(names) or 'none'})")
-                pairs.append((names_s[s], names_t[t]))
+                pairs.append((int(s), int(t)))
         except (ValueError, TypeError):
             raise ConfigurationError(f"{where}: ssc:MapEntry source={s!r} target={t!r} is not a pair of "
                                      f"{'Boolean' if kind.startswith('Boolean') else 'Integer'} values") from None

@@ -403,3 +403,130 @@ def test_the_controllers_study_runs_on_an_archive(belt, tmp_path):
     rows = controllers_study(str(belt), tmp_path / "study", workers=0, stop_time=0.02, progress=False)
     assert [r["controller"] for r in rows] == ["paper", "paper-raw", "frozen", "pid", "bl-smc"]
     assert all(r["status"] == "ok" for r in rows), [(r["controller"], r.get("error")) for r in rows]
+
+
+# --- the master runs what the loader gives ------------------------------------------------------
+def test_unit_conversions_and_a_linear_transformation_run_as_the_equivalent_experiment(belt, tmp_path):
+    """Trajectory.y and .dy (no unit in the FMU) declared in a unit of 2 m (and 2 m/s), the position
+    connection with offset 0.1: the controller and the plant see the reference of A = 0.4, offset
+    0.1, which the TOML experiment with those values gives, value for value (powers of two and one
+    addition: the same floating-point numbers)."""
+    def edit(s):
+        s = _add_units(s, '<ssc:Unit name="two_m"><ssc:BaseUnit m="1" factor="2"/></ssc:Unit>'
+                          '<ssc:Unit name="two_m/s"><ssc:BaseUnit m="1" s="-1" factor="2"/></ssc:Unit>')
+        s = _connector_unit(_connector_unit(s, "Trajectory", "y", "two_m"), "Trajectory", "dy", "two_m/s")
+        return _replace_connection(s, "Trajectory.y", "AdalineSmc.y_ref", _connection(
+            "Trajectory.y", "AdalineSmc.y_ref", '<ssc:LinearTransformation offset="0.1"/>'))
+    ssp = _variant(belt, tmp_path / "two.ssp", edit)
+    exp = _load(ssp, tmp_path)
+    assert ("Trajectory.y", "AdalineSmc.y_ref", Linear(2.0, 0.1)) in exp.connections
+    assert ("Trajectory.dy", "AdalineSmc.dy_ref", Linear(2.0, 0.0)) in exp.connections
+    out = tmp_path / "o"
+    assert main(["run", str(ssp), "--stop-time", "0.3", "--out", str(out)]) == 0
+    a = Result.from_csv(out / "result.csv")
+    b = run_experiment("belt-sigmoid", {"Trajectory.A": 0.4, "Trajectory.offset": 0.1}, stop_time=0.3).result
+    assert a.names == b.names and len(a) == 3001
+    for name in a.names:
+        if not name.startswith("Trajectory."):
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    np.testing.assert_array_equal(2.0 * a["Trajectory.y"] + 0.1, b["Trajectory.y"])
+    assert np.max(np.abs(a["AdalineSmc.u"])) > 0                               # the loop did act
+
+
+@pytest.fixture(scope="module")
+def passthrough(tmp_path_factory):
+    from tests.c_fmus import build_c_fmu, compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler for the C test FMUs")
+    return build_c_fmu("TypesPassThrough", tmp_path_factory.mktemp("c"))
+
+
+#: two TypesPassThrough FMUs (tests/c_fmus: an input and an output of every FMI 2.0 type), A into B
+PASS_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="pass">
+  <ssd:System name="pass">
+    <ssd:Elements>
+      <ssd:Component name="A" source="resources/TypesPassThrough.fmu">
+        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+          <ssv:ParameterSet version="1.0" name="a"><ssv:Parameters>
+            <ssv:Parameter name="real_in"><ssv:Real value="2000" unit="mV"/></ssv:Parameter>
+            {more}
+          </ssv:Parameters></ssv:ParameterSet>
+        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+      </ssd:Component>
+      <ssd:Component name="B" source="resources/TypesPassThrough.fmu"/>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="A" startConnector="real_out" endElement="B" endConnector="real_in">
+        <ssc:LinearTransformation factor="3" offset="1"/></ssd:Connection>
+      {connections}
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:Units>
+    <ssc:Unit name="mV"><ssc:BaseUnit kg="1" m="2" s="-3" A="-1" factor="0.001"/></ssc:Unit>
+    <ssc:Unit name="percent"><ssc:BaseUnit factor="0.01"/></ssc:Unit>
+  </ssd:Units>
+  <ssd:DefaultExperiment startTime="0" stopTime="0.3"/>
+</ssd:SystemStructureDescription>
+"""
+
+MAPPED = """
+      <ssd:Connection startElement="A" startConnector="int_out" endElement="B" endConnector="int_in">
+        <ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="10"/></ssc:IntegerMappingTransformation>
+      </ssd:Connection>
+      <ssd:Connection startElement="A" startConnector="bool_out" endElement="B" endConnector="bool_in">
+        <ssc:BooleanMappingTransformation><ssc:MapEntry source="false" target="true"/>
+        </ssc:BooleanMappingTransformation></ssd:Connection>
+      <ssd:Connection startElement="A" startConnector="enum_out" endElement="B" endConnector="enum_in">
+        <ssc:EnumerationMappingTransformation><ssc:MapEntry source="slow" target="fast"/>
+        <ssc:MapEntry source="fast" target="off"/></ssc:EnumerationMappingTransformation></ssd:Connection>"""
+
+
+def _pass_archive(path, fmu, connections="", more=""):
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", PASS_SSD.format(connections=connections, more=more))
+        z.write(fmu, "resources/TypesPassThrough.fmu")
+    return path
+
+
+def test_a_c_fmu_system_runs_with_its_units_and_transformation(passthrough, tmp_path):
+    """A.real_in = 2000 mV = 2 V; A.real_out = 2 V; B.real_in = 3 * 2 + 1 = 7 V = B.real_out."""
+    ssp = _pass_archive(tmp_path / "p.ssp", passthrough)
+    exp = _load(ssp, tmp_path, step=0.1)
+    assert exp.parameters == {"A.real_in": 2.0}
+    assert exp.connections == (("A.real_out", "B.real_in", Linear(3.0, 1.0)),)
+    out = tmp_path / "o"
+    assert main(["run", str(ssp), "--step-size", "0.1", "--out", str(out)]) == 0
+    r = Result.from_csv(out / "result.csv")
+    np.testing.assert_array_equal(r["A.real_out"], [2.0] * 4)
+    np.testing.assert_array_equal(r["B.real_out"][1:], [7.0] * 3)          # from the first step on
+
+
+def test_mapping_transformations_of_integers_booleans_and_enumerations(passthrough, tmp_path):
+    exp = _load(_pass_archive(tmp_path / "m.ssp", passthrough, MAPPED), tmp_path, step=0.1)
+    transforms = {c[1]: c[2] for c in exp.connections}
+    assert transforms["B.int_in"] == ValueMap(((1, 10),))
+    assert transforms["B.bool_in"] == ValueMap(((False, True),))
+    assert transforms["B.enum_in"] == ValueMap(((2, 3), (3, 1)))                # Mode: off 1, slow 2, fast 3
+
+
+@pytest.mark.parametrize("connections, more, message", [
+    ("", '<ssv:Parameter name="gain"><ssv:Real value="50" unit="percent"/></ssv:Parameter>',
+     "A.gain: cannot convert between the units 'percent' and '1': '1' has no definition"),
+    ('<ssd:Connection startElement="A" startConnector="enum_out" endElement="B" endConnector="enum_in">'
+     '<ssc:EnumerationMappingTransformation><ssc:MapEntry source="medium" target="fast"/>'
+     "</ssc:EnumerationMappingTransformation></ssd:Connection>", "",
+     "ssc:MapEntry names the item 'medium', which the enumeration of enum_out does not have (items: off, slow, "
+     "fast)"),
+    ('<ssd:Connection startElement="A" startConnector="int_out" endElement="B" endConnector="int_in">'
+     '<ssc:LinearTransformation factor="2"/></ssd:Connection>', "",
+     "ssc:LinearTransformation is for Real connectors, not Integer -> Integer"),
+])
+def test_c_fmu_units_and_mappings_that_cannot_be_applied_are_refused(passthrough, tmp_path, capsys, connections,
+                                                                     more, message):
+    ssp = _pass_archive(tmp_path / "bad.ssp", passthrough, connections, more)
+    line = _refused(ssp, tmp_path, capsys, "--step-size", "0.1")
+    assert message in line and str(ssp) in line
