@@ -19,7 +19,7 @@ from cosim.master import ConfigurationError
 from cosim.result import Result
 from cosim.runner import run_experiment
 from cosim.ssp import NAMESPACES, export_ssp, load_ssp
-from cosim.studies import apply_controller, controllers_study
+from cosim.studies import apply_controller
 
 STOP = 0.05
 SSV_NS = 'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
@@ -387,22 +387,29 @@ def test_controller_swap_runs_on_the_exported_archive_as_on_the_experiment(belt,
 
 
 def test_the_paper_controller_on_an_archive_keeps_its_component_file_and_values(belt, tmp_path):
-    ssp = _variant(belt, tmp_path / "ctl.ssp", lambda s: s.replace('"AdalineSmc"', '"Controller"').replace(
-        '"AdalineSmc.', '"Controller.').replace("&quot;AdalineSmc", "&quot;Controller"))
-    exp = _load(ssp, tmp_path)
+    def edit(s):
+        s = _replace_connection(s, "BeltDrive.y", "AdalineSmc.y", _connection(
+            "BeltDrive.y", "AdalineSmc.y", '<ssc:LinearTransformation factor="0.5"/>'))
+        return s.replace('"AdalineSmc"', '"Controller"').replace('"AdalineSmc.', '"Controller.').replace(
+            "&quot;AdalineSmc", "&quot;Controller")
+    exp = _load(_variant(belt, tmp_path / "ctl.ssp", edit), tmp_path)
     assert "Controller" in exp.fmus and exp.parameters["Controller.GB"] == 63.0
     paper = apply_controller(exp, "paper")
     assert paper.fmus["Controller"] == exp.fmus["Controller"]
     assert paper.parameters == {**exp.parameters, "Controller.adapt_e_weights": True}
     pid = apply_controller(exp, "pid")
     assert pid.fmus["Pid"] == "Pid" and "Controller" not in pid.fmus
-    assert ("BeltDrive.y", "Pid.y") in pid.connections
+    assert ("BeltDrive.y", "Pid.y", Linear(0.5, 0.0)) in pid.connections        # the transform goes along
 
 
-def test_the_controllers_study_runs_on_an_archive(belt, tmp_path):
-    rows = controllers_study(str(belt), tmp_path / "study", workers=0, stop_time=0.02, progress=False)
-    assert [r["controller"] for r in rows] == ["paper", "paper-raw", "frozen", "pid", "bl-smc"]
-    assert all(r["status"] == "ok" for r in rows), [(r["controller"], r.get("error")) for r in rows]
+def test_the_controllers_study_runs_on_an_archive(belt, tmp_path, capsys):
+    out = tmp_path / "study"
+    assert main(["study", "controllers", "--experiment", str(belt), "--workers", "0", "--stop-time", "0.02",
+                 "--out", str(out)]) == 0
+    assert f"controllers: {out / 'controllers.md'} (5 runs, 0 failed)" in capsys.readouterr().out
+    table = (out / "controllers.md").read_text()
+    for choice in ("paper", "paper-raw", "frozen", "pid", "bl-smc"):
+        assert f"| {choice} | ok |" in table
 
 
 # --- the master runs what the loader gives ------------------------------------------------------
@@ -530,3 +537,15 @@ def test_c_fmu_units_and_mappings_that_cannot_be_applied_are_refused(passthrough
     ssp = _pass_archive(tmp_path / "bad.ssp", passthrough, connections, more)
     line = _refused(ssp, tmp_path, capsys, "--step-size", "0.1")
     assert message in line and str(ssp) in line
+
+
+def test_hosts_that_do_not_apply_transforms_refuse_a_connection_that_carries_one(belt, tmp_path):
+    ssp = _variant(belt, tmp_path / "t.ssp", lambda s: _replace_connection(
+        s, "BeltDrive.y", "AdalineSmc.y", _connection("BeltDrive.y", "AdalineSmc.y",
+                                                      '<ssc:LinearTransformation factor="2"/>')))
+    exp = _load(ssp, tmp_path)
+    with pytest.raises(ConfigurationError, match=r"BeltDrive.y -> AdalineSmc.y carries a transform \(Linear\(factor="
+                                                 r"2.0, offset=0.0\)\), which libcosim, the container FMU and "
+                                                 r"export-ssp do not apply"):
+        export_ssp(exp, tmp_path / "again.ssp")
+    assert not (tmp_path / "again.ssp").exists()
