@@ -526,8 +526,8 @@ class _Element:
 def _bound_value(element: _Element, var: str, value: Any, unit: str | None, units: Mapping[str, tuple],
                  where: str) -> Any:
     """An SSV value converted from its unit to the unit of the variable it sets."""
-    if unit is None:
-        return value
+    if unit is None or var not in element.variables:
+        return value                                         # the master names a variable the FMU lacks
     qname = f"{element.name}.{var}"
     if unit not in units:
         raise ConfigurationError(f"{where}: {qname} is given in {unit!r}, which neither the parameter set's "
@@ -535,7 +535,7 @@ def _bound_value(element: _Element, var: str, value: Any, unit: str | None, unit
     target = element.unit(var)
     if target is None:
         raise ConfigurationError(f"{where}: {qname} is given in {unit!r}, but the variable has no unit: give "
-                                 "the value without a unit")
+                                 "the value without a unit, or declare the unit of its connector in the SSD")
     return _conversion(f"{where}: {qname}", (unit, units[unit]), target)(value)
 
 

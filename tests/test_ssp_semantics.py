@@ -253,6 +253,16 @@ def test_a_value_with_a_unit_for_a_variable_without_one_is_refused(belt, tmp_pat
     assert "Trajectory.A is given in 'mm', but the variable has no unit" in line
 
 
+def test_a_value_in_mm_for_a_variable_whose_connector_the_ssd_declares_in_m_is_converted(belt, tmp_path):
+    """Trajectory.A has no unit in its FMU; the SSD says its connector is in m: 200 mm are 0.2 m."""
+    def edit(s):
+        s = _add_units(s, '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit>')
+        s = _connector_unit(s, "Trajectory", "A", "m")
+        return _add_component_binding(s, "Trajectory", _real("A", 200, "mm"))
+    exp = _load(_variant(belt, tmp_path / "mm.ssp", edit), tmp_path)
+    assert exp.parameters["Trajectory.A"] == 200 * 0.001
+
+
 def test_a_connector_declared_in_another_unit_than_its_variable_is_refused(belt, tmp_path, capsys):
     """AdalineSmc.y is in m in its FMU; a connector saying mm would make the FMU's number mean mm."""
     def edit(s):
