@@ -499,7 +499,8 @@ MAPPED = """
         </ssc:BooleanMappingTransformation></ssd:Connection>
       <ssd:Connection startElement="A" startConnector="enum_out" endElement="B" endConnector="enum_in">
         <ssc:EnumerationMappingTransformation><ssc:MapEntry source="slow" target="fast"/>
-        <ssc:MapEntry source="fast" target="off"/></ssc:EnumerationMappingTransformation></ssd:Connection>"""
+        <ssc:MapEntry source="fast" target="off"/><ssc:MapEntry source="off" target="slow"/>
+        </ssc:EnumerationMappingTransformation></ssd:Connection>"""
 
 
 def _pass_archive(path, fmu, connections="", more=""):
@@ -527,7 +528,21 @@ def test_mapping_transformations_of_integers_booleans_and_enumerations(passthrou
     transforms = {c[1]: c[2] for c in exp.connections}
     assert transforms["B.int_in"] == ValueMap(((1, 10),))
     assert transforms["B.bool_in"] == ValueMap(((False, True),))
-    assert transforms["B.enum_in"] == ValueMap(((2, 3), (3, 1)))                # Mode: off 1, slow 2, fast 3
+    assert transforms["B.enum_in"] == ValueMap(((2, 3), (3, 1), (1, 2)))        # Mode: off 1, slow 2, fast 3
+
+
+@pytest.mark.parametrize("int_in, int_out", [(1, 10), (2, 2)])
+def test_mapped_values_run_and_an_unmapped_one_is_kept(passthrough, tmp_path, int_in, int_out):
+    """A.int_in 1 -> 10, and 2, which the table does not map, reaches B unchanged (the SSP rule);
+    A.bool_out false -> true; A.enum_out off -> slow."""
+    ssp = _pass_archive(tmp_path / "m.ssp", passthrough, MAPPED,
+                        f'<ssv:Parameter name="int_in"><ssv:Integer value="{int_in}"/></ssv:Parameter>')
+    out = tmp_path / "o"
+    assert main(["run", str(ssp), "--step-size", "0.1", "--out", str(out)]) == 0
+    r = Result.from_csv(out / "result.csv")
+    assert list(r["A.int_out"][1:]) == [int_in] * 3 and list(r["B.int_out"][1:]) == [int_out] * 3
+    assert list(r["A.bool_out"][1:]) == [False] * 3 and list(r["B.bool_out"][1:]) == [True] * 3
+    assert list(r["A.enum_out"][1:]) == [1] * 3 and list(r["B.enum_out"][1:]) == [2] * 3
 
 
 @pytest.mark.parametrize("connections, more, message", [
