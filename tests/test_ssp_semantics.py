@@ -574,3 +574,19 @@ def test_hosts_that_do_not_apply_transforms_refuse_a_connection_that_carries_one
                                                  r"export-ssp do not apply"):
         export_ssp(exp, tmp_path / "again.ssp")
     assert not (tmp_path / "again.ssp").exists()
+
+
+KELVIN = (0, 0, 0, 0, 1, 0, 0, 0)                   # exponents of kg m s A K mol cd rad
+
+
+@pytest.mark.parametrize("source, target, value, expected", [
+    (("degC", (KELVIN, 1.0, 273.15)), ("K", (KELVIN, 1.0, 0.0)), 20.0, 293.15),
+    (("K", (KELVIN, 1.0, 0.0)), ("degC", (KELVIN, 1.0, 273.15)), 293.15, 20.0),
+    (("degF", (KELVIN, 5 / 9, 459.67 * 5 / 9)), ("degC", (KELVIN, 1.0, 273.15)), 212.0, 100.0),
+    (("mm", ((0, 1, 0, 0, 0, 0, 0, 0), 1e-3, 0.0)), ("km", ((0, 1, 0, 0, 0, 0, 0, 0), 1e3, 0.0)), 5e6, 5.0),
+])
+def test_a_conversion_goes_through_the_si_value_of_both_units(source, target, value, expected):
+    """SI value = factor * value + offset for each unit (SSP 1.0 / FMI 2.0 BaseUnit)."""
+    from cosim.ssp import _conversion
+
+    assert _conversion("here", source, target)(value) == pytest.approx(expected, rel=1e-12, abs=1e-12)
