@@ -1,4 +1,6 @@
-"""SSP 1.0 export of an experiment: FMUs, system structure, parameter values.
+"""SSP 1.0 export of an experiment: FMUs, system structure, parameter values; and any SSP 1.0
+archive read as an experiment for our master (:func:`load_ssp`; what it supports:
+docs/experiment-files.md, section SSP archives).
 
 ``cosim export-ssp EXPERIMENT FILE.ssp [--set ...]`` writes one archive:
 
@@ -322,9 +324,8 @@ def _experiment_annotation(exp: Experiment, names: Mapping[str, str]) -> dict:
 _ANNOTATION_KEYS = ("name", "description", "algorithm", "order", "t_metrics", "figures", "channels", "controls",
                     "weights", "step_response")
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
-#: an FMU variable's causality -> the kind of its SSP connector (FMI 2.0)
-_CAUSALITY_KIND = {"input": "input", "output": "output", "parameter": "parameter",
-                   "calculatedParameter": "calculatedParameter"}
+#: the connector kinds of FMU variables; FMI 2.0: the kind is the variable's causality
+_CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
 _TRANSFORMS = ("LinearTransformation", "BooleanMappingTransformation", "IntegerMappingTransformation",
                "EnumerationMappingTransformation")
 
@@ -497,7 +498,7 @@ class _Element:
             here = f"{where}: connector {self.name}.{cname}"
             if kind == "inout":
                 raise _unsupported(here, "kind 'inout'")
-            if _CAUSALITY_KIND.get(v.causality) != kind:
+            if kind not in _CONNECTOR_KINDS or v.causality != kind:
                 raise ConfigurationError(f"{here} is of kind {kind!r}, but its FMU variable has causality "
                                          f"{v.causality!r}: the kind must match the causality")
             typed = [c for c in k if etree.QName(c).namespace == NAMESPACES["ssc"]]

@@ -130,11 +130,11 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
     """The experiment with its controller replaced by the FMU ``fmu`` (component renamed to ``fmu``).
 
     A controller that already is that project FMU (an SSP archive's copy of it, say) keeps its
-    component name, its FMU file and all its parameters. Otherwise connections, order, channels, controls, weights and the step response's sigma are
-    renamed; the old controller's parameters are dropped except the :data:`SHARED` ones
-    the new FMU has; controls and weights the new FMU lacks are dropped (and so is a
-    step response whose sigma it lacks). ``parameters`` (plain names) are then set on
-    the new controller.
+    component name, its FMU file and all its parameters. Otherwise connections (with their
+    transforms), order, channels, controls, weights and the step response's sigma are renamed;
+    the old controller's parameters are dropped except the :data:`SHARED` ones the new FMU has;
+    controls and weights the new FMU lacks are dropped (and so is a step response whose sigma it
+    lacks). ``parameters`` (plain names) are then set on the new controller.
 
     Raises
     ------
