@@ -80,7 +80,7 @@ class Experiment:
     name: str
     description: str
     fmus: dict[str, str]
-    connections: tuple[tuple[str, str], ...]
+    connections: tuple[tuple, ...]             # (source, destination[, transform]): cosim.coupling
     parameters: dict[str, Any]
     stop_time: float
     order: tuple[str, ...]
