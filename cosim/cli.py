@@ -2,7 +2,8 @@
 
     cosim build [--out DIR]
     cosim list [FILE.toml ...]
-    cosim run EXPERIMENT|FILE.toml|FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--controller CHOICE] [--start-time T]
+    cosim run EXPERIMENT|FILE.toml|FILE.ssp|FILE.fmu [--set COMPONENT.NAME=VALUE ...] [--input FILE.csv]
+              [--controller CHOICE] [--start-time T]
               [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
               [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
@@ -107,7 +108,8 @@ def _cmd_run(args) -> int:
 
     if args.step_size is not None and not (math.isfinite(args.step_size) and args.step_size > 0):
         raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
-    exp = _experiment(args.experiment, args.controller, step=args.step_size)
+    exp = _experiment(args.experiment, args.controller, step=args.step_size, start_time=args.start_time,
+                      stop_time=args.stop_time)
     if args.stop_time is not None and not args.stop_time > 0:
         raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
     start = exp.start_time if args.start_time is None else args.start_time
@@ -123,6 +125,7 @@ def _cmd_run(args) -> int:
     if args.order is not None:
         exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
     overrides = _parse_sets(args.set)
+    inputs = _input_file(args.input)
     record_every = _record_every(args, exp)
     output_variables = _output_variables(args.output_variables)
     out = _writable(args.out or Path("results") / exp.name)
@@ -141,7 +144,7 @@ def _cmd_run(args) -> int:
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
                                  record_every=record_every, start_time=start,
                                  output_variables=output_variables, fmi_logging=args.fmi_logging,
-                                 stream_to=stream)
+                                 stream_to=stream, inputs=inputs)
             if run.error and len(run.result) == 0 and not run.interrupted:
                 raise UsageError(run.error)            # refused before the first step: bad input, nothing computed
             files = write_outputs(run, out, plot=args.plot, draw=draw)
@@ -153,6 +156,8 @@ def _cmd_run(args) -> int:
                 stream.unlink()                        # moved into place, unless the run or the write failed
     width = max((len(k) for k in run.metrics), default=10)
     print(f"{run.experiment.name}: {run.experiment.description}")
+    if not run.metrics and not run.experiment.channels:
+        print("  no channels, so no metrics: result.csv holds every output")
     for key, value in run.metrics.items():
         reason = run.reasons.get(key)
         print(f"  {key:<{width}}  {_format(value)}" + (f"  ({reason})" if reason else ""))
@@ -196,12 +201,24 @@ def _record_every(args, exp) -> int:
         raise UsageError(str(exc).replace("output interval", "--output-interval", 1)) from None
 
 
-def _experiment(name: str, controller: str | None, step: float | None = None):
+def _input_file(path: str | None):
+    """``--input FILE.csv``: the input file as read (cosim.inputs), its columns checked at the run."""
+    if path is None:
+        return None
+    from cosim.inputs import InputFileError, read_input_file
+    try:
+        return read_input_file(path)
+    except InputFileError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _experiment(name: str, controller: str | None, step: float | None = None, start_time: float | None = None,
+                stop_time: float | None = None):
     """The named experiment (or file), with its controller swapped for ``--controller`` (cosim.studies)."""
     from cosim.experiments import ExperimentFileError, get_experiment
 
     try:
-        exp = get_experiment(name, step=step)
+        exp = get_experiment(name, step=step, start_time=start_time, stop_time=stop_time)
     except KeyError as exc:
         raise UsageError(exc.args[0]) from None
     except ExperimentFileError as exc:
@@ -331,6 +348,21 @@ def _cmd_study(args) -> int:
     return 0
 
 
+#: the end of ``cosim run --help``: a lone FMU's defaults (fmpy simulate's rule) and the input file
+LONE_FMU_HELP = """\
+FILE.fmu runs alone: its component is named after the FMU's modelIdentifier, the columns are
+COMPONENT.VARIABLE, every output of every type is recorded, and there are no channels (no metrics).
+Its times are fmpy simulate's: start = --start-time, else the DefaultExperiment's startTime, else 0;
+stop = --stop-time, else stopTime, else start + 1; step = --step-size, else stepSize, else fmpy's
+automatic step for stop - start (10^(round(log10(stop - start)) - 3), times 5, 4 or 2 for 2500, 2000
+or 1000 steps or more, divided by 5, 4 or 2 for 200, 250 or 500 steps or fewer). Unlike fmpy
+simulate, a stepSize that makes more than 1000 steps is kept (give --output-interval for fewer rows).
+--input FILE.csv: a header row time,NAME,... (NAME: COMPONENT.VARIABLE, or for a lone FMU the
+variable's name) and one row per time [s], times never decreasing (a repeated time is a jump). As in
+fmpy, continuous Real inputs are interpolated linearly, discrete ones (Integer, Boolean, String,
+Enumeration, discrete Real) hold the last row at or before t; the first row holds before it, the last
+after it. Values are set at each communication point, before the step from it."""
+
 #: --workers of sweep and study: one meaning, one help text, one error
 WORKERS_HELP = "worker processes of the local Dask cluster (default 2; 0 = serial, in this process, no Dask)"
 
@@ -392,13 +424,18 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
     p = command("list", help="list the built-in experiments (and check experiment files)")
     p.add_argument("files", nargs="*", metavar="FILE.toml", help="experiment files to list after the built-in ones")
-    p = command("run", help="run an experiment")
-    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
+    p = command("run", help="run an experiment, or one FMU alone", epilog=LONE_FMU_HELP,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml, an SSP "
+                   "archive FILE.ssp or an FMI 2.0 co-simulation FMU FILE.fmu (run alone, as fmpy simulate does)")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
-    p.add_argument("--start-time", type=float, default=None, help="start time [s] (default the experiment's, 0)")
-    p.add_argument("--stop-time", type=float, default=None, help="stop time [s]")
+    p.add_argument("--input", default=None, metavar="FILE.csv",
+                   help="values of unconnected inputs over time, in fmpy's input CSV format (see below)")
+    p.add_argument("--start-time", type=float, default=None,
+                   help="start time [s] (default the experiment's, 0; an FMU's: see below)")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time [s] (an FMU's default: see below)")
     p.add_argument("--step-size", type=float, default=None, metavar="H",
-                   help="communication step [s] (default the experiment's, 1e-4)")
+                   help="communication step [s] (default the experiment's, 1e-4; an FMU's: see below)")
     p.add_argument("--output-interval", type=float, default=None, metavar="T",
                    help="record every T seconds, a whole multiple of the step (default: every step)")
     p.add_argument("--output-variables", default=None, metavar="A.x,B.y",

@@ -12,6 +12,8 @@ integer (0, 1, 2; :data:`cosim.master.VALUE_NAMES`).
 
 from __future__ import annotations
 
+import math
+import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -23,7 +25,7 @@ else:                                                    # pragma: no cover - Py
     import tomli as tomllib
 
 __all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BUILT_IN_DIR", "ExperimentFileError",
-           "experiment_from_dict", "load_experiment", "get_experiment"]
+           "experiment_from_dict", "load_experiment", "get_experiment", "experiment_from_fmu", "fmpy_auto_step"]
 
 
 @dataclass(frozen=True)
@@ -255,10 +257,78 @@ EXPERIMENTS: dict[str, Experiment] = _built_ins()
 PIEZO_HOLD = EXPERIMENTS["piezo-sine"].t_metrics
 
 
-def get_experiment(name: str | Path, *, step: float | None = None) -> Experiment:
-    """A built-in experiment by name, or the experiment of a TOML file or an SSP archive
-    (``step`` [s] for one that gives none); KeyError listing the known ones."""
+def fmpy_auto_step(duration: float) -> float:
+    """fmpy's communication step [s] for a run of ``duration`` [s] whose FMU gives no stepSize
+    (``fmpy.util.auto_interval``, fmpy 0.3.32): ``10**(round(log10(duration)) - 3)``, times 5, 4
+    or 2 when that makes 2500, 2000 or 1000 steps or more, divided by 5, 4 or 2 when it makes
+    200, 250 or 500 or fewer."""
+    from fmpy.util import auto_interval
+    return float(auto_interval(duration))
+
+
+def experiment_from_fmu(path: str | Path, *, start_time: float | None = None, stop_time: float | None = None,
+                        step: float | None = None) -> Experiment:
+    """One FMI 2.0 co-simulation FMU alone, as ``fmpy simulate`` runs it: no connections, no channels.
+
+    Times [s] not given are the FMU's DefaultExperiment's, where it has them, else fmpy's:
+    start 0, stop = start + 1, step :func:`fmpy_auto_step` of the run's length. (fmpy simulate
+    doubles a DefaultExperiment stepSize that makes more than 1000 steps; here the FMU's
+    stepSize is the step.) The component is named after the FMU's modelIdentifier (or the
+    file's name where that is no identifier). ExperimentFileError for a file that is not such an FMU.
+    """
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise ExperimentFileError(f"FMU file {where!r} does not exist")
+    from fmpy import read_model_description
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:                            # fmpy raises whatever the file makes it raise
+        raise ExperimentFileError(f"{where}: not a readable FMU ({' '.join(str(exc).split()) or type(exc).__name__})"
+                                  ) from None
+    if md.fmiVersion != "2.0":
+        raise ExperimentFileError(f"{where}: an FMI {md.fmiVersion} FMU: cosim runs FMI 2.0 co-simulation FMUs")
+    if md.coSimulation is None:
+        raise ExperimentFileError(f"{where}: the FMU has no co-simulation interface (model exchange only): "
+                                  "cosim runs FMI 2.0 co-simulation FMUs")
+    default = md.defaultExperiment
+    given = {"startTime": start_time, "stopTime": stop_time, "stepSize": step}
+    times = {}
+    for key, value in given.items():
+        if value is None and default is not None and getattr(default, key) is not None:
+            try:
+                value = float(getattr(default, key))
+            except ValueError:
+                raise ExperimentFileError(f"{where}: DefaultExperiment {key} = {getattr(default, key)!r} is not a "
+                                          "number") from None
+        times[key] = value
+    start = 0.0 if times["startTime"] is None else float(times["startTime"])
+    stop = start + 1.0 if times["stopTime"] is None else float(times["stopTime"])
+    if not (math.isfinite(start) and math.isfinite(stop) and stop > start):
+        raise ExperimentFileError(f"{where}: start time {start:g} s and stop time {stop:g} s: the run needs a "
+                                  "finite stop time after the start time (--start-time, --stop-time)")
+    h = fmpy_auto_step(stop - start) if times["stepSize"] is None else float(times["stepSize"])
+    if not (math.isfinite(h) and h > 0):
+        raise ExperimentFileError(f"{where}: DefaultExperiment stepSize = {h!r}: give --step-size, a "
+                                  "communication step in seconds > 0")
+    model = md.coSimulation.modelIdentifier
+    component = model if model.isidentifier() else re.sub(r"\W", "_", path.stem) or "FMU"
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", path.stem).lstrip(".") or "fmu"
+    return Experiment(
+        name=name, description=md.description or f"the FMU {path.name} ({md.modelName}) alone",
+        fmus={component: str(path.resolve())}, connections=(), parameters={}, stop_time=stop,
+        order=(component,), channels=(), controls=(), weights=(), figures="generic", step=h,
+        source=str(path.resolve()), start_time=start)
+
+
+def get_experiment(name: str | Path, *, step: float | None = None, start_time: float | None = None,
+                   stop_time: float | None = None) -> Experiment:
+    """A built-in experiment by name, or the experiment of a TOML file, an SSP archive or a lone FMU
+    (``step`` [s] for one that gives none; for an FMU, ``start_time`` and ``stop_time`` [s] too, which its
+    default step depends on: :func:`experiment_from_fmu`); KeyError listing the known ones."""
     text = str(name)
+    if text.endswith(".fmu"):
+        return experiment_from_fmu(name, start_time=start_time, stop_time=stop_time, step=step)
     if isinstance(name, Path) or text.endswith((".toml", ".ssp")):
         if not Path(name).is_file():
             raise KeyError(f"experiment file {text!r} does not exist")
@@ -272,4 +342,4 @@ def get_experiment(name: str | Path, *, step: float | None = None) -> Experiment
         return exp if step is None else replace(exp, step=float(step))
     except KeyError:
         raise KeyError(f"unknown experiment {name!r}: known are {', '.join(EXPERIMENTS)}, or give an "
-                       "experiment file (FILE.toml) or an SSP archive (FILE.ssp)") from None
+                       "experiment file (FILE.toml), an SSP archive (FILE.ssp) or an FMU (FILE.fmu)") from None

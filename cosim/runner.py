@@ -38,7 +38,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from cosim.build import DEFAULT_OUT, resolve_fmus
+from cosim.coupling import InputSignals
 from cosim.experiments import Experiment, get_experiment
+from cosim.inputs import InputTable
 from cosim.master import CoSimulationError, Master
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
@@ -78,7 +80,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
                    profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
                    output_variables: list[str] | None = None, fmi_logging: bool = False,
-                   stream_to: Path | str | None = None) -> Run:
+                   stream_to: Path | str | None = None, inputs: InputTable | InputSignals | None = None) -> Run:
     """Co-simulate an experiment; a run that fails part way returns its partial result.
 
     Configuration errors (unknown names, bad values, bad time grid) raise
@@ -88,7 +90,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     would leave its temporary files), and one during the run stops it between steps
     (``run.interrupted``). ``output_variables`` limits the columns of the written result
     (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
-    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`).
+    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`). ``inputs``:
+    values of unconnected inputs (see :func:`run_on`).
     """
     exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(overrides or {})
@@ -97,7 +100,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         exp = replace(exp, stop_time=stop_time)
     names = sorted(set(exp.fmus.values()))
     more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging,
-                stream_to=stream_to)
+                stream_to=stream_to, inputs=inputs)
     if signals is None:
         paths = resolve_fmus(names, fmu_dir)
         return run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
@@ -118,7 +121,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
            interrupt: Callable[[], str | None] | None = None, start_time: float | None = None,
            output_variables: list[str] | None = None, fmi_logging: bool = False,
-           stream_to: Path | str | None = None) -> Run:
+           stream_to: Path | str | None = None, inputs: InputTable | InputSignals | None = None) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
@@ -131,6 +134,10 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     of the result, and :func:`write_outputs` moves it into place instead of writing it again.
     A stream that fails leaves ``run.csv_file`` None (the file is removed): nothing is lost, the
     CSV is written from the result then.
+
+    ``inputs``: values of inputs no connection feeds, set before each step: an input file
+    (:func:`cosim.inputs.read_input_file`, whose columns are checked against the system's inputs
+    here, before anything runs) or any :class:`cosim.coupling.InputSignals`.
     """
     checked = progress
     if interrupt is not None:
@@ -146,6 +153,9 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
                     record=record, echo_log=fmi_logging)
+    if isinstance(inputs, InputTable):
+        inputs = inputs.bind({c: comp.vars for c, comp in master.components.items()},
+                             connected=[c[1] for c in exp.connections])
     interrupted = None
     stream = _csv_stream(master, stream_to, output_variables)
     result = None

@@ -1,0 +1,131 @@
+"""``cosim run FILE.fmu``: one FMU alone, as ``fmpy simulate`` runs it, with the same numbers."""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+
+from cosim.cli import main
+from cosim.experiments import ExperimentFileError, experiment_from_fmu, get_experiment
+from cosim.result import Result
+
+
+def _edited(src: Path, dst: Path, edit) -> Path:
+    """A copy of the FMU ``src`` at ``dst`` whose modelDescription.xml is ``edit(text)``."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = edit(data.decode("utf-8")).encode("utf-8")
+            zout.writestr(item, data)
+    return dst
+
+
+def _default_experiment(src: Path, dst: Path, attributes: str) -> Path:
+    """A copy of ``src`` whose DefaultExperiment has these attributes (``""``: an empty one)."""
+    return _edited(src, dst, lambda text: re.sub(r"<DefaultExperiment[^>]*/>", f"<DefaultExperiment {attributes}/>",
+                                                 text))
+
+
+def _run(capsys, *args) -> tuple[int, str, str]:
+    code = main(["run", *map(str, args)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _outputs(path: Path) -> list[str]:
+    return [v.name for v in read_model_description(str(path)).modelVariables if v.causality == "output"]
+
+
+# --- the Experiment of a lone FMU: fmpy simulate's times ------------------------------------------
+@pytest.mark.parametrize("attributes, given, expected", [
+    # (DefaultExperiment attributes, (start, stop, step) given, (start, stop, step) that run)
+    ('startTime="0.0" stepSize="0.0001"', (None, None, None), (0.0, 1.0, 1e-4)),       # BeltDrive's own
+    ('startTime="0.5" stopTime="2.5" stepSize="0.01"', (None, None, None), (0.5, 2.5, 0.01)),
+    ('startTime="0.5" stopTime="2.5" stepSize="0.01"', (1.0, 3.0, 0.02), (1.0, 3.0, 0.02)),
+    ('stopTime="3"', (None, None, None), (0.0, 3.0, 0.005)),       # 10^(0-3), 3000 steps: times 5
+    ("", (None, None, None), (0.0, 1.0, 0.002)),                  # stop = start + 1; 1000 steps: times 2
+    ("", (0.5, None, None), (0.5, 1.5, 0.002)),
+    ("", (None, 30.0, None), (0.0, 30.0, 0.05)),                   # 10^(1-3), 3000 steps: times 5
+    ('stopTime="0.37"', (None, None, None), (0.0, 0.37, 0.0005)),  # 10^(0-3), 370 steps: halved
+])
+def test_times_follow_the_default_experiment_then_fmpys_rule(fmus, tmp_path, attributes, given, expected):
+    path = _default_experiment(fmus["BeltDrive"], tmp_path / "belt.fmu", attributes)
+    start, stop, step = given
+    exp = experiment_from_fmu(path, start_time=start, stop_time=stop, step=step)
+    assert (exp.start_time, exp.stop_time) == expected[:2]
+    assert exp.step == pytest.approx(expected[2], rel=1e-12)
+
+
+def test_the_step_without_a_step_size_is_the_one_fmpy_simulates_with(fmus, tmp_path, capsys):
+    """An FMU whose DefaultExperiment gives no stepSize: the same time grid as fmpy.simulate_fmu's."""
+    path = _default_experiment(fmus["BeltDrive"], tmp_path / "belt.fmu", 'stopTime="0.37"')
+    code, out, err = _run(capsys, path, "--out", tmp_path / "out")
+    assert code == 0, err
+    ours = Result.from_csv(tmp_path / "out" / "result.csv")
+    theirs = simulate_fmu(str(path), output=["y"])
+    assert ours.time.tobytes() == theirs["time"].tobytes()
+    assert len(ours) == 741
+
+
+def test_component_named_after_the_model_identifier_experiment_after_the_file(fmus, tmp_path):
+    path = tmp_path / "my belt.fmu"
+    path.write_bytes(fmus["BeltDrive"].read_bytes())
+    exp = get_experiment(str(path))
+    assert exp.fmus == {"BeltDrive": str(path.resolve())}
+    assert exp.name == "my_belt" and exp.order == ("BeltDrive",)
+    assert exp.connections == () and exp.channels == () and exp.parameters == {}
+    odd = _edited(fmus["BeltDrive"], tmp_path / "rig-2.fmu",
+                  lambda text: text.replace('modelIdentifier="BeltDrive"', 'modelIdentifier="Belt Drive"'))
+    assert list(experiment_from_fmu(odd).fmus) == ["rig_2"]
+
+
+# --- a run: every output, no channels, the numbers fmpy gives -------------------------------------
+def test_a_lone_fmu_runs_like_fmpy_simulate(fmus, tmp_path, capsys):
+    """``cosim run BeltDrive.fmu --set BeltDrive.i_ref=1``: every output recorded, as Component.variable,
+    the values of fmpy.simulate_fmu with the same start value; no channels, exit 0.
+
+    The times are fmpy's bit for bit; the values to 1e-12 relative: fmpy steps by the difference of
+    two grid times (``(n + 2) h - (n + 1) h``, not always h to the last bit), the master by h."""
+    path = fmus["BeltDrive"]
+    code, out, err = _run(capsys, path, "--set", "BeltDrive.i_ref=1", "--stop-time", "0.05", "--out", tmp_path / "o")
+    assert code == 0, err
+    assert "no channels, so no metrics" in out
+    ours = Result.from_csv(tmp_path / "o" / "result.csv")
+    names = _outputs(path)
+    assert ours.names == [f"BeltDrive.{n}" for n in names]
+    theirs = simulate_fmu(str(path), stop_time=0.05, output_interval=1e-4, start_values={"i_ref": 1.0},
+                          output=names)
+    assert ours.time.tobytes() == theirs["time"].tobytes()
+    for n in names:
+        np.testing.assert_allclose(ours[f"BeltDrive.{n}"], theirs[n], rtol=1e-12, atol=1e-300, err_msg=n)
+    assert np.abs(ours["BeltDrive.x_load"]).max() > 0                  # it moved
+
+
+# --- refusals -----------------------------------------------------------------------------------
+def _model_exchange_only(text: str) -> str:
+    return re.sub(r"<CoSimulation[^>]*/>", '<ModelExchange modelIdentifier="BeltDrive"/>', text)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda tmp, fmus: tmp / "none.fmu", r"FMU file '.*none.fmu' does not exist"),
+    (lambda tmp, fmus: (tmp / "text.fmu").write_text("not a zip") and tmp / "text.fmu",
+     r"text.fmu: not a readable FMU \("),
+    (lambda tmp, fmus: _edited(fmus["BeltDrive"], tmp / "me.fmu", _model_exchange_only),
+     r"me.fmu: the FMU has no co-simulation interface \(model exchange only\): cosim runs FMI 2.0 co-simulation"),
+    (lambda tmp, fmus: _default_experiment(fmus["BeltDrive"], tmp / "late.fmu", 'startTime="2" stopTime="1"'),
+     r"late.fmu: start time 2 s and stop time 1 s: the run needs a finite stop time after the start time"),
+])
+def test_what_is_no_runnable_fmu_is_refused_in_one_line(fmus, tmp_path, capsys, make, message):
+    path = make(tmp_path, fmus)
+    with pytest.raises(ExperimentFileError, match=message):
+        experiment_from_fmu(path)
+    code, out, err = _run(capsys, path, "--out", tmp_path / "out")
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "out").exists()
