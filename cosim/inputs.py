@@ -14,7 +14,9 @@ fmpy's rules (``fmpy.simulation.Input``, fmpy 0.3.32), as fmpy sets them before 
 - a discrete input (Integer, Boolean, String, Enumeration, and a Real of variability
   discrete) holds the value of the last row at or before t;
 - before the first row the first row's values, after the last row the last row's values;
-  a file of one row gives constant inputs.
+  a file of one row gives constant inputs;
+- in initialisation mode (at the start time) the value before a jump there, as fmpy sets it
+  then: the master sets these as the inputs' start values (after any ``--set`` of them).
 
 Times are compared as fmpy does: t and a row's time within a relative 1e-9 are the same time.
 
@@ -125,7 +127,22 @@ class InputTable:
                 raise InputFileError(f"{self.path}, line {self.lines[row]}: column {header!r} holds {text!r}: "
                                      f"{header} is {var.type}, give {what}") from None
             values.append(value)
+        if var.type in ("Real", "Integer") and values:
+            self._check_range(header, var, values)
         return np.array(values, dtype=dtype)
+
+    def _check_range(self, header: str, var, values: list) -> None:
+        """InputFileError at the first value outside the variable's declared min and max."""
+        declared = var.declaredType
+        bounds = [getattr(var, key) if getattr(var, key) is not None else getattr(declared, key, None)
+                  for key in ("min", "max")]
+        low, high = (None if b is None else float(b) for b in bounds)
+        for row, value in enumerate(values):
+            if (low is not None and value < low) or (high is not None and value > high):
+                side = "below its minimum" if low is not None and value < low else "above its maximum"
+                span = f"{'-inf' if low is None else f'{low:g}'} to {'inf' if high is None else f'{high:g}'}"
+                raise InputFileError(f"{self.path}, line {self.lines[row]}: column {header!r} holds {value:g}, "
+                                     f"{side} {low if side.startswith('below') else high:g} (range {span})")
 
 
 def _real(text: str, items) -> float:
@@ -246,6 +263,13 @@ class FileInputs:
         times = np.asarray(times, dtype=np.float64)
         return [interpolate(self.time, table, times, discrete=not cont, after_event=after_event)
                 for table, cont in zip(self.tables, self.continuous)]
+
+
+    def initial_values(self, start_time: float) -> dict[str, Any]:
+        """The values at ``start_time`` [s] that fmpy sets in initialisation mode (before a jump
+        there), by qualified name, as Python values: the master sets them as start values."""
+        return {name: values[0].item() if hasattr(values[0], "item") else values[0]
+                for name, values in zip(self.names, self.values_at(np.array([start_time]), after_event=False))}
 
 
 def _isclose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -40,8 +40,9 @@ from typing import Any, Callable, Iterator
 from cosim.build import DEFAULT_OUT, resolve_fmus
 from cosim.coupling import InputSignals
 from cosim.experiments import Experiment, get_experiment
-from cosim.inputs import InputTable
+from cosim.inputs import FileInputs, InputTable
 from cosim.master import CoSimulationError, Master
+from cosim.master import _open_fmu as open_fmu      # the master's own reading of an FMU (cached)
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
 from cosim.result import CsvStream, Result
@@ -137,7 +138,8 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
 
     ``inputs``: values of inputs no connection feeds, set before each step: an input file
     (:func:`cosim.inputs.read_input_file`, whose columns are checked against the system's inputs
-    here, before anything runs) or any :class:`cosim.coupling.InputSignals`.
+    here, before anything runs) or any :class:`cosim.coupling.InputSignals`. An input file's values at
+    the start time are set in initialisation mode too, as fmpy does.
     """
     checked = progress
     if interrupt is not None:
@@ -150,12 +152,15 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     record = None
     if output_variables is not None:                   # those asked for, and what the metrics read
         record = list(dict.fromkeys([*output_variables, *columns_needed(exp)]))
-    master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
-                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
-                    record=record, echo_log=fmi_logging)
     if isinstance(inputs, InputTable):
-        inputs = inputs.bind({c: comp.vars for c, comp in master.components.items()},
-                             connected=[c[1] for c in exp.connections])
+        inputs = inputs.bind({c: {v.name: v for v in open_fmu(c, Path(paths[f]))[1].modelVariables}
+                              for c, f in exp.fmus.items()}, connected=[c[1] for c in exp.connections])
+    parameters = exp.parameters
+    if isinstance(inputs, FileInputs):                 # the values fmpy sets in initialisation mode
+        parameters = {**parameters, **inputs.initial_values(exp.start_time if start_time is None else start_time)}
+    master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=parameters,
+                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
+                    record=record, echo_log=fmi_logging, inputs=inputs)
     interrupted = None
     stream = _csv_stream(master, stream_to, output_variables)
     result = None

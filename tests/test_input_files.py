@@ -10,15 +10,17 @@ from fmpy.simulation import Input
 from cosim.inputs import InputFileError, interpolate, read_input_file
 
 
-def _var(name, type="Real", causality="input", variability=None, items=None):
+def _var(name, type="Real", causality="input", variability=None, items=None, lo=None, hi=None):
     variability = variability or ("continuous" if type == "Real" else "discrete")
     declared = SimpleType(name="Mode", type="Enumeration", items=[Item(n, str(v)) for n, v in items]) if items else None
-    return ModelVariable(name=name, valueReference=0, type=type, causality=causality, variability=variability,
-                         declaredType=declared)
+    var = ModelVariable(name=name, valueReference=0, type=type, causality=causality, variability=variability,
+                        declaredType=declared)
+    var.min, var.max = lo, hi
+    return var
 
 
 #: one component of every input type, a parameter and an output
-PLANT = {"u": _var("u"), "ud": _var("ud", variability="discrete"), "n": _var("n", "Integer"),
+PLANT = {"u": _var("u"), "v": _var("v", lo="-2", hi="2"), "ud": _var("ud", variability="discrete"), "n": _var("n", "Integer"),
          "on": _var("on", "Boolean"), "label": _var("label", "String"),
          "mode": _var("mode", "Enumeration", items=[("off", 1), ("slow", 2), ("fast", 3)]),
          "k": _var("k", causality="parameter", variability="fixed"), "y": _var("y", causality="output")}
@@ -120,7 +122,8 @@ def test_bad_files_refused(tmp_path, text, message):
     ("time,mode\n0,7\n", r"in.csv, line 2: column 'mode' holds '7': mode is Enumeration, give the number or the "
                          r"name of one of its items: off \(1\), slow \(2\), fast \(3\)"),
     ("time,k\n0,1\n", r"in.csv: column 'k' names P.k, whose causality is parameter, not input: the inputs are "
-                      r"P.u, P.ud, P.n, P.on, P.label, P.mode"),
+                      r"P.u, P.v, P.ud, P.n, P.on, P.label, P.mode"),
+    ("time,v\n0,1\n1,2.5\n", r"in.csv, line 3: column 'v' holds 2.5, above its maximum 2 \(range -2 to 2\)"),
     ("time,y\n0,1\n", r"column 'y' names P.y, whose causality is output, not input"),
     ("time,speed\n0,1\n", r"in.csv: column 'speed' names no variable: the inputs are P.u"),
     ("time,u,P.u\n0,1,2\n", r"in.csv: columns 'u' and 'P.u' both give P.u"),
@@ -141,3 +144,11 @@ def test_connected_input_refused(tmp_path):
 def test_missing_file_refused(tmp_path):
     with pytest.raises(InputFileError, match=r"--input '.*nothing.csv': cannot read it \(No such file"):
         read_input_file(tmp_path / "nothing.csv")
+
+
+def test_the_initialisation_values_are_those_before_a_jump_at_the_start(tmp_path):
+    """In initialisation mode fmpy sets the value before a jump at the start time; at the first step, after it."""
+    signals = read_input_file(_file(tmp_path, "time,u,n\n0,0,0\n0.5,2,1\n0.5,4,1\n1,4,2\n")).bind({"P": PLANT})
+    assert signals.initial_values(0.5) == {"P.u": 2.0, "P.n": 0}
+    assert [v.tolist() for v in signals.values_at(np.array([0.5]))] == [[4.0], [1]]
+    assert isinstance(signals.initial_values(0.5)["P.n"], int)

@@ -38,6 +38,13 @@ def _run(capsys, *args) -> tuple[int, str, str]:
     return code, out, err
 
 
+def _close(ours, theirs, name: str) -> None:
+    """Equal to 1e-12 of the value or of the signal's largest value (fmpy's step sizes are
+    differences of grid times, not h to the last bit; the master steps by h)."""
+    scale = float(np.max(np.abs(theirs))) if len(theirs) else 0.0
+    np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-12 * scale + 1e-300, err_msg=name)
+
+
 def _outputs(path: Path) -> list[str]:
     return [v.name for v in read_model_description(str(path)).modelVariables if v.causality == "output"]
 
@@ -103,8 +110,27 @@ def test_a_lone_fmu_runs_like_fmpy_simulate(fmus, tmp_path, capsys):
                           output=names)
     assert ours.time.tobytes() == theirs["time"].tobytes()
     for n in names:
-        np.testing.assert_allclose(ours[f"BeltDrive.{n}"], theirs[n], rtol=1e-12, atol=1e-300, err_msg=n)
+        _close(ours[f"BeltDrive.{n}"], theirs[n], n)
     assert np.abs(ours["BeltDrive.x_load"]).max() > 0                  # it moved
+
+def test_a_lone_fmus_input_from_a_file_as_fmpys_input(fmus, tmp_path, capsys):
+    """``cosim run BeltDrive.fmu --input ramp.csv``: i_ref ramps (between grid points too), holds and
+    jumps as fmpy's ``input=`` of the same file makes it; the outputs agree to 1e-12."""
+    path = fmus["BeltDrive"]
+    csv = tmp_path / "ramp.csv"
+    csv.write_text("time,i_ref\n0,0\n0.01005,2\n0.02,2\n0.02,-1\n0.05,0.5\n")
+    code, out, err = _run(capsys, path, "--input", csv, "--stop-time", "0.06", "--out", tmp_path / "o")
+    assert code == 0, err
+    ours = Result.from_csv(tmp_path / "o" / "result.csv")
+    names = _outputs(path)
+    from fmpy.util import read_csv
+    theirs = simulate_fmu(str(path), stop_time=0.06, output_interval=1e-4, input=read_csv(csv), output=names)
+    assert ours.time.tobytes() == theirs["time"].tobytes()
+    for n in names:
+        _close(ours[f"BeltDrive.{n}"], theirs[n], n)
+    current = ours["BeltDrive.current"]
+    assert current.max() > 1.9 and current.min() < -0.9            # the ramp and the jump reached it
+
 
 
 # --- refusals -----------------------------------------------------------------------------------
@@ -129,3 +155,62 @@ def test_what_is_no_runnable_fmu_is_refused_in_one_line(fmus, tmp_path, capsys, 
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
     assert not (tmp_path / "out").exists()
+
+
+# --- the C test FMUs: every type, alone and fed from an input file, against fmpy.simulate_fmu -----
+from fmpy.util import read_csv  # noqa: E402  (fmpy's own reader of its input format)
+
+from tests.c_fmus import C_FMUS, build_c_fmu  # noqa: E402
+
+#: input files for the C FMUs with inputs: ramps off the grid, jumps (repeated times) and discrete
+#: changes on the 0.1 s grid (fmpy steps to a jump off its grid; cosim takes it at the next point)
+INPUT_FILES = {
+    "Feedthrough": "time,u\n0,1\n0.45,3\n0.5,3\n0.5,-2\n1,0\n",
+}
+
+
+def _compare(ours: Result, theirs, component: str, outputs) -> None:
+    """Every output fmpy records (Real, Integer, Enumeration, Boolean) equal: discrete ones exactly,
+    Reals to 1e-12 relative (fmpy steps by differences of grid times, see above)."""
+    assert ours.time.tobytes() == theirs["time"].tobytes()
+    for v in outputs:
+        mine = ours[f"{component}.{v.name}"]
+        if v.type == "Real":
+            _close(np.asarray(mine, dtype=float), theirs[v.name], v.name)
+        else:
+            assert np.asarray(mine).tolist() == theirs[v.name].tolist(), v.name
+
+
+@pytest.mark.parametrize("model", sorted(INPUT_FILES))
+def test_each_c_fmu_fed_from_an_input_file_gives_fmpys_values(model, tmp_path, capsys):
+    """``cosim run X.fmu --input FILE.csv``: the inputs of every numeric type follow the file as fmpy's
+    ``input=`` of the same file (read by fmpy's own reader) makes them, and so do the outputs."""
+    path = build_c_fmu(model, tmp_path)
+    csv = tmp_path / "in.csv"
+    csv.write_text(INPUT_FILES[model])
+    md = read_model_description(str(path))
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type != "String"]
+    code, out, err = _run(capsys, path, "--input", csv, "--out", tmp_path / "out")
+    assert code == 0, err
+    ours = Result.from_csv(tmp_path / "out" / "result.csv")
+    theirs = simulate_fmu(str(path), output_interval=0.1, input=read_csv(csv), output=[v.name for v in outputs])
+    _compare(ours, theirs, model, outputs)
+    assert len(set(np.asarray(ours[f"{model}.{outputs[0].name}"]).tolist())) > 3       # the input moved it
+
+
+def test_an_input_file_feeds_an_unconnected_input_of_a_system(tmp_path, capsys):
+    """In a TOML experiment of two Feedthroughs, A.u comes from the file and B.u from A.y."""
+    path = build_c_fmu("Feedthrough", tmp_path)
+    toml = tmp_path / "pair.toml"
+    toml.write_text(f'stop_time = 1.0\nstep = 0.1\nconnections = [["A.y", "B.u"]]\n'
+                    f'[components]\nA = "{path}"\nB = "{path}"\n[parameters]\n"A.k" = 2.0\n"B.k" = 3.0\n')
+    csv = tmp_path / "in.csv"
+    csv.write_text("time,A.u\n0,0\n1,1\n")
+    code, out, err = _run(capsys, toml, "--input", csv, "--out", tmp_path / "o")
+    assert code == 0, err
+    result = Result.from_csv(tmp_path / "o" / "result.csv")
+    np.testing.assert_allclose(result["A.y"][1:], 2 * result.time[:-1], rtol=1e-12, atol=1e-15)
+    (tmp_path / "bad.csv").write_text("time,B.u\n0,0\n")
+    code, out, err = _run(capsys, toml, "--input", tmp_path / "bad.csv", "--out", tmp_path / "o2")
+    assert code == 2 and "B.u is fed by a connection" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o2").exists()
