@@ -156,8 +156,10 @@ def _cmd_run(args) -> int:
                 stream.unlink()                        # moved into place, unless the run or the write failed
     width = max((len(k) for k in run.metrics), default=10)
     print(f"{run.experiment.name}: {run.experiment.description}")
-    if not run.metrics and not run.experiment.channels:
-        print("  no channels, so no metrics: result.csv holds every output")
+    bare = not (run.experiment.channels or run.experiment.controls or run.experiment.weights)
+    if not run.metrics and bare:
+        print("  no channels, so no metrics: result.csv holds every output"
+              + ("; --plot draws no figures" if args.plot else ""))
     for key, value in run.metrics.items():
         reason = run.reasons.get(key)
         print(f"  {key:<{width}}  {_format(value)}" + (f"  ({reason})" if reason else ""))

@@ -100,9 +100,10 @@ def test_a_lone_fmu_runs_like_fmpy_simulate(fmus, tmp_path, capsys):
     The times are fmpy's bit for bit; the values to 1e-12 relative: fmpy steps by the difference of
     two grid times (``(n + 2) h - (n + 1) h``, not always h to the last bit), the master by h."""
     path = fmus["BeltDrive"]
-    code, out, err = _run(capsys, path, "--set", "BeltDrive.i_ref=1", "--stop-time", "0.05", "--out", tmp_path / "o")
+    code, out, err = _run(capsys, path, "--set", "BeltDrive.i_ref=1", "--stop-time", "0.05", "--plot",
+                          "--out", tmp_path / "o")
     assert code == 0, err
-    assert "no channels, so no metrics" in out
+    assert "no channels, so no metrics: result.csv holds every output; --plot draws no figures" in out
     ours = Result.from_csv(tmp_path / "o" / "result.csv")
     names = _outputs(path)
     assert ours.names == [f"BeltDrive.{n}" for n in names]
@@ -165,6 +166,8 @@ from tests.c_fmus import C_FMUS, build_c_fmu  # noqa: E402
 #: input files for the C FMUs with inputs: ramps off the grid, jumps (repeated times) and discrete
 #: changes on the 0.1 s grid (fmpy steps to a jump off its grid; cosim takes it at the next point)
 INPUT_FILES = {
+    "TypesPassThrough": "time,real_in,int_in,bool_in\n0,0,0,0\n0.25,5,0,0\n0.3,4,3,1\n"
+                        "0.6,-4,3,1\n0.6,2,3,1\n0.8,1,7,0\n",
     "Feedthrough": "time,u\n0,1\n0.45,3\n0.5,3\n0.5,-2\n1,0\n",
 }
 
@@ -179,6 +182,25 @@ def _compare(ours: Result, theirs, component: str, outputs) -> None:
             _close(np.asarray(mine, dtype=float), theirs[v.name], v.name)
         else:
             assert np.asarray(mine).tolist() == theirs[v.name].tolist(), v.name
+
+
+@pytest.mark.parametrize("model", [m for m in C_FMUS if m != "Counter"])
+def test_each_c_fmu_alone_gives_fmpys_values_of_every_type(model, tmp_path, capsys):
+    """``cosim run X.fmu``: every output of every type recorded (Strings too), on the DefaultExperiment's
+    grid, with the numbers of ``fmpy.simulate_fmu(X.fmu, output_interval=stepSize)``; Counter ends the run
+    itself at 9 s, as in fmpy, exit 0."""
+    path = build_c_fmu(model, tmp_path)
+    md = read_model_description(str(path))
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    code, out, err = _run(capsys, path, "--out", tmp_path / "out")
+    assert code == 0, err
+    ours = Result.from_csv(tmp_path / "out" / "result.csv")
+    assert ours.names == [f"{model}.{v.name}" for v in outputs]
+    theirs = simulate_fmu(str(path), output_interval=float(md.defaultExperiment.stepSize),
+                          output=[v.name for v in outputs if v.type != "String"])
+    _compare(ours, theirs, model, [v for v in outputs if v.type != "String"])
+    if model == "Counter":
+        assert ours.time[-1] == pytest.approx(9.0) and ours["Counter.count"][-1] == 9
 
 
 @pytest.mark.parametrize("model", sorted(INPUT_FILES))
@@ -198,8 +220,21 @@ def test_each_c_fmu_fed_from_an_input_file_gives_fmpys_values(model, tmp_path, c
     assert len(set(np.asarray(ours[f"{model}.{outputs[0].name}"]).tolist())) > 3       # the input moved it
 
 
+def test_a_string_input_from_the_file_reaches_the_string_output(tmp_path, capsys):
+    """A String column (RFC 4180 quoting) is held from row to row: string_out = prefix + string_in."""
+    path = build_c_fmu("TypesPassThrough", tmp_path)
+    csv = tmp_path / "in.csv"
+    csv.write_text('time,string_in\n0,"a, ""b"""\n0.45,c\n')
+    code, out, err = _run(capsys, path, "--input", csv, "--set", "TypesPassThrough.prefix=>", "--out", tmp_path / "o")
+    assert code == 0, err
+    got = Result.from_csv(tmp_path / "o" / "result.csv")["TypesPassThrough.string_out"]
+    # row k is after the step from t_(k-1), which had the value at t_(k-1); row 0 the value at the start
+    assert list(got) == ['>a, "b"'] * 6 + [">c"] * 5
+
+
 def test_an_input_file_feeds_an_unconnected_input_of_a_system(tmp_path, capsys):
-    """In a TOML experiment of two Feedthroughs, A.u comes from the file and B.u from A.y."""
+    """In a TOML experiment of two Feedthroughs, A.u comes from the file and B.u from A.y; the same
+    system exported as an SSP archive, fed from the same file, gives the same values."""
     path = build_c_fmu("Feedthrough", tmp_path)
     toml = tmp_path / "pair.toml"
     toml.write_text(f'stop_time = 1.0\nstep = 0.1\nconnections = [["A.y", "B.u"]]\n'
@@ -210,6 +245,13 @@ def test_an_input_file_feeds_an_unconnected_input_of_a_system(tmp_path, capsys):
     assert code == 0, err
     result = Result.from_csv(tmp_path / "o" / "result.csv")
     np.testing.assert_allclose(result["A.y"][1:], 2 * result.time[:-1], rtol=1e-12, atol=1e-15)
+    from cosim.ssp import export_ssp
+    ssp = export_ssp(toml, tmp_path / "pair.ssp")
+    code, out, err = _run(capsys, ssp, "--input", csv, "--out", tmp_path / "s")
+    assert code == 0, err
+    from_ssp = Result.from_csv(tmp_path / "s" / "result.csv")
+    for name in result.names:                                         # the same system from its SSP archive
+        assert from_ssp[name].tobytes() == result[name].tobytes(), name
     (tmp_path / "bad.csv").write_text("time,B.u\n0,0\n")
     code, out, err = _run(capsys, toml, "--input", tmp_path / "bad.csv", "--out", tmp_path / "o2")
     assert code == 2 and "B.u is fed by a connection" in err and len(err.strip().splitlines()) == 1
