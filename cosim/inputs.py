@@ -196,9 +196,12 @@ def read_input_file(path: str | Path) -> InputTable:
     except UnicodeDecodeError:
         raise InputFileError(f"{where}: not a UTF-8 text file: give a CSV file with a header row "
                              "time,NAME,... and a row per time") from None
+    reader = csv.reader(text.splitlines(keepends=True))
+    rows = []                                           # (line number, cells), blank lines left out
     try:
-        rows = [(reader.line_num, row) for reader in [csv.reader(text.splitlines(keepends=True))]
-                for row in reader if row]
+        for row in reader:
+            if row:
+                rows.append((reader.line_num, row))
     except csv.Error as exc:
         raise InputFileError(f"{where}: not a CSV file ({exc})") from None
     if not rows:
