@@ -199,11 +199,12 @@ def pass_through(c_fmus, loop, connections=PASS_ALL, signals=None, record=None, 
                   step=0.25, inputs=signals, record=record, loop=loop, **kw)
 
 
-def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types(c_fmus):
+@pytest.mark.parametrize("loop", ["python", "native"])
+def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types(c_fmus, native, loop):
     """A gets its inputs from input signals, B from A (Gauss-Seidel: A's outputs of this step)."""
-    m = pass_through(c_fmus, "auto", signals=Typed())
+    m = pass_through(c_fmus, loop, signals=Typed())
     r = m.run(2.0)
-    assert m.used_loop == "python"                            # String variables: the Python loop
+    assert m.used_loop == loop
     assert dict(zip(r.names, r.types)) == {
         "A.real_out": "Real", "A.x_exact": "Real", "A.int_out": "Integer", "A.enum_out": "Enumeration",
         "A.bool_out": "Boolean", "A.string_out": "String", "B.real_out": "Real", "B.x_exact": "Real",
@@ -218,19 +219,20 @@ def test_variables_of_every_type_are_connected_fed_and_recorded_with_their_types
     assert r["A.string_out"][0] == "a:" and r["B.string_out"][0] == ""
 
 
-def test_integer_enumeration_and_boolean_variables_step_bit_for_bit_in_both_loops(c_fmus, native):
-    record = [f"{c}.{v}" for c in "AB" for v in ("real_out", "int_out", "enum_out", "bool_out")]
-    for algorithm in ("gauss-seidel", "jacobi"):
-        py, c = both(lambda loop: pass_through(c_fmus, loop, PASS_ALL[:4], Typed(with_string=False), record,
-                                               algorithm=algorithm), 2.0)
-        assert_identical(py, c)
-        assert py.types == c.types == ["Real", "Integer", "Enumeration", "Boolean"] * 2
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_every_type_steps_bit_for_bit_in_both_loops(c_fmus, native, algorithm):
+    """The same columns, values and String table; a String that comes back is added again, in both."""
+    class Back(Typed):                                        # "x" and "y" by turns: A.string_out changes each step
+        def values_at(self, times):
+            values = super().values_at(times)
+            values[-1] = ["xy"[k % 2] for k in range(len(times))]
+            return values
 
-
-def test_the_native_loop_refuses_string_variables_by_name(c_fmus):
-    with pytest.raises(ConfigurationError, match=r"the native stepping loop does not step String variables "
-                                                 r"\(A.string_out, B.string_out, B.string_in\): loop='auto'"):
-        pass_through(c_fmus, "native").run(1.0)
+    py, c = both(lambda loop: pass_through(c_fmus, loop, signals=Back(), algorithm=algorithm), 5.0)
+    assert_identical(py, c)
+    assert py.types == c.types and py.strings == c.strings
+    assert py["B.string_out"].tolist() == c["B.string_out"].tolist()
+    assert len(py.strings) > 20 and set(py.strings) == {"", "a:", "x", "y", "a:x", "a:y"}
 
 
 def test_transforms_connect_different_types_in_both_loops(c_fmus, native):
@@ -373,11 +375,13 @@ def test_the_csv_metadata_gives_each_columns_datatype(c_fmus):
                      "B.enum_out": "integer", "B.bool_out": "boolean", "B.string_out": "string"}
 
 
-def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, tmp_path, monkeypatch):
+@pytest.mark.parametrize("loop", ["python", "native"])
+def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, native, tmp_path, monkeypatch,
+                                                                              loop):
     from cosim.result import CsvStream
 
     monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)               # a row at a time
-    m = pass_through(c_fmus, "python", signals=Typed())
+    m = pass_through(c_fmus, loop, signals=Typed())
     stream = CsvStream(tmp_path / "s.csv", ["time", *m.recorded_names], types=m.recorded_types, strings=m.strings)
     r = m.run(2.0, on_rows=stream.rows)
     assert stream.close() == len(r) == 9
@@ -397,3 +401,71 @@ def test_the_csv_of_a_real_only_run_is_unchanged(fmus, tmp_path):
     frame.write_csv(expected, line_terminator="\n")
     assert r.to_csv(tmp_path / "r.csv").read_bytes() == expected.getvalue()
     assert r.types == ["Real"] * len(r.names)
+
+
+# --- an FMU that ends the simulation (terminateSimulation) ----------------------------------------
+
+COUNTER_END = "terminated by C at t = 9 s: terminated at t = 9 s: the simulation ends here (fmi2Terminated)"
+
+
+@pytest.mark.parametrize("every", [1, 4])
+def test_an_fmu_that_ends_the_simulation_ends_the_run_normally_as_fmpy_does(c_fmus, native, every):
+    from fmpy import simulate_fmu
+
+    py, c = both(lambda loop: Master({"C": c_fmus["Counter"]}, step=0.25, record_every=every, loop=loop), 10.0)
+    assert_identical(py, c)
+    assert py.status == c.status == COUNTER_END and py.ok
+    assert py.time[-1] == 9.0 and py["C.count"][-1] == 9
+    reference = simulate_fmu(str(c_fmus["Counter"]), stop_time=10.0, step_size=0.25, output_interval=0.25 * every)
+    assert py.time.tolist() == reference["time"].tolist() and py["C.count"].tolist() == reference["count"].tolist()
+
+
+def test_the_run_ends_at_the_fmus_last_successful_time_inside_a_step(c_fmus, native):
+    from fmpy import simulate_fmu
+
+    py, c = both(lambda loop: Master({"C": c_fmus["Counter"]}, parameters={"C.t_end": 9.1}, step=0.4, loop=loop), 10.0)
+    assert_identical(py, c)
+    assert py.status.startswith("terminated by C at t = 9.1 s: ") and py.time[-2:].tolist() == [8.8, 9.1]
+    reference = simulate_fmu(str(c_fmus["Counter"]), stop_time=10.0, step_size=0.4, output_interval=0.4,
+                             start_values={"t_end": 9.1})
+    assert py.time.tolist() == reference["time"].tolist() and py["C.count"].tolist() == reference["count"].tolist()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_component_ending_the_simulation_ends_a_system_run_in_both_loops(c_fmus, native, algorithm):
+    """The last row holds the counter's count at 9 s; P (after it) has not made that step."""
+    def make(loop):
+        return Master({"C": c_fmus["Counter"], "P": c_fmus["TypesPassThrough"]}, [("C.count", "P.int_in")],
+                      step=0.5, algorithm=algorithm, record=["C.count", "P.int_out"], loop=loop)
+    py, c = both(make, 20.0)
+    assert_identical(py, c)
+    assert py.status == c.status == COUNTER_END and len(py) == 19
+    assert py["C.count"][-1] == 9 and py["P.int_out"][-1] == py["P.int_out"][-2]
+
+
+def test_a_discard_that_does_not_end_the_simulation_stays_an_error(fmus):
+    """pythonfmu FMUs cannot end a simulation: their discard (the belt leaving its stroke) is a failure."""
+    exp = get_experiment("belt-sigmoid").with_parameters({"Trajectory.A": 2.0})
+    m = Master({c: fmus[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
+               step=exp.step, order=exp.order)
+    with pytest.raises(master.CoSimulationError) as err:
+        m.run(3.0)
+    assert err.value.status == "discard" and "has left its stroke" in str(err.value)
+    assert err.value.result.status.startswith("failed at t = ") and not err.value.result.ok
+
+
+def test_cosim_run_of_a_system_that_an_fmu_ends_exits_0_with_the_status_in_metrics(c_fmus, tmp_path, capsys):
+    import json
+    import shutil
+
+    from cosim.cli import main
+
+    shutil.copy(c_fmus["Counter"], tmp_path / "Counter.fmu")
+    (tmp_path / "counter.toml").write_text('stop_time = 10.0\nstep = 0.25\n[components]\nC = "Counter.fmu"\n')
+    assert main(["run", str(tmp_path / "counter.toml"), "--out", str(tmp_path / "out")]) == 0
+    assert f"the run ended before its stop time, {COUNTER_END}" in capsys.readouterr().out
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["status"] == COUNTER_END
+    lines = (tmp_path / "out" / "result.csv").read_text().splitlines()
+    assert lines[0] == "time,C.count" and lines[-1] == "9.0,9" and len(lines) == 38
+    meta = json.loads((tmp_path / "out" / "result.csv-metadata.json").read_text())
+    assert [c["datatype"] for c in meta["tableSchema"]["columns"]] == ["double", "integer"]
