@@ -184,7 +184,7 @@ def _compare(ours: Result, theirs, component: str, outputs) -> None:
             assert np.asarray(mine).tolist() == theirs[v.name].tolist(), v.name
 
 
-@pytest.mark.parametrize("model", [m for m in C_FMUS if m != "Counter"])
+@pytest.mark.parametrize("model", C_FMUS)
 def test_each_c_fmu_alone_gives_fmpys_values_of_every_type(model, tmp_path, capsys):
     """``cosim run X.fmu``: every output of every type recorded (Strings too), on the DefaultExperiment's
     grid, with the numbers of ``fmpy.simulate_fmu(X.fmu, output_interval=stepSize)``; Counter ends the run
