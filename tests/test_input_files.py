@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from fmpy.model_description import Item, ModelVariable, SimpleType
@@ -152,3 +154,21 @@ def test_the_initialisation_values_are_those_before_a_jump_at_the_start(tmp_path
     assert signals.initial_values(0.5) == {"P.u": 2.0, "P.n": 0}
     assert [v.tolist() for v in signals.values_at(np.array([0.5]))] == [[4.0], [1]]
     assert isinstance(signals.initial_values(0.5)["P.n"], int)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("", r"in.csv: the file is empty: give a header row time,NAME,\.\.\. and a row per time"),
+    ("time,m_load\n0,1\n", r"in.csv: column 'm_load' names BeltDrive.m_load, whose causality is parameter, not "
+                           r"input: the inputs are BeltDrive.i_ref"),
+    ("time,BeltDrive.i_ref\n0,1\n0.5,high\n", r"in.csv, line 3: column 'BeltDrive.i_ref' holds 'high': "
+                                              r"BeltDrive.i_ref is Real, give a finite number"),
+    ("time,i_ref\n0.2,1\n0.1,2\n", r"in.csv, line 3: time 0.1 s is before the previous row's 0.2 s"),
+])
+def test_cosim_run_refuses_a_bad_input_file_in_one_line_before_the_run(fmus, tmp_path, capsys, text, message):
+    """``cosim run BeltDrive.fmu --input in.csv``: one line, exit 2, no output folder made."""
+    from cosim.cli import main
+    code = main(["run", str(fmus["BeltDrive"]), "--input", str(_file(tmp_path, text)), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "o").exists()
