@@ -4,14 +4,32 @@ Each model is a folder here: its C source and a hand-written modelDescription.xm
 slave.c / slave.h (the FMI 2.0 API, its state machine and statuses) and the FMI 2.0 headers that
 fmpy ships. ``build_c_fmu(name, out_dir)`` compiles one with the C compiler (``$CC``, else gcc or
 cc) into ``out_dir/NAME.fmu`` (binaries/linux64/NAME.so, modelDescription.xml, sources/); a build
-is reused within the process while its sources are unchanged. Without a C compiler the calling
+is kept in the temporary folder under a hash of its sources, flags and compiler, and reused
+while they are unchanged. Without a C compiler the calling
 test is skipped (tests/ci_skips.py makes that a failure in CI).
 
-Models (C_FMUS): Counter, TypesPassThrough, IntegerSource, Feedthrough, BouncingBall.
+Models (C_FMUS; each folder's C file says the equations, its modelDescription.xml the variables):
+
+- Counter: Integer output count = start_count + floor((t - t_start) / period); the step that
+  reaches t_end (9 s; stopTime 10 s) stops there and returns fmi2Discard with fmi2Terminated
+  true and fmi2LastSuccessfulTime = t_end (fmpy.simulate_fmu ends its result at t_end).
+- TypesPassThrough: an input and an output of each type Real, Integer, Boolean, String and
+  Enumeration (type Mode: off = 1, slow = 2, fast = 3), outputs from inputs and parameters
+  (gain tunable; offset, int_offset, invert, prefix, e fixed); x_exact an output with
+  initial="exact" whose start value a host may set; declared ranges (real_in in [-10, 10] V,
+  e in [0.5, 2]) left to the host to check.
+- IntegerSource: only Integer outputs (i1 = floor(t / 0.5 s), i2 = 2 i1), no Real variable.
+- Feedthrough: y = k u + b, its t = 0 output from the input set in initialisation mode; two in
+  a loop are an algebraic loop at initialisation.
+- BouncingBall: h, v and an Integer bounces, bounces located inside the steps (exact flight).
+
+Outputs with direct feed-through (TypesPassThrough, Feedthrough) follow the inputs on every get in
+initialisation mode; after it they change in fmi2DoStep only, from the inputs held over the step.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -27,7 +45,7 @@ HERE = Path(__file__).parent
 C_FMUS = ("Counter", "TypesPassThrough", "IntegerSource", "Feedthrough", "BouncingBall")
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 
-_built: dict[str, Path] = {}        # build key -> FMU in a folder of this process
+CACHE = Path(tempfile.gettempdir()) / "smnfmi-c-fmus"     # built FMUs by build key
 
 
 def build_c_fmu(name: str, out_dir) -> Path:
@@ -59,31 +77,47 @@ def compile_fmu(model_description: Path, sources, out_dir, headers=(), include=(
     MODEL_GUID defined as C strings from the model description; the sources and ``headers`` go
     to sources/. ``fmu_name`` defaults to the model identifier. Skips the calling test when no
     C compiler is found or this is not 64-bit Linux; raises RuntimeError with the compiler's
-    message when the sources do not compile.
+    message when the sources do not compile (outside a test: RuntimeError for all of these).
     """
-    import pytest
-
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
-        pytest.skip(f"the C test FMUs are built for linux64 only, not {sys.platform} {platform.machine()}")
+        _cannot_build(f"the C test FMUs are built for linux64 only, not {sys.platform} {platform.machine()}")
     cc = compiler()
     if cc is None:
-        pytest.skip("no C compiler ($CC, gcc or cc) on PATH: the C test FMUs cannot be built")
+        _cannot_build("no C compiler ($CC, gcc or cc) on PATH: the C test FMUs cannot be built")
     model_description, sources, headers = Path(model_description), [Path(s) for s in sources], [Path(h) for h in headers]
     root = ET.parse(model_description).getroot()
     identifier, guid = root.find("CoSimulation").get("modelIdentifier"), root.get("guid")
     flags = [*CFLAGS, f'-DMODEL_IDENTIFIER="{identifier}"', f'-DMODEL_GUID="{guid}"',
              *(f"-I{d}" for d in [*include, fmi2_headers()])]
-    key = _key(cc, flags, [model_description, *sources, *headers])
-    if key not in _built or not _built[key].is_file():
-        _built[key] = _compile(cc, flags, identifier, model_description, sources, headers)
+    cached = CACHE / f"{identifier}-{_key(cc, flags, [model_description, *sources, *headers])}.fmu"
+    if not cached.is_file():
+        CACHE.mkdir(parents=True, exist_ok=True)
+        built = _compile(cc, flags, identifier, model_description, sources, headers)
+        os.replace(shutil.move(built, CACHE / f"{cached.name}.{os.getpid()}"), cached)   # whole or not at all
+        shutil.rmtree(built.parent, ignore_errors=True)
     out = Path(out_dir) / f"{fmu_name or identifier}.fmu"
     out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(_built[key], out)
+    shutil.copyfile(cached, out)
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _version(cc: str) -> bytes:
+    return subprocess.run([cc, "--version"], capture_output=True).stdout
+
+
+def _cannot_build(reason: str):
+    """Skip the calling test, or outside pytest raise RuntimeError."""
+    if "PYTEST_CURRENT_TEST" in os.environ:
+        import pytest
+
+        pytest.skip(reason)
+    raise RuntimeError(reason)
 
 
 def _key(cc: str, flags, files) -> str:
     digest = hashlib.sha256("\0".join([cc, *flags]).encode())
+    digest.update(_version(cc))
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes())
     return digest.hexdigest()
