@@ -46,8 +46,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from cosim.build import DEFAULT_OUT, resolve_fmus
+from cosim.coupling import InputSignals
 from cosim.experiments import Experiment, get_experiment
+from cosim.inputs import FileInputs, InputTable
 from cosim.master import CoSimulationError, Master
+from cosim.master import _open_fmu as open_fmu      # the master's own reading of an FMU (cached)
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
 from cosim.result import CsvStream, Result
@@ -129,7 +132,8 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
                    record_every: int = 1, progress: Callable[[float, float], None] | None = None,
                    profile: bool = False, signals: "StopSignals | None" = None, start_time: float | None = None,
                    output_variables: list[str] | None = None, fmi_logging: bool = False,
-                   stream_to: Path | str | None = None, figures: bool = False, check: bool = True) -> Run:
+                   stream_to: Path | str | None = None, inputs: InputTable | InputSignals | None = None,
+                   figures: bool = False, check: bool = True) -> Run:
     """Co-simulate an experiment; the :class:`Run` with its result and metrics.
 
     A run that an FMU stops part way raises :class:`RunFailed` (``check=True``, the default),
@@ -144,9 +148,10 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
     would leave its temporary files), and one during the run stops it between steps
     (``run.interrupted``). ``output_variables`` limits the columns of the written result
     (the metrics' columns are recorded too); ``fmi_logging`` prints every FMU log message.
-    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`). ``figures``:
-    record every output whatever ``output_variables`` says (the figures read them; result.csv
-    still gets the ``output_variables`` columns).
+    ``stream_to``: write result.csv there while the run goes on (see :func:`run_on`). ``inputs``:
+    values of unconnected inputs (see :func:`run_on`). ``figures``: record every output whatever
+    ``output_variables`` says (the figures read them; result.csv still gets the ``output_variables``
+    columns).
     """
     exp = get_experiment(experiment) if isinstance(experiment, (str, os.PathLike)) else experiment
     exp = exp.with_parameters(overrides or {})
@@ -155,7 +160,7 @@ def run_experiment(experiment: Experiment | str, overrides: dict[str, Any] | Non
         exp = replace(exp, stop_time=stop_time)
     names = sorted(set(exp.fmus.values()))
     more = dict(start_time=start_time, output_variables=output_variables, fmi_logging=fmi_logging,
-                stream_to=stream_to, figures=figures)
+                stream_to=stream_to, inputs=inputs, figures=figures)
     if signals is None:
         paths = resolve_fmus(names, fmu_dir)
         run = run_on(exp, paths, record_every=record_every, progress=progress, profile=profile, **more)
@@ -178,7 +183,8 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            progress: Callable[[float, float], None] | None = None, profile: bool = False,
            interrupt: Callable[[], str | None] | None = None, start_time: float | None = None,
            output_variables: list[str] | None = None, fmi_logging: bool = False,
-           stream_to: Path | str | None = None, figures: bool = False) -> Run:
+           stream_to: Path | str | None = None, inputs: InputTable | InputSignals | None = None,
+           figures: bool = False) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
@@ -191,6 +197,11 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     of the result, and :func:`write_outputs` moves it into place instead of writing it again.
     A stream that fails leaves ``run.csv_file`` None (the file is removed): nothing is lost, the
     CSV is written from the result then.
+
+    ``inputs``: values of inputs no connection feeds, set before each step: an input file
+    (:func:`cosim.inputs.read_input_file`, whose columns are checked against the system's inputs
+    here, before anything runs) or any :class:`cosim.coupling.InputSignals`. An input file's values at
+    the start time are set in initialisation mode too, as fmpy does.
     """
     checked = progress
     if interrupt is not None:
@@ -203,9 +214,15 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     record = None
     if output_variables is not None and not figures:   # those asked for, and what the metrics read
         record = list(dict.fromkeys([*output_variables, *columns_needed(exp)]))
-    master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
+    if isinstance(inputs, InputTable):
+        inputs = inputs.bind({c: {v.name: v for v in open_fmu(c, Path(paths[f]))[1].modelVariables}
+                              for c, f in exp.fmus.items()}, connected=[c[1] for c in exp.connections])
+    parameters = exp.parameters
+    if isinstance(inputs, FileInputs):                 # the values fmpy sets in initialisation mode
+        parameters = {**parameters, **inputs.initial_values(exp.start_time if start_time is None else start_time)}
+    master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
-                    record=record, echo_log=fmi_logging)
+                    record=record, echo_log=fmi_logging, inputs=inputs)
     interrupted = failure = None
     stream = _csv_stream(master, stream_to, output_variables)
     result = None
