@@ -166,8 +166,8 @@ from tests.c_fmus import C_FMUS, build_c_fmu  # noqa: E402
 #: input files for the C FMUs with inputs: ramps off the grid, jumps (repeated times) and discrete
 #: changes on the 0.1 s grid (fmpy steps to a jump off its grid; cosim takes it at the next point)
 INPUT_FILES = {
-    "TypesPassThrough": "time,real_in,int_in,bool_in\n0,0,0,0\n0.25,5,0,0\n0.3,4,3,1\n"
-                        "0.6,-4,3,1\n0.6,2,3,1\n0.8,1,7,0\n",
+    "TypesPassThrough": "time,real_in,int_in,bool_in,enum_in\n0,0,0,0,1\n0.25,5,0,0,1\n0.3,4,3,1,2\n"
+                        "0.6,-4,3,1,2\n0.6,2,3,1,2\n0.8,1,7,0,3\n",
     "Feedthrough": "time,u\n0,1\n0.45,3\n0.5,3\n0.5,-2\n1,0\n",
 }
 
