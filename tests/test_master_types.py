@@ -232,7 +232,7 @@ def test_every_type_steps_bit_for_bit_in_both_loops(c_fmus, native, algorithm):
     assert_identical(py, c)
     assert py.types == c.types and py.strings == c.strings
     assert py["B.string_out"].tolist() == c["B.string_out"].tolist()
-    assert len(py.strings) > 20 and set(py.strings) == {"", "a:", "x", "y", "a:x", "a:y"}
+    assert len(py.strings) > 20 and set(py.strings) == {"x", "y", "a:x", "a:y"}   # from t0 on: no start values
 
 
 def test_transforms_connect_different_types_in_both_loops(c_fmus, native):
