@@ -163,9 +163,9 @@ def test_debug_after_the_command_shows_the_traceback(fmus, capsys):
 
 def test_fmi_logging_prints_the_fmus_messages(fmus, tmp_path, capsys):
     assert main(["run", "belt-sigmoid", "--stop-time", "0.01", "--out", str(tmp_path / "o"), "--fmi-logging",
-                 "--set", "BeltDrive.m_load=-1"]) == 2
+                 "--set", "BeltDrive.c_spec=0"]) == 2                    # inside the declared range (>= 0)
     err = capsys.readouterr().err
-    assert "[error] BeltDrive: BeltDrive: initialisation failed: m_load = -1.0 kg" in err
+    assert "[error] BeltDrive: BeltDrive: initialisation failed: c_spec = 0.0 N" in err
 
 
 # --- result.csv written while the run goes on (cosim run's way) ----------------------------------
