@@ -1697,7 +1697,7 @@ def start_value_refusal(var) -> str | None:
     variables with ``initial`` exact or approx (an output with initial exact, for one).
     """
     if var.variability == "constant":
-        return f"is a constant (its value {var.start} is fixed by the FMU)"
+        return "is a constant" + (f" (its value {var.start} is fixed by the FMU)" if var.start is not None else "")
     if var.causality == "independent":
         return "is the independent variable (time): give the start time instead"
     if var.causality == "calculatedParameter":

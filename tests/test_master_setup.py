@@ -247,11 +247,22 @@ def test_identify_on_an_fmu_without_units_says_so(tmp_path):
     from tests.fmu_helpers import build_c_plant
 
     plant = build_c_plant(tmp_path)
-    with zipfile.ZipFile(plant) as z:
-        bare = re.sub(rb' unit="[^"]*"', b"", z.read("modelDescription.xml"))
+    bare = re.sub(rb' unit="[^"]*"', b"", model_xml(plant))
     fmu = rewrite(plant, tmp_path / "NoUnits.fmu", replace={"modelDescription.xml": bare})
     proc = cosim("identify", str(fmu), "--input", "u", "--output", "y")
     assert proc.returncode == 0, proc.stderr
     first = proc.stdout.splitlines()[0]
     assert re.fullmatch(r"GB = [0-9.]+ \(the FMU declares no units for y and u\)", first), first
     assert "?" not in proc.stdout
+    from cosim.tuning import estimate_gb
+
+    current = rewrite(plant, tmp_path / "NoCurrentUnit.fmu",
+                      replace={"modelDescription.xml": model_xml(plant).replace(b'unit="A"', b"")})
+    assert estimate_gb(current, "u", "y").unit == "(the FMU declares no unit for u)"
+    assert estimate_gb(plant, "u", "y").unit == "m/(A.s2)"
+
+
+def model_xml(fmu) -> bytes:
+    """The modelDescription.xml of an FMU file."""
+    with zipfile.ZipFile(fmu) as z:
+        return z.read("modelDescription.xml")
