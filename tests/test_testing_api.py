@@ -84,16 +84,23 @@ def test_assert_metric_checks_bounds_and_never_passes_a_failed_run():
 
 
 # --- a run that failed cannot pass silently -------------------------------------------------------
-def test_a_run_with_a_bad_parameter_raises_with_the_fmu_message(fmu_dir):
+def test_a_run_an_fmu_stops_raises_with_the_fmu_message_and_the_partial_result(fmu_dir):
+    """A 2 m pulse drives the carriage out of its stroke at t = 0.31 s: RunFailed, never a quiet Run."""
     with pytest.raises(cosim.RunFailed) as info:
-        cosim.run_experiment("belt-pulse", {"AdalineSmc.eta": -1.0}, stop_time=0.01, fmu_dir=fmu_dir)
+        cosim.run_experiment("belt-pulse", {"Trajectory.A": 2.0}, stop_time=0.5, fmu_dir=fmu_dir)
     exc = info.value
-    assert exc.component == "AdalineSmc" and "eta" in str(exc)
-    assert exc.run.error and exc.run.metrics == {}
-    run = cosim.run_experiment("belt-pulse", {"AdalineSmc.eta": -1.0}, stop_time=0.01, fmu_dir=fmu_dir, check=False)
+    assert exc.component == "BeltDrive" and exc.call == "fmi2DoStep" and 0.3 < exc.time < 0.32
+    assert any("has left its stroke" in m for m in exc.messages) and "has left its stroke" in str(exc)
+    assert 3000 < len(exc.run.result) < 3200 and exc.run.metrics["e_rms"] > 0      # judged on the partial result
+    run = cosim.run_experiment("belt-pulse", {"Trajectory.A": 2.0}, stop_time=0.5, fmu_dir=fmu_dir, check=False)
     assert not run.ok and run.error == exc.run.error
     with pytest.raises(cosim.RunFailed):
         run.raise_for_status()
+
+
+def test_a_parameter_outside_its_declared_range_raises_before_the_run(fmu_dir):
+    with pytest.raises(cosim.ConfigurationError, match=r"AdalineSmc.eta = -1 .* is below its minimum 0"):
+        cosim.run_experiment("belt-pulse", {"AdalineSmc.eta": -1.0}, stop_time=0.01, fmu_dir=fmu_dir)
 
 
 def test_a_run_has_a_short_repr(fmu_dir):
@@ -144,8 +151,8 @@ def test_the_plugin_runs_an_experiment_and_compares_with_a_reference(fmu_dir, tm
             assert_metric(run, "e_rms", lt=1e-3)
 
         def test_failed(cosim_run):
-            with pytest.raises(cosim.RunFailed, match="eta"):
-                cosim_run("belt-pulse", {"AdalineSmc.eta": -1.0}, stop_time=0.01)
+            with pytest.raises(cosim.RunFailed, match="has left its stroke"):
+                cosim_run("belt-pulse", {"Trajectory.A": 2.0}, stop_time=0.5)
     '''))
     args = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *_plugin_args(), "--cosim-fmus", str(fmu_dir)]
     first = subprocess.run(args + ["--cosim-update-references"], cwd=tmp_path, capture_output=True, text=True,
