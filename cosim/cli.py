@@ -232,6 +232,20 @@ def _writable(out) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def _holding(out: Path):
+    """The lock of a sweep's or a study's output folder (the one of ``cosim run``: ``.DIR.lock``
+    beside it); a folder in use by another run, sweep or study is refused in one line."""
+    from cosim.runner import OutputError, output_lock
+
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(output_lock(out, replaceable=False))
+        except OutputError as exc:
+            raise UsageError(f"--out {exc}") from None
+        yield
+
+
 def _cmd_sweep(args) -> int:
     from cosim import sweep as sw
 
@@ -242,10 +256,13 @@ def _cmd_sweep(args) -> int:
     if (args.samples is not None or args.seed is not None) and not args.sample:
         raise UsageError("--samples and --seed need at least one --sample")
     try:
+        samples = (10 if args.samples is None else args.samples) if args.sample else None
+        sw.check_point_count(args.grid or (), samples)
         grid = sw.grid_points(args.grid) if args.grid else None
-        sample = sw.sample_points(args.sample, args.samples or 10, args.seed or 0) if args.sample else None
+        sample = sw.sample_points(args.sample, samples, args.seed or 0) if args.sample else None
         points = sw.combine_points(grid, sample)
         fixed = _parse_sets(args.set)
+        sw.check_fixed(fixed, points)
         sw.check_names(exp, list(fixed) + list(points[0]), args.fmus)
     except sw.SweepError as exc:
         raise UsageError(str(exc)) from None
@@ -259,6 +276,12 @@ def _cmd_sweep(args) -> int:
     # cluster and the temporary folders are removed, the finished rows kept); serial runs are in this
     # process, in FMU code, where Ctrl-C stays Python's own
     signals = StopSignals() if args.workers or args.scheduler else contextlib.nullcontext()
+    with _holding(out):
+        return _sweep_into(args, sw, exp, points, fixed, record_every, out, stream, signals)
+
+
+def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: Path, signals) -> int:
+    """The sweep's runs and table, holding its folder's lock."""
     try:
         with signals:
             rows = sw.sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
@@ -293,15 +316,21 @@ def _cmd_study(args) -> int:
     if stop is not None and args.study in ("hold", "all") and stop <= studies.HOLD_START:
         raise UsageError(f"--stop-time {stop:g}: the hold study measures from t = {studies.HOLD_START:g} s on: "
                          f"give a stop time > {studies.HOLD_START:g} s")
-    out = _writable(args.out or Path("results") / "studies")
-    kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
-    if stop is not None:
-        kw["stop_time"] = stop
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
     if (args.study == "controllers") != (args.experiment is not None):
         raise UsageError("cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp: the controllers "
                          "study needs --experiment, and only it takes one")
+    out = _writable(args.out or Path("results") / "studies")
+    with _holding(out):
+        return _study_into(args, studies, stop, out)
+
+
+def _study_into(args, studies, stop, out: Path) -> int:
+    """The study's runs and tables, holding its folder's lock."""
+    kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
+    if stop is not None:
+        kw["stop_time"] = stop
     if args.study == "controllers":
         exp = _experiment(args.experiment, None)
         rows = studies.controllers_study(exp, out, **kw)
@@ -419,10 +448,12 @@ def main(argv=None) -> int:
     p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
     p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
-                   help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B")
+                   help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B; with --grid, "
+                        "every sampled point runs at every grid point (a name on one of them only)")
     p.add_argument("--samples", type=int, default=None, help="number of random points (default 10)")
     p.add_argument("--seed", type=int, default=None, help="seed of the random sample (default 0)")
-    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override at every point")
+    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
+                   help="override at every point (a name that is not a --grid or --sample axis)")
     p.add_argument("--controller", default=None, metavar="CHOICE", help="swap the controller (as for run)")
     p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")

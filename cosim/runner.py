@@ -369,12 +369,14 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 @contextlib.contextmanager
-def output_lock(out: Path | str) -> Iterator[Path]:
+def output_lock(out: Path | str, *, replaceable: bool = True) -> Iterator[Path]:
     """Hold ``.NAME.lock`` beside the output folder for a run; OutputError if another run holds it.
 
-    Also refuses (OutputError) a folder :func:`write_outputs` would not replace. Yields
-    the folder's resolved path. The lock file is removed when the run ends; one left by a
-    killed run is harmless (the kernel drops a dead process's lock).
+    With ``replaceable`` (a run's folder) it also refuses (OutputError) a folder
+    :func:`write_outputs` would not replace; a sweep or a study, which write their own files
+    into the folder, pass False. Yields the folder's resolved path. The lock file is removed
+    when the run ends; one left by a killed run is harmless (the kernel drops a dead process's
+    lock).
     """
     out = _target(out)
     made = []                                         # parents made for the lock, removed if nothing is written
@@ -389,7 +391,7 @@ def output_lock(out: Path | str) -> Iterator[Path]:
                                   f"({exc.strerror or exc})") from None
             made.append(folder)
     try:
-        with _locked(out):
+        with _locked(out, replaceable):
             yield out
     finally:
         if not os.path.lexists(out):
@@ -399,7 +401,7 @@ def output_lock(out: Path | str) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
+def _locked(out: Path, replaceable: bool = True) -> Iterator[None]:
     lock = out.parent / f".{out.name}.lock"
     for _ in range(10):
         try:
@@ -427,7 +429,8 @@ def _locked(out: Path) -> Iterator[None]:
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        check_replaceable(out)
+        if replaceable:
+            check_replaceable(out)
         yield
     finally:
         with contextlib.suppress(OSError):

@@ -3,7 +3,9 @@
 A sweep is a list of points (``--set``-style overrides); each point is one
 :func:`cosim.runner.run_experiment` on a worker. Points come from a grid
 (:func:`grid_points`, the Cartesian product of value lists) or a seeded random
-sample (:func:`sample_points`), or both (every sampled point at every grid point).
+sample (:func:`sample_points`), or both (every sampled point at every grid point: the
+product; a name is on one of them only). A ``--set`` name is not an axis too, and a sweep
+whose points would not fit in memory is refused before any is made (:func:`check_point_count`).
 
 Workers get the FMU files as bytes (a worker plugin, :class:`cosim.sweep_worker.ShipFmus`:
 on every worker, restarted and late ones too; no shared filesystem assumed) and keep
@@ -48,7 +50,8 @@ from cosim.master import CoSimulationError
 
 __all__ = ["Task", "TaskResult", "grid_points", "sample_points", "parse_grid", "parse_sample", "run_tasks",
            "sweep", "sweep_rows", "write_table", "markdown_table", "SweepError", "SchedulerError", "RunTimedOut",
-           "RowWriter", "check_scheduler", "hard_timeout", "CONNECT_TIMEOUT"]
+           "RowWriter", "check_scheduler", "hard_timeout", "CONNECT_TIMEOUT", "combine_points", "check_fixed",
+           "check_point_count", "POINT_BYTES"]
 
 #: distributions of ``--sample NAME=DIST:ARGS``
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "int", "choice")
@@ -137,8 +140,7 @@ def sample_points(specs: Sequence[str], n: int, seed: int) -> list[dict[str, Any
     """``n`` points drawn with ``numpy.random.default_rng(seed)``, one spec after the other."""
     import numpy as np
 
-    if int(n) != n or n < 1:
-        raise SweepError(f"--samples {n!r}: must be a whole number >= 1")
+    _check_samples(n)
     parsed = [parse_sample(s) for s in specs]
     names = [p[0] for p in parsed]
     if len(set(names)) != len(names):
@@ -160,11 +162,53 @@ def sample_points(specs: Sequence[str], n: int, seed: int) -> list[dict[str, Any
     return [dict(zip(names, values)) for values in zip(*columns)]
 
 
+def _check_samples(n) -> None:
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise SweepError(f"--samples {n!r}: must be a whole number >= 1")
+
+
 def combine_points(grid: list[dict] | None, sample: list[dict] | None) -> list[dict]:
-    """Every sampled point at every grid point (either may be missing)."""
+    """Every sampled point at every grid point (either may be missing): the product, grid points
+    outer. SweepError if a name is on both (the sample would replace the grid's values)."""
     grid = grid or [{}]
     sample = sample or [{}]
+    both = sorted(set(grid[0]) & set(sample[0]))
+    if both:
+        raise SweepError(f"{both[0]} is given to both --grid and --sample: give each name to one of them "
+                         "(with both options every sampled point runs at every grid point)")
     return [{**g, **s} for g in grid for s in sample]
+
+
+def check_fixed(fixed: dict, points: Sequence[dict]) -> None:
+    """SweepError if a ``--set`` name is also an axis of the points (it would be overridden there)."""
+    both = sorted(set(fixed) & {k for p in points[:1] for k in p})
+    if both:
+        raise SweepError(f"--set {both[0]} is also a --grid or --sample axis: give the name once "
+                         "(--set holds a value at every point, an axis varies it)")
+
+
+#: memory one point takes while its sweep runs (its overrides, task, Dask future, result, table row) [bytes]
+POINT_BYTES = 4096
+
+
+def check_point_count(grid_specs: Sequence[str], samples: int | None) -> int:
+    """The number of points ``--grid`` specs and ``--samples`` make (grid values x samples); SweepError
+    before any point is made if that is not a whole number >= 1 or their table would not fit in memory
+    (:data:`POINT_BYTES` a point, against :func:`cosim.master.recording_budget`)."""
+    from cosim.master import _bytes, recording_budget
+
+    if samples is not None:
+        _check_samples(samples)
+    axes = [parse_grid(s) for s in grid_specs]
+    count = math.prod(len(values) for _, values in axes) * (samples or 1)
+    budget, what = recording_budget()
+    if count * POINT_BYTES > budget:
+        made = " x ".join([*(f"{len(values)} values of {name}" for name, values in axes),
+                           *([f"{samples} samples"] if samples else [])])
+        raise SweepError(f"the sweep has {count:,} points ({made}): they need about {_bytes(count * POINT_BYTES)} "
+                         f"({_bytes(POINT_BYTES)} a point), more than {what} ({_bytes(budget)}): give fewer "
+                         "points, or split the sweep")
+    return count
 
 
 # --- tasks and workers -------------------------------------------------------------------
@@ -614,6 +658,7 @@ def sweep(experiment: Experiment | str | os.PathLike, points: Sequence[dict], *,
     if timeout is not None and not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
         raise SweepError(f"--timeout {timeout!r}: must be a number of seconds > 0")
     fixed = dict(fixed or {})
+    check_fixed(fixed, points)
     tasks = [Task(i, experiment, {**fixed, **p}, stop_time, record_every=record_every, timeout=timeout)
              for i, p in enumerate(points)]
     writer = None
