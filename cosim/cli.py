@@ -14,6 +14,7 @@
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
     cosim host-env
+    cosim cache {info,clear}
 
 Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
 command, shows the traceback). The options of ``run`` follow ``fmpy simulate``'s names.
@@ -370,6 +371,23 @@ def _check_workers(args) -> None:
                          "in this process (no Dask)")
 
 
+def _cmd_cache(args) -> int:
+    """``cosim cache info``: the SSP cache's folder, archives and size; ``cosim cache clear``: empty it."""
+    from cosim.master import _bytes
+    from cosim.ssp import clear_ssp_cache, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit
+
+    if args.action == "clear":
+        removed, kept = clear_ssp_cache()
+        print(f"{ssp_cache_dir()}: removed {len(removed)} archives' FMUs"
+              + (f"; kept {len(kept)} in use by a running process" if kept else ""))
+        return 0
+    entries = ssp_cache_entries()
+    print(f"{ssp_cache_dir()}: {len(entries)} archives' FMUs, {_bytes(sum(e[1] for e in entries))} "
+          f"(at most {_bytes(ssp_cache_limit())}, $COSIM_SSP_CACHE_MB: the least recently used are removed "
+          "past it)")
+    return 0
+
+
 def _cmd_export_ssp(args) -> int:
     from cosim.ssp import export_ssp_command
 
@@ -485,6 +503,8 @@ def main(argv=None) -> int:
     p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
     p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = command("cache", help="the SSP cache (the FMUs of the SSP archives run): its size, or empty it")
+    p.add_argument("action", choices=("info", "clear"))
     command("host-env", help="print the environment a C host needs for these FMUs")
     p = command("identify", help="input gain GB of a plant FMU from two open-loop steps (cosim.tuning)")
     p.add_argument("fmu", metavar="FMU_OR_PATH", help="a project FMU's name or a path to a .fmu file")
@@ -504,7 +524,7 @@ def main(argv=None) -> int:
                 raise UsageError(f"--{option} '': give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
-                "host-env": _cmd_host_env, "identify": _cmd_identify}[args.command](args)
+                "host-env": _cmd_host_env, "identify": _cmd_identify, "cache": _cmd_cache}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

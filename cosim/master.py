@@ -54,6 +54,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.fmi1 import FMICallException, printLogMessage
 
 from cosim.archives import check_archive
+from cosim.leftovers import owned_tempdir, remove_dead_tempdirs
 from cosim.result import Result
 from plant_models.trajectory import SHAPES
 
@@ -839,7 +840,8 @@ def _open_fmu(name: str, path: Path):
     A pythonfmu FMU's library must stay loaded while Python objects it made are
     alive (unloading it crashes the garbage collector later), so every instance of
     the same file shares one unzip folder and one loaded library; a rebuilt file
-    (new size or time) is extracted anew. The folders are removed at exit.
+    (new size or time) is extracted anew. The folders, in ``cosim_fmus_PID_...`` in the temporary
+    folder, are removed at exit, and by the next process after a kill (:mod:`cosim.leftovers`).
 
     Refused with ConfigurationError: an archive with an entry outside its folder
     (:func:`cosim.archives.check_archive`, before extracting), and a pythonfmu FMU whose
@@ -852,7 +854,8 @@ def _open_fmu(name: str, path: Path):
     if key not in _EXTRACTED:
         check_archive(path, kind="FMU", label=f"{name}: ")   # no '..', absolute or link entries
         if not _EXTRACT_ROOT:
-            _EXTRACT_ROOT.append(tempfile.mkdtemp(prefix="cosim_fmus_"))
+            remove_dead_tempdirs("cosim_fmus_")               # what killed processes left
+            _EXTRACT_ROOT.append(owned_tempdir("cosim_fmus_"))
             atexit.register(shutil.rmtree, _EXTRACT_ROOT[0], True)
         unzip = os.path.join(_EXTRACT_ROOT[0], f"{len(_EXTRACTED)}_{path.stem}")
         try:

@@ -14,7 +14,8 @@ the target (``.NAME.partial-PID-...``, same file system) and swaps it into place
 rename (``renameat2(RENAME_EXCHANGE)``; two renames where that is missing); the old
 folder is then removed. A folder holding files other than a run's (``result.csv``,
 ``metrics.json``, ``*.png``) is never replaced. :func:`output_lock` holds a lock file
-``.NAME.lock`` beside the folder for a whole run, so a second run into it is refused.
+``.NAME.lock`` beside the folder for a whole run, so a second run into it is refused; holding
+it, a run removes what killed runs into the folder left beside it (:mod:`cosim.leftovers`).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from typing import Any, Callable, Iterator
 
 from cosim.build import DEFAULT_OUT, resolve_fmus
 from cosim.experiments import Experiment, get_experiment
+from cosim.leftovers import remove_dead_beside
 from cosim.master import CoSimulationError, Master
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
@@ -376,7 +378,8 @@ def output_lock(out: Path | str, *, replaceable: bool = True) -> Iterator[Path]:
     :func:`write_outputs` would not replace; a sweep or a study, which write their own files
     into the folder, pass False. Yields the folder's resolved path. The lock file is removed
     when the run ends; one left by a killed run is harmless (the kernel drops a dead process's
-    lock).
+    lock), and what a killed run left beside the folder is removed
+    (:func:`cosim.leftovers.remove_dead_beside`).
     """
     out = _target(out)
     made = []                                         # parents made for the lock, removed if nothing is written
@@ -429,6 +432,7 @@ def _locked(out: Path, replaceable: bool = True) -> Iterator[None]:
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        remove_dead_beside(out)
         if replaceable:
             check_replaceable(out)
         yield

@@ -35,9 +35,7 @@ import hashlib
 import itertools
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field, replace
@@ -46,6 +44,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from cosim.experiments import Experiment
 from cosim.files import replaced
+from cosim.leftovers import owned_tempdir, remove_dead_tempdirs, remove_owned
 from cosim.master import CoSimulationError
 
 __all__ = ["Task", "TaskResult", "grid_points", "sample_points", "parse_grid", "parse_sample", "run_tasks",
@@ -291,7 +290,8 @@ def _materialise(blobs: dict[str, tuple[str, bytes]]) -> Path:
     names ``NAME.fmu`` that :func:`cosim.build.ensure_built` expects.
     """
     if not _WORKER_DIR:
-        _WORKER_DIR.append(tempfile.mkdtemp(prefix=f"cosim_worker_{os.getpid()}_"))
+        remove_dead_tempdirs("cosim_worker_")
+        _WORKER_DIR.append(owned_tempdir("cosim_worker_"))
     key = _ship_key(blobs)
     if key in _WORKER_FMUS:
         return Path(_WORKER_FMUS[key])
@@ -533,7 +533,8 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
     if scheduler is None:
         # the workers' temporary files (their FMU copies, Dask's scratch space) in one folder of ours,
         # removed with the cluster
-        scratch = tempfile.mkdtemp(prefix="cosim_sweep_")
+        remove_dead_tempdirs("cosim_sweep_")              # what killed sweeps left
+        scratch = owned_tempdir("cosim_sweep_")
         import dask
         with dask.config.set({"temporary-directory": scratch}):
             cluster = LocalCluster(**local_cluster_options(int(workers), scratch))
@@ -561,7 +562,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
         if cluster is not None:
             cluster.close()
         if scratch is not None:
-            shutil.rmtree(scratch, ignore_errors=True)
+            remove_owned(scratch)
 
 
 def _gather(client, tasks: Sequence[Task], shipped: str, token: str, deliver) -> None:
