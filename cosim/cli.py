@@ -17,6 +17,7 @@
     cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
     cosim host-env
     cosim compare A.csv B.csv [--columns A.x,B.y] [--rtol R] [--atol A]
+    cosim cache {info,clear}
 
 Bad input gives one line on stderr and exit code 2 (``--debug``, before or after the
 command, shows the traceback). The options of ``run`` follow ``fmpy simulate``'s names.
@@ -257,6 +258,20 @@ def _writable(out) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def _holding(out: Path):
+    """The lock of a sweep's or a study's output folder (the one of ``cosim run``: ``.DIR.lock``
+    beside it); a folder in use by another run, sweep or study is refused in one line."""
+    from cosim.runner import OutputError, output_lock
+
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(output_lock(out, replaceable=False))
+        except OutputError as exc:
+            raise UsageError(f"--out {exc}") from None
+        yield
+
+
 def _cmd_sweep(args) -> int:
     from cosim import sweep as sw
 
@@ -267,10 +282,13 @@ def _cmd_sweep(args) -> int:
     if (args.samples is not None or args.seed is not None) and not args.sample:
         raise UsageError("--samples and --seed need at least one --sample")
     try:
+        samples = (10 if args.samples is None else args.samples) if args.sample else None
+        sw.check_point_count(args.grid or (), samples)
         grid = sw.grid_points(args.grid) if args.grid else None
-        sample = sw.sample_points(args.sample, args.samples or 10, args.seed or 0) if args.sample else None
+        sample = sw.sample_points(args.sample, samples, args.seed or 0) if args.sample else None
         points = sw.combine_points(grid, sample)
         fixed = _parse_sets(args.set)
+        sw.check_fixed(fixed, points)
         sw.check_names(exp, list(fixed) + list(points[0]), args.fmus)
     except sw.SweepError as exc:
         raise UsageError(str(exc)) from None
@@ -284,6 +302,12 @@ def _cmd_sweep(args) -> int:
     # cluster and the temporary folders are removed, the finished rows kept); serial runs are in this
     # process, in FMU code, where Ctrl-C stays Python's own
     signals = StopSignals() if args.workers or args.scheduler else contextlib.nullcontext()
+    with _holding(out):
+        return _sweep_into(args, sw, exp, points, fixed, record_every, out, stream, signals)
+
+
+def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: Path, signals) -> int:
+    """The sweep's runs and table, holding its folder's lock."""
     try:
         with signals:
             rows = sw.sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
@@ -318,15 +342,21 @@ def _cmd_study(args) -> int:
     if stop is not None and args.study in ("hold", "all") and stop <= studies.HOLD_START:
         raise UsageError(f"--stop-time {stop:g}: the hold study measures from t = {studies.HOLD_START:g} s on: "
                          f"give a stop time > {studies.HOLD_START:g} s")
-    out = _writable(args.out or Path("results") / "studies")
-    kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
-    if stop is not None:
-        kw["stop_time"] = stop
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
     if (args.study == "controllers") != (args.experiment is not None):
         raise UsageError("cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp: the controllers "
                          "study needs --experiment, and only it takes one")
+    out = _writable(args.out or Path("results") / "studies")
+    with _holding(out):
+        return _study_into(args, studies, stop, out)
+
+
+def _study_into(args, studies, stop, out: Path) -> int:
+    """The study's runs and tables, holding its folder's lock."""
+    kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
+    if stop is not None:
+        kw["stop_time"] = stop
     if args.study == "controllers":
         exp = _experiment(args.experiment, None)
         rows = studies.controllers_study(exp, out, **kw)
@@ -379,6 +409,23 @@ def _check_workers(args) -> None:
     if args.scheduler is None and args.workers < 0:
         raise UsageError(f"--workers {args.workers!r}: give a whole number >= 1, or 0 to run serially "
                          "in this process (no Dask)")
+
+
+def _cmd_cache(args) -> int:
+    """``cosim cache info``: the SSP cache's folder, archives and size; ``cosim cache clear``: empty it."""
+    from cosim.master import _bytes
+    from cosim.ssp import clear_ssp_cache, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit
+
+    if args.action == "clear":
+        removed, kept = clear_ssp_cache()
+        print(f"{ssp_cache_dir()}: removed {len(removed)} archives' FMUs"
+              + (f"; kept {len(kept)} in use by a running process" if kept else ""))
+        return 0
+    entries = ssp_cache_entries()
+    print(f"{ssp_cache_dir()}: {len(entries)} archives' FMUs, {_bytes(sum(e[1] for e in entries))} "
+          f"(at most {_bytes(ssp_cache_limit())}, $COSIM_SSP_CACHE_MB: the least recently used are removed "
+          "past it)")
+    return 0
 
 
 def _cmd_export_ssp(args) -> int:
@@ -495,10 +542,12 @@ def main(argv=None) -> int:
     p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("--grid", action="append", metavar="COMPONENT.NAME=V1,V2,...", help="values of one axis")
     p.add_argument("--sample", action="append", metavar="COMPONENT.NAME=DIST:A:B",
-                   help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B")
+                   help="uniform:LO:HI, loguniform:LO:HI, normal:MEAN:SD, int:LO:HI or choice:A|B; with --grid, "
+                        "every sampled point runs at every grid point (a name on one of them only)")
     p.add_argument("--samples", type=int, default=None, help="number of random points (default 10)")
     p.add_argument("--seed", type=int, default=None, help="seed of the random sample (default 0)")
-    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override at every point")
+    p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE",
+                   help="override at every point (a name that is not a --grid or --sample axis)")
     p.add_argument("--controller", default=None, metavar="CHOICE", help="swap the controller (as for run)")
     p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
@@ -530,6 +579,8 @@ def main(argv=None) -> int:
     p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
     p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = command("cache", help="the SSP cache (the FMUs of the SSP archives run): its size, or empty it")
+    p.add_argument("action", choices=("info", "clear"))
     command("host-env", help="print the environment a C host needs for these FMUs")
     p = command("build-fmu", help="build an FMU class of one's own (PATH.py:CLASS, an fmu_runtime.FmuShell)")
     p.add_argument("source", metavar="PATH.py:CLASS", help="the module file and the FMU class in it")
@@ -561,7 +612,7 @@ def main(argv=None) -> int:
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
                 "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare,
-                "build-fmu": _cmd_build_fmu}[args.command](args)
+                "build-fmu": _cmd_build_fmu, "cache": _cmd_cache}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()

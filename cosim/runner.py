@@ -21,7 +21,8 @@ in ``metrics.json`` and :attr:`Run.figures`.
 A run's folder holds :data:`RUN_MARKER`, the list of the files the run wrote; only a
 folder holding it (or, written before the marker existed, a run's ``metrics.json``) whose
 every entry is on its list is ever replaced. :func:`output_lock` holds a lock file
-``.NAME.lock`` beside the folder for a whole run, so a second run into it is refused.
+``.NAME.lock`` beside the folder for a whole run, so a second run into it is refused; holding
+it, a run removes what killed runs into the folder left beside it (:mod:`cosim.leftovers`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from cosim.build import DEFAULT_OUT, resolve_fmus
 from cosim.coupling import InputSignals
 from cosim.experiments import Experiment, get_experiment
 from cosim.inputs import FileInputs, InputTable
+from cosim.leftovers import remove_dead_beside
 from cosim.master import CoSimulationError, Master
 from cosim.master import _open_fmu as open_fmu      # the master's own reading of an FMU (cached)
 from cosim.metrics import columns_needed, compute_metrics, json_safe
@@ -587,12 +589,15 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 @contextlib.contextmanager
-def output_lock(out: Path | str) -> Iterator[Path]:
+def output_lock(out: Path | str, *, replaceable: bool = True) -> Iterator[Path]:
     """Hold ``.NAME.lock`` beside the output folder for a run; OutputError if another run holds it.
 
-    Also refuses (OutputError) a folder :func:`write_outputs` would not replace. Yields
-    the folder's resolved path. The lock file is removed when the run ends; one left by a
-    killed run is harmless (the kernel drops a dead process's lock).
+    With ``replaceable`` (a run's folder) it also refuses (OutputError) a folder
+    :func:`write_outputs` would not replace; a sweep or a study, which write their own files
+    into the folder, pass False. Yields the folder's resolved path. The lock file is removed
+    when the run ends; one left by a killed run is harmless (the kernel drops a dead process's
+    lock), and what a killed run left beside the folder is removed
+    (:func:`cosim.leftovers.remove_dead_beside`).
     """
     out = _target(out)
     made = []                                         # parents made for the lock, removed if nothing is written
@@ -607,7 +612,7 @@ def output_lock(out: Path | str) -> Iterator[Path]:
                                   f"({exc.strerror or exc})") from None
             made.append(folder)
     try:
-        with _locked(out):
+        with _locked(out, replaceable):
             yield out
     finally:
         if not os.path.lexists(out):
@@ -617,7 +622,7 @@ def output_lock(out: Path | str) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
+def _locked(out: Path, replaceable: bool = True) -> Iterator[None]:
     lock = out.parent / f".{out.name}.lock"
     for _ in range(10):
         try:
@@ -645,7 +650,9 @@ def _locked(out: Path) -> Iterator[None]:
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        check_replaceable(out)
+        remove_dead_beside(out)
+        if replaceable:
+            check_replaceable(out)
         yield
     finally:
         with contextlib.suppress(OSError):
