@@ -660,8 +660,8 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
     OpenModelica ``FixedStepMaster`` annotation. The stepping order is the components' order in
     the SSD. The experiment annotation of :func:`export_ssp` adds what SSP cannot say (order,
     algorithm, channels, figures, ...), never components, connections, parameters, times or the
-    step. The FMUs are extracted into ``extract_to`` (default: a folder per archive content under
-    the user's cache). ConfigurationError names what the archive lacks, and what in it
+    step. The FMUs are extracted into ``extract_to`` (default: a folder per archive content in the
+    SSP cache, :func:`ssp_cache_dir`, kept to :func:`ssp_cache_limit` bytes). ConfigurationError names what the archive lacks, and what in it
     cosim run does not support.
     """
     import tempfile
