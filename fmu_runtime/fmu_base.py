@@ -224,9 +224,9 @@ class FmuShell(Fmi2Slave):
         self._outputs = tuple(v.name for v in self.variables
                               if v.causality == "output" and isinstance(v.start, float))
         # value reference -> attribute name of each Real variable (None for other types); the
-        # settable ones lose the parameters at initialisation
+        # settable ones are never outputs, and lose the parameters at initialisation
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
-        self._settable_real_names = self._real_names
+        self._settable_real_names = self._settable(False)
         self._parameters_fixed = False
         self._get_inputs = _tuple_getter(self._inputs)
         self._get_outputs = _tuple_getter(self._outputs)
@@ -332,21 +332,25 @@ class FmuShell(Fmi2Slave):
 
     def _set(self, call, vrs, values, kind):
         variables = [self.vars.get(vr) for vr in vrs]
-        if any(not isinstance(v, kind) or (self._parameters_fixed and v.causality == Fmi2Causality.parameter)
-               for v in variables):
+        if any(not isinstance(v, kind) or v.causality == Fmi2Causality.output
+               or (self._parameters_fixed and v.causality == Fmi2Causality.parameter) for v in variables):
             self._error(self._refused(call, vrs, kind))
             return
         for v, value in zip(variables, values):
             v.setter(value)
 
     def _refused(self, call, vrs, kind) -> str:
-        """Why a value access was refused: references that are not of ``kind``, or fixed parameters."""
+        """Why a value access was refused: references that are not of ``kind``, outputs or fixed parameters."""
         wrong = [vr for vr in vrs if not isinstance(self.vars.get(vr) if vr >= 0 else None, kind)]
         if wrong:
             return f"{self.instance_name}: {call}: value references {wrong} are not {kind.__name__} variables"
-        fixed = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.parameter]
-        return (f"{self.instance_name}: {call}: parameters {', '.join(fixed)} are fixed after initialisation: "
-                "set them before fmi2ExitInitializationMode")
+        outputs = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.output]
+        fixed = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.parameter
+                 and self._parameters_fixed]
+        return f"{self.instance_name}: {call}: " + "; ".join(part for part in (
+            f"outputs {', '.join(outputs)} are computed by the FMU: the host cannot set them" if outputs else "",
+            f"parameters {', '.join(fixed)} are fixed after initialisation: set them before "
+            "fmi2ExitInitializationMode" if fixed else "") if part)
 
     # --- to implement -----------------------------------------------------------------
     def initialize(self) -> None:
@@ -410,9 +414,12 @@ class FmuShell(Fmi2Slave):
     def _set_initialized(self, initialized: bool) -> None:
         """Mark the instance (un)initialised; parameters are settable only before initialisation."""
         self._initialized = self._parameters_fixed = initialized
-        self._settable_real_names = self._real_names if not initialized else tuple(
-            None if sv.causality == Fmi2Causality.parameter else name
-            for sv, name in zip(self.vars.values(), self._real_names))
+        self._settable_real_names = self._settable(initialized)
+
+    def _settable(self, initialized: bool) -> tuple:
+        """The attribute name of each Real variable the host may set (None for the others), by value reference."""
+        kept = (Fmi2Causality.output, Fmi2Causality.parameter) if initialized else (Fmi2Causality.output,)
+        return tuple(None if sv.causality in kept else name for sv, name in zip(self.vars.values(), self._real_names))
 
     def terminate(self):
         self._initialized = False
@@ -500,21 +507,56 @@ class FmuShell(Fmi2Slave):
             f"missing keys {', '.join(map(repr, absent))}" if absent else "") if part)
 
     @classmethod
+    def _state_problem(cls, state: dict) -> str:
+        """Why ``state`` is not an FMU state of this FMU ("" if it is): its keys (see
+        :meth:`_state_key_problem`), then each value against the FMU's own: a variable's of its
+        start value's type (a Real a finite number, an Integer a whole number within int32),
+        ``_initialized`` a boolean, ``_t0`` and ``_t`` finite numbers, ``_internal`` null exactly
+        when the state is not initialised (or was saved from a failed fmi2GetFMUstate, whose
+        ``_failed`` is a string)."""
+        problem = cls._state_key_problem(state)
+        if problem:
+            return f"not the keys of a state of {cls.__name__}: {problem}"
+
+        def number(value):
+            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+        def integer(value):
+            return isinstance(value, int) and not isinstance(value, bool) and -2**31 <= value < 2**31
+
+        expected = [(v.name, type(v.start)) for v in cls.variables] + [
+            ("_initialized", bool), ("_t0", float), ("_t", float)] + ([("_failed", str)] if "_failed" in state else [])
+        accepted = {float: ("a finite number", number), bool: ("true or false", lambda x: isinstance(x, bool)),
+                    int: ("a whole number from -2147483648 to 2147483647", integer),
+                    str: ("a string", lambda x: isinstance(x, str))}
+        for name, kind in expected:
+            what, ok = accepted[kind]
+            if not ok(state[name]):
+                return f"{name!r} is {json.dumps(state[name], default=repr)[:80]}, not {what}"
+        internal, initialized = state["_internal"], state["_initialized"]
+        if internal is not None and not initialized:
+            return "'_internal' is not null in a state that is not initialised"
+        if internal is None and initialized and "_failed" not in state:
+            return "'_internal' is null in an initialised state"
+        return ""
+
+    @classmethod
     def _fmu_state_from_bytes(cls, state: bytes):
         # fmi2DeSerializeFMUstate: bytes that are not a serialised state of this FMU (not JSON, not
-        # an object, or an object whose keys are not exactly those _get_fmu_state writes) become a
-        # state that fmi2SetFMUstate refuses with this message (raising here would be fmi2Fatal,
-        # and this class method has no instance to log with)
+        # an object, other keys, or a value of another type than this FMU's) become {"_refused": why}:
+        # raising here would be fmi2Fatal, and this class method has no instance to log with. The
+        # status shim refuses such a state at fmi2DeSerializeFMUstate with the reason; without the
+        # shim, fmi2SetFMUstate refuses it
         try:
             decoded = json.loads(state.decode("utf-8"))
             if not isinstance(decoded, dict):
                 raise ValueError(f"a JSON {type(decoded).__name__}, not an object")
-            problem = cls._state_key_problem(decoded)
+            problem = cls._state_problem(decoded)
             if problem:
-                raise ValueError(f"not the keys of a state of {cls.__name__}: {problem}")
+                raise ValueError(problem)
             return decoded
         except Exception as exc:
-            return {"_failed": f"the bytes given to fmi2DeSerializeFMUstate are not a serialised FMU state ({exc})"}
+            return {"_refused": f"not a serialised FMU state of {cls.__name__} ({exc})"}
 
     def _set_fmu_state(self, state):
         if self._values is None:
@@ -534,13 +576,15 @@ class FmuShell(Fmi2Slave):
         try:
             if not isinstance(state, dict):
                 raise ValueError(f"the FMU state is a {type(state).__name__}, not a dict")
+            if "_refused" in state:
+                raise ValueError(f"the bytes given to fmi2DeSerializeFMUstate are {state['_refused']}")
+            problem = self._state_problem(state)
+            if problem:
+                raise ValueError(f"not an FMU state of {type(self).__name__}: {problem}")
             state = dict(state)
             failed = state.pop("_failed", "")
             if failed:
                 raise ValueError(failed)
-            problem = self._state_key_problem(state)
-            if problem:
-                raise ValueError(f"not an FMU state of {type(self).__name__}: {problem}")
             internal = state.pop("_internal")
             initialized = bool(state.pop("_initialized"))
             self._t0 = float(state.pop("_t0"))

@@ -8,18 +8,24 @@
  *    FMU state calls: the FMUs log it (and never raise, which would be fmi2Fatal). The shim
  *    watches the statuses logged during such a call and returns fmi2Error if one was an
  *    error; fmi2DoStep keeps the export library's status (fmi2Discard when refused). Null
- *    pointer arguments are refused with fmi2Error and a message. fmi2Instantiate refuses
- *    model exchange, NULL arguments and a GUID that is not the one in modelDescription.xml,
- *    and a resources folder without slavemodule.txt or whose slavemodule.txt names a module
- *    file (resources/<its first line>.py) that does not exist: the export library would
- *    crash the host there (it reads both without checking).
+ *    pointer arguments are refused with fmi2Error and a message. fmi2Instantiate reads the
+ *    resource location itself (a file URI of any spelling the standard allows, or a plain
+ *    path: resource_folder()) and hands the export library the folder's absolute path, the one
+ *    form it reads right; it refuses any other location, model exchange, NULL arguments, a
+ *    folder that is not beside a readable modelDescription.xml, a GUID that is not the one in
+ *    it, and a folder without slavemodule.txt or whose slavemodule.txt names a module file
+ *    (resources/<its first line>.py) that does not exist: the export library would crash the
+ *    host there (it reads all of them without checking). fmi2SetString refuses a NULL value and
+ *    bytes that are not UTF-8 (the export library raised into itself: fmi2Fatal).
  *
- * 2. Live handles. Every call looks its fmi2Component up in the list of instances in use,
- *    under the lock, comparing pointers: a handle is never dereferenced before it is found
- *    there. A handle that is not (after fmi2FreeInstance, or a pointer fmi2Instantiate
- *    never returned) gets fmi2Error and a message on stderr that names the call; the
- *    logger of the host that freed the instance is not called, and fmi2FreeInstance of
- *    such a handle does nothing but say so.
+ * 2. Live handles. The host's fmi2Component is a new address at every fmi2Instantiate, never
+ *    given out twice while the library is loaded (new_handle()). Every call looks it up in the
+ *    list of instances in use, under the lock, comparing handles: a handle is never
+ *    dereferenced. A handle that is not there (after fmi2FreeInstance, or one fmi2Instantiate
+ *    never returned) gets fmi2Error and a message on stderr that names the call, even when its
+ *    instance is in use again under a new handle (a parked one taken back, 5. below); the
+ *    logger of the host that freed the instance is not called, and fmi2FreeInstance of such a
+ *    handle does nothing but say so.
  *
  * 3. Call order. Each instance is in one state of the FMI 2.0 co-simulation state machine
  *    (section 4.2.4): instantiated, initializationMode, stepComplete, stepInProgress,
@@ -46,17 +52,19 @@
  *    library would use freed memory. fmi2SetFMUstate restores the call-order state too
  *    (a state taken before initialisation puts the instance back to instantiated); a
  *    deserialised state is stepComplete if it says it was initialised, instantiated
- *    otherwise. fmi2FreeFMUstate sets the host's pointer to NULL; fmi2SerializeFMUstate into
- *    a buffer smaller than the serialised state is fmi2Error with both sizes. The live
- *    states of an instance are freed with it.
+ *    otherwise. Bytes that FmuShell does not take for a state of its FMU (other keys, or values
+ *    of other types than the FMU's) are refused at fmi2DeSerializeFMUstate with its reason.
+ *    fmi2FreeFMUstate sets the host's pointer to NULL; fmi2SerializeFMUstate into a buffer
+ *    smaller than the serialised state is fmi2Error with both sizes. The live states of an
+ *    instance are freed with it.
  *
  * 5. Instance reuse. Every fmi2Instantiate of the export library keeps about 2 KB it never
  *    frees (it re-executes the FMU's entry module and keeps what it inspects; see
- *    fmu_runtime/pythonfmu_entry.py). So once an instance key (GUID, resource location, instance
- *    name, visible) has been instantiated before, fmi2FreeInstance parks its
- *    instance instead of freeing it, and the next fmi2Instantiate with that key takes it
- *    back after fmi2Reset, which makes a new Python instance: the host sees exactly a fresh
- *    instance, in state instantiated, and a host that frees and re-instantiates FMUs in a
+ *    fmu_runtime/pythonfmu_entry.py). So once an instance key (GUID, resources folder, instance
+ *    name, visible) has been instantiated before, fmi2FreeInstance parks its instance instead
+ *    of freeing it, and the next fmi2Instantiate with that key takes it back after fmi2Reset,
+ *    which makes a new Python instance: the host sees exactly a fresh instance, in state
+ *    instantiated, under a new handle, and a host that frees and re-instantiates FMUs in a
  *    loop keeps constant memory. A host that instantiates each key once (a new unzip folder
  *    per run) never gets an instance parked, so unloading the library loses nothing. The
  *    last SEEN_KEYS (1024) keys instantiated are remembered and at most MAX_PARKED (256)
@@ -107,6 +115,14 @@
  *    does not match) everything goes to Python. FMUs without the shim run as before. The
  *    array lives as long as the shim's record of the instance (parked instances keep it).
  *
+ * 10. Calls in progress. fmi2FreeInstance takes the instance out of use at once, and frees it
+ *    once no call on it is in progress: it waits for the calls of other threads; from inside a
+ *    call of this shim on the same thread (the host's logger, say) it is done at the end of that
+ *    thread's outermost call. Each call costs one atomic increment and decrement for this.
+ *
+ * 11. Status calls. The shim answers fmi2Get*Status itself (the export library answers fmi2Error
+ *    to each, which would put the instance into state error), in the states the standard allows.
+ *
  * Everything else is passed through unchanged. Built by cosim/build.py with the system C
  * compiler; binaries/linux64 only.
  */
@@ -123,8 +139,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <sys/types.h>
+#include <time.h>
 
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
@@ -229,6 +248,10 @@ typedef struct Instance {
     int *slot_of;        /* the slot of a value reference below n_slot_of, -1 if it has none */
     size_t n_slot_of;
     int shared;          /* the Python slave shares the values: the shim serves its Real inputs and outputs */
+    fmi2Component handle; /* 2. what the host holds: never the same for two instantiations (new_handle) */
+    int busy;            /* 10. calls in progress on it (atomic; raised under the lock while it is in use) */
+    int time_known;      /* 11. last_time is the end of the last step that succeeded (or the start time) */
+    double last_time;
     struct Instance *next;
 } Instance;
 
@@ -342,10 +365,10 @@ static void *symbol(const char *name) {
     return dlsym(library, name);
 }
 
-/* Remove and return the record inst, or the first with key, from a list (caller holds the lock). */
-static Instance *unlink_from(Instance **list, const Instance *inst, const char *key) {
+/* Remove and return the first record with key from a list (caller holds the lock). */
+static Instance *unlink_from(Instance **list, const char *key) {
     for (Instance **p = list; *p; p = &(*p)->next) {
-        if ((inst && *p == inst) || (key && (*p)->key && strcmp((*p)->key, key) == 0)) {
+        if ((*p)->key && strcmp((*p)->key, key) == 0) {
             Instance *found = *p;
             *p = found->next;
             found->next = NULL;
@@ -355,64 +378,128 @@ static Instance *unlink_from(Instance **list, const Instance *inst, const char *
     return NULL;
 }
 
-/* The file path of a file: URI (file:///p, file://localhost/p, file:/p; %XX decoded); 0 if not one. */
-static int uri_path(const char *uri, char *path, size_t cap) {
-    const char *p;
-    if (strncmp(uri, "file://", 7) == 0) {
-        p = strchr(uri + 7, '/');          /* skips an authority such as localhost */
-        if (!p) return 0;
-    } else if (strncmp(uri, "file:", 5) == 0) {
-        p = uri + 5;
-    } else {
+/* The hex value of a character, -1 if it is no hex digit. */
+static int hex_digit(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* The resources folder that fmuResourceLocation names, as an absolute path without symbolic
+ * links, into dir; 0 after writing why it is refused into why. Accepted: a file URI (file:///p,
+ * file://localhost/p, file:/p; the scheme and host in any case; %XX decoded) or a plain path.
+ * Any other scheme, another host, a '%' that is no %XX, a %00, an empty location and a path
+ * that is no folder are refused: pythonfmu's export library only cuts "file://" out and reads
+ * what is left, and crashed the host on anything else. */
+static int resource_folder(const char *location, char *dir, size_t cap, char *why, size_t why_cap) {
+    const char *p = location, *colon = location;
+    int uri = 0;
+    while (isalnum((unsigned char)*colon) || *colon == '+' || *colon == '-' || *colon == '.') colon++;
+    if (!location[0]) {
+        snprintf(why, why_cap, "fmuResourceLocation is empty: give the URI of the FMU's resources folder "
+                 "(file:///...) or its path");
         return 0;
     }
-    size_t n = 0;
-    for (; *p && n < cap - 1; p++) {
-        unsigned int c;
-        if (p[0] == '%' && p[1] && p[2] && sscanf(p + 1, "%2x", &c) == 1) {
-            path[n++] = (char)c;
-            p += 2;
-        } else {
-            path[n++] = *p;
+    if (*colon == ':' && colon > location && isalpha((unsigned char)location[0])) {     /* a URI scheme */
+        if ((size_t)(colon - location) != 4 || strncasecmp(location, "file", 4) != 0) {
+            snprintf(why, why_cap, "fmuResourceLocation '%.600s' is not a file URI: give file:///path/to/resources "
+                     "or the folder's path", location);
+            return 0;
+        }
+        p = colon + 1;
+        uri = 1;
+        if (p[0] == '/' && p[1] == '/') {                /* an authority: empty or localhost */
+            const char *host = p + 2, *slash = strchr(host, '/');
+            size_t n = slash ? (size_t)(slash - host) : strlen(host);
+            if (!slash || (n && !(n == 9 && strncasecmp(host, "localhost", 9) == 0))) {
+                snprintf(why, why_cap, "fmuResourceLocation '%.600s' names the host '%.*s': only a folder on this "
+                         "machine can be read (file:///path or file://localhost/path)", location,
+                         (int)(n > 200 ? 200 : n), host);
+                return 0;
+            }
+            p = slash;
+        } else if (p[0] != '/') {
+            snprintf(why, why_cap, "fmuResourceLocation '%.600s' is not an absolute file URI: give file:///path",
+                     location);
+            return 0;
         }
     }
+    char path[PATH_MAX];
+    size_t n = 0;
+    for (; *p; p++) {
+        char c = *p;
+        if (c == '%' && uri) {
+            int hi = hex_digit(p[1]), lo = hi < 0 ? -1 : hex_digit(p[2]);
+            if (hi < 0 || lo < 0 || (hi == 0 && lo == 0)) {
+                snprintf(why, why_cap, "fmuResourceLocation '%.600s' has '%%%.2s', which is no percent-encoded "
+                         "character (%%XX, XX two hex digits, not 00)", location, p + 1);
+                return 0;
+            }
+            c = (char)(hi * 16 + lo);
+            p += 2;
+        }
+        if (n + 1 >= sizeof path) {
+            snprintf(why, why_cap, "fmuResourceLocation '%.200s...' is longer than a path can be", location);
+            return 0;
+        }
+        path[n++] = c;
+    }
     path[n] = '\0';
+    char real[PATH_MAX];
+    struct stat st;
+    if (!realpath(path, real) || stat(real, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        snprintf(why, why_cap, "fmuResourceLocation '%.600s': the folder %.600s %s", location, path,
+                 realpath(path, real) ? "is not a folder" : "does not exist");
+        return 0;
+    }
+    if (strstr(real, "%20")) {                         /* the export library would read a space there */
+        snprintf(why, why_cap, "fmuResourceLocation '%.600s': the folder %.600s has \"%%20\" in its path, which "
+                 "pythonfmu's export library reads as a space: unzip the FMU elsewhere", location, real);
+        return 0;
+    }
+    if (strlen(real) >= cap) {
+        snprintf(why, why_cap, "fmuResourceLocation '%.200s...' is longer than a path can be", location);
+        return 0;
+    }
+    strcpy(dir, real);
     return 1;
 }
 
 /* --- modelDescription.xml ------------------------------------------------------------------ */
 
-/* The text of the modelDescription.xml beside the resources folder (malloc'ed, NUL-terminated);
- * NULL if it cannot be read: the checks that need it (GUID, variables) are then left out. */
-static char *read_model_description(const char *resources) {
-    char path[PATH_MAX];
-    if (!uri_path(resources, path, sizeof path - 32)) return NULL;
-    size_t len = strlen(path);
-    while (len && path[len - 1] == '/') path[--len] = '\0';
+/* The text of the modelDescription.xml beside the resources folder dir (an absolute path without
+ * symbolic links; malloc'ed, NUL-terminated); NULL after writing why into why if it cannot be
+ * read: the GUID and the variables are checked against it, so the instance is refused then. */
+static char *read_model_description(const char *dir, char *why, size_t why_cap) {
+    char path[PATH_MAX + 32];
+    snprintf(path, sizeof path, "%s", dir);
     char *slash = strrchr(path, '/');
     if (!slash) return NULL;
     strcpy(slash + 1, "modelDescription.xml");
     FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
     char *text = NULL;
-    long size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
-    if (size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 && (text = malloc((size_t)size + 1))) {
-        size_t got = fread(text, 1, (size_t)size, f);
-        text[got] = '\0';
+    long size = -1;
+    if (f) {
+        size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+        if (size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 && (text = malloc((size_t)size + 1))) {
+            size_t got = fread(text, 1, (size_t)size, f);
+            text[got] = '\0';
+        }
+        fclose(f);
     }
-    fclose(f);
+    if (!text)
+        snprintf(why, why_cap, "%.600s %s: the resources folder must be the one of an unzipped FMU", path,
+                 !f ? "cannot be read" : size >= (64L << 20) ? "is larger than 64 MiB" : "cannot be read");
     return text;
 }
 
-/* Why the export library could not load the FMU's Python module from the resources folder, into
+/* Why the export library could not load the FMU's Python module from the resources folder dir, into
  * why; 0 if it can. pythonfmu 0.7 reads the module's name from the first line of
  * resources/slavemodule.txt and then resources/<name>.py, checking neither: a missing one crashes
- * the host in fmi2Instantiate. A location that is not a file: URI is left to the export library. */
-static int entry_module_missing(const char *resources, char *why, size_t cap) {
-    char dir[PATH_MAX], path[PATH_MAX + 300], name[256];
-    if (!uri_path(resources, dir, sizeof dir)) return 0;
-    size_t len = strlen(dir);
-    while (len > 1 && dir[len - 1] == '/') dir[--len] = '\0';
+ * the host in fmi2Instantiate. */
+static int entry_module_missing(const char *dir, char *why, size_t cap) {
+    char path[PATH_MAX + 300], name[256];
     snprintf(path, sizeof path, "%s/slavemodule.txt", dir);
     FILE *f = fopen(path, "rb");
     if (!f) {
@@ -720,11 +807,6 @@ REAL(fmi2Status, fmi2GetRealOutputDerivatives, (fmi2Component, const fmi2ValueRe
                                                 const fmi2Integer[], fmi2Real[]))
 REAL(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))
 REAL(fmi2Status, fmi2CancelStep, (fmi2Component))
-REAL(fmi2Status, fmi2GetStatus, (fmi2Component, const fmi2StatusKind, fmi2Status *))
-REAL(fmi2Status, fmi2GetRealStatus, (fmi2Component, const fmi2StatusKind, fmi2Real *))
-REAL(fmi2Status, fmi2GetIntegerStatus, (fmi2Component, const fmi2StatusKind, fmi2Integer *))
-REAL(fmi2Status, fmi2GetBooleanStatus, (fmi2Component, const fmi2StatusKind, fmi2Boolean *))
-REAL(fmi2Status, fmi2GetStringStatus, (fmi2Component, const fmi2StatusKind, fmi2String *))
 
 /* --- the call-order table ---------------------------------------------------------------- */
 
@@ -751,6 +833,7 @@ enum {
 #define SET_ALLOWED "allowed in state instantiated, initializationMode or stepComplete"
 #define STATE_ALLOWED "allowed in every state but fatal"
 #define STATUS_ALLOWED "allowed after fmi2ExitInitializationMode, not in state error or fatal"
+#define STATUS_STATES (STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | STEP_CANCELED | TERMINATED)
 
 static const struct {
     const char *name;
@@ -786,35 +869,83 @@ static const struct {
     [K_fmi2DoStep] = {"fmi2DoStep", STEP_COMPLETE, "allowed after fmi2ExitInitializationMode"},
     [K_fmi2CancelStep] = {"fmi2CancelStep", STEP_IN_PROGRESS,
                           "allowed while fmi2DoStep is pending, which it never is in this FMU"},
-    [K_fmi2GetStatus] = {"fmi2GetStatus", STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED,
-                         STATUS_ALLOWED},
-    [K_fmi2GetRealStatus] = {"fmi2GetRealStatus", STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED,
-                             STATUS_ALLOWED},
-    [K_fmi2GetIntegerStatus] = {"fmi2GetIntegerStatus", STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED,
-                                STATUS_ALLOWED},
-    [K_fmi2GetBooleanStatus] = {"fmi2GetBooleanStatus", STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED,
-                                STATUS_ALLOWED},
-    [K_fmi2GetStringStatus] = {"fmi2GetStringStatus", STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED,
-                               STATUS_ALLOWED},
+    [K_fmi2GetStatus] = {"fmi2GetStatus", STATUS_STATES, STATUS_ALLOWED},
+    [K_fmi2GetRealStatus] = {"fmi2GetRealStatus", STATUS_STATES, STATUS_ALLOWED},
+    [K_fmi2GetIntegerStatus] = {"fmi2GetIntegerStatus", STATUS_STATES, STATUS_ALLOWED},
+    [K_fmi2GetBooleanStatus] = {"fmi2GetBooleanStatus", STATUS_STATES, STATUS_ALLOWED},
+    [K_fmi2GetStringStatus] = {"fmi2GetStringStatus", STATUS_STATES, STATUS_ALLOWED},
     [K_fmi2FreeInstance] = {"fmi2FreeInstance", ANY_BUT_FATAL | FATAL_STATE, "always allowed"},
 };
 
 /* --- instances ------------------------------------------------------------------------------ */
 
-/* The instance whose handle is c, if it is one in use; NULL after a message on stderr if not.
- * The handle is only compared, never dereferenced, until it is found. */
+/* 2. Handles. The host's fmi2Component is an address in a range of address space the shim reserves
+ * (no access: nothing can be read there), a new one at every fmi2Instantiate, so a handle is never
+ * given out twice while the library is loaded: a stale handle stays stale when its instance (a
+ * parked one taken back) or its memory is reused, and no other allocation of the process can
+ * have its address. Caller holds the lock; NULL if no address space is left. */
+static char *handle_range = NULL;
+static size_t handle_next = 0, handle_count = 0;
+#define HANDLE_SPACING 16
+
+static fmi2Component new_handle(void) {
+    if (handle_next == handle_count) {
+        for (size_t size = (size_t)1 << 30; size >= ((size_t)1 << 16); size >>= 2) {
+            void *range = mmap(NULL, size, PROT_NONE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+            if (range != MAP_FAILED) {
+                handle_range = range;       /* an exhausted range stays reserved: its handles stay stale */
+                handle_next = 0;
+                handle_count = size / HANDLE_SPACING;
+                break;
+            }
+        }
+        if (handle_next == handle_count) return NULL;
+    }
+    return handle_range + HANDLE_SPACING * handle_next++;
+}
+
+/* 10. Calls in progress. Each call on an instance counts itself in inst->busy from begin() to its
+ * end (leave(), through the cleanup attribute of BEGIN below); depth counts the calls this thread
+ * is in. fmi2FreeInstance takes the instance out of use at once (later calls on its handle are
+ * refused), then frees it once no call is in progress: from a thread in no call of this shim it
+ * waits for the others' calls to end; from inside a call (the host's logger, say, during a doStep
+ * of this or another instance) it is deferred to the end of this thread's outermost call. */
+static __thread int depth = 0;
+static __thread struct Instance *deferred = NULL;   /* freed from inside a call, to be disposed */
+static void free_later(void);
+
+/* The instance whose handle is c, if it is one in use, counted busy; NULL after a message on
+ * stderr if not. The handle is only compared, never dereferenced. */
 static Instance *live(fmi2Component c, int call) {
     Instance *found = NULL;
     pthread_mutex_lock(&lock);
     for (Instance *i = instances; i && !found; i = i->next)
-        if ((fmi2Component)i == c) found = i;
+        if (i->handle == c) found = i;
+    if (found) __atomic_add_fetch(&found->busy, 1, __ATOMIC_SEQ_CST);
     pthread_mutex_unlock(&lock);
-    if (!found)
+    if (found) {
+        depth++;
+    } else {
         fprintf(stderr, "%s: the fmi2Component %p is not an instance of this FMU in use (freed by fmi2FreeInstance, "
                 "or never returned by fmi2Instantiate): refused%s\n", rules[call].name, c,
                 call == K_fmi2FreeInstance ? "" : " with fmi2Error");
+    }
     return found;
 }
+
+/* The end of a call that live() counted: inst is not touched after it (another thread may free it). */
+static void leave(Instance *inst) {
+    __atomic_sub_fetch(&inst->busy, 1, __ATOMIC_SEQ_CST);
+    if (--depth == 0 && deferred) free_later();
+}
+
+static void end_call(Instance **inst) {
+    if (*inst) leave(*inst);
+}
+
+/* The start of every call on an instance: inst, or return fmi2Error (see begin()). */
+#define BEGIN(call) Instance *inst __attribute__((cleanup(end_call))) = begin(c, call); \
+    if (!inst) return fmi2Error
 
 /* Log an error of the shim itself to the instance's host. */
 static void log_error(Instance *inst, const char *text) {
@@ -844,7 +975,7 @@ typedef void *(*ts_void_t)(void);
 typedef void (*ts_restore_t)(void *);
 typedef int (*py_int_t)(void);
 static struct { gil_ensure_t ensure; gil_release_t release; ts_void_t this_state, save; ts_restore_t restore;
-                py_int_t initialized; } py;
+                py_int_t initialized, check; } py;
 static pthread_once_t py_once = PTHREAD_ONCE_INIT;
 static pthread_key_t kept_key;
 static int kept_key_ok = 0;
@@ -865,6 +996,7 @@ static void py_lookup(void) {
     py.save = (ts_void_t)dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
     py.restore = (ts_restore_t)dlsym(RTLD_DEFAULT, "PyEval_RestoreThread");
     py.initialized = (py_int_t)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    py.check = (py_int_t)dlsym(RTLD_DEFAULT, "PyGILState_Check");
     if (!(py.ensure && py.release && py.this_state && py.save && py.restore && py.initialized)) py.ensure = NULL;
     else kept_key_ok = pthread_key_create(&kept_key, drop_kept) == 0;
 }
@@ -956,6 +1088,10 @@ static struct {
     int (*is_true)(PyRef);
     void (*decref)(PyRef);                         /* Py_DecRef: NULL is ignored */
     void (*clear)(void);                           /* PyErr_Clear */
+    PyRef (*dict_get_string)(PyRef, const char *); /* PyDict_GetItemString: borrowed; NULL for no dict */
+    const char *(*utf8)(PyRef);                    /* PyUnicode_AsUTF8: NULL (an exception) for no str */
+    double (*as_double)(PyRef);                    /* PyFloat_AsDouble: -1.0 and an exception for no number */
+    PyRef (*error)(void);                          /* PyErr_Occurred */
 } api;
 static pthread_once_t api_once = PTHREAD_ONCE_INIT;
 static int api_ok = 0;
@@ -973,8 +1109,13 @@ static void api_lookup(void) {
     *(void **)&api.is_true = dlsym(RTLD_DEFAULT, "PyObject_IsTrue");
     *(void **)&api.decref = dlsym(RTLD_DEFAULT, "Py_DecRef");
     *(void **)&api.clear = dlsym(RTLD_DEFAULT, "PyErr_Clear");
+    *(void **)&api.dict_get_string = dlsym(RTLD_DEFAULT, "PyDict_GetItemString");
+    *(void **)&api.utf8 = dlsym(RTLD_DEFAULT, "PyUnicode_AsUTF8");
+    *(void **)&api.as_double = dlsym(RTLD_DEFAULT, "PyFloat_AsDouble");
+    *(void **)&api.error = dlsym(RTLD_DEFAULT, "PyErr_Occurred");
     api_ok = py.ensure && api.sys_get && api.dict_get && api.dict_del && api.from_ulong && api.thread_id &&
-             api.call && api.call_method && api.memory && api.is_true && api.decref && api.clear;
+             api.call && api.call_method && api.memory && api.is_true && api.decref && api.clear &&
+             api.dict_get_string && api.utf8 && api.as_double && api.error;
 }
 
 /* True if the Python C API is there and Python is initialised: the GIL can be taken. */
@@ -1041,6 +1182,7 @@ static Instance *begin(fmi2Component c, int call) {
         snprintf(text, sizeof text, "%s is not allowed in state %s (%s)%s%s", rules[call].name,
                  state_name(inst->state), rules[call].hint, hurt && inst->why[0] ? "; " : "", hurt ? inst->why : "");
         log_error(inst, text);
+        leave(inst);
         return NULL;
     }
     inst->worst = fmi2OK;
@@ -1078,6 +1220,12 @@ static fmi2Status fail(Instance *inst, int call, const char *format, ...) {
     log_error(inst, text);
     copy_text(inst->worst_text, sizeof inst->worst_text, what);
     return finish(inst, call, fmi2Error, 0, 0);
+}
+
+/* Record the time of fmi2LastSuccessfulTime (11. below); known 0: unknown. */
+static void set_time(Instance *inst, int known, double t) {
+    inst->time_known = known;
+    inst->last_time = t;
 }
 
 static fmi2Status missing(Instance *inst, int call) {
@@ -1119,7 +1267,7 @@ static void free_for_real(Instance *inst) {
 /* A parked instance for this key, reset to a fresh state for the new host; NULL if none. */
 static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks, fmi2Boolean loggingOn) {
     pthread_mutex_lock(&lock);
-    Instance *inst = key ? unlink_from(&parked, NULL, key) : NULL;
+    Instance *inst = key ? unlink_from(&parked, key) : NULL;
     pthread_mutex_unlock(&lock);
     if (!inst) return NULL;
     inst->host = *callbacks;
@@ -1138,6 +1286,7 @@ static Instance *reuse(const char *key, const fmi2CallbackFunctions *callbacks, 
     after_new_slave(inst);
     inst->state = INSTANTIATED;
     inst->why[0] = '\0';
+    set_time(inst, 0, 0.0);
     return inst;
 }
 
@@ -1155,13 +1304,19 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     const char *wrong = type != fmi2CoSimulation ? "this FMU has only the co-simulation interface (fmuType 1)"
                         : !name ? "instanceName is NULL" : !guid ? "fmuGUID is NULL"
                         : !resources ? "fmuResourceLocation is NULL" : NULL;
-    char guid_here[128], mismatch[1024];
-    char *xml = wrong ? NULL : read_model_description(resources);
-    if (xml && model_guid(xml, guid_here, sizeof guid_here) && strcmp(guid_here, guid) != 0) {
-        snprintf(mismatch, sizeof mismatch, "fmuGUID %.100s is not the GUID of this FMU, %s", guid, guid_here);
-        wrong = mismatch;
+    char guid_here[128], why[2048], dir[PATH_MAX];
+    char *xml = NULL;
+    if (!wrong && !resource_folder(resources, dir, sizeof dir, why, sizeof why)) wrong = why;
+    if (!wrong && !(xml = read_model_description(dir, why, sizeof why))) wrong = why;
+    if (!wrong && !model_guid(xml, guid_here, sizeof guid_here)) {
+        snprintf(why, sizeof why, "the modelDescription.xml beside %.600s has no guid attribute", dir);
+        wrong = why;
     }
-    if (!wrong && entry_module_missing(resources, mismatch, sizeof mismatch)) wrong = mismatch;
+    if (!wrong && strcmp(guid_here, guid) != 0) {
+        snprintf(why, sizeof why, "fmuGUID %.100s is not the GUID of this FMU, %s", guid, guid_here);
+        wrong = why;
+    }
+    if (!wrong && entry_module_missing(dir, why, sizeof why)) wrong = why;
     if (wrong) {
         free(xml);
         if (callbacks->logger)
@@ -1170,17 +1325,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         return NULL;
     }
     keep_thread_state();
-    char *key = make_key(guid, resources, name, visible);
+    depth++;                                          /* a free from the host's logger in here is deferred */
+    char *key = make_key(guid, dir, name, visible);
     Instance *inst = reuse(key, callbacks, loggingOn);
     if (inst) {
         free(key);
-    } else {
-        inst = calloc(1, sizeof *inst);
-        if (!inst) {
-            free(key);
-            free(xml);
-            return NULL;
-        }
+    } else if ((inst = calloc(1, sizeof *inst))) {
         inst->key = key;
         inst->state = INSTANTIATED;
         snprintf(inst->name, sizeof inst->name, "%s", name);
@@ -1189,45 +1339,50 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         inst->mine = *callbacks;
         inst->mine.logger = logger;
         inst->mine.componentEnvironment = inst;
-        if (xml) read_variables(inst, xml);
+        read_variables(inst, xml);
         make_slots(inst);
         before_new_slave(inst);
-        inst->real = f(name, type, guid, resources, &inst->mine, visible, fmi2True);   /* see 7. above */
+        inst->real = f(name, type, guid, dir, &inst->mine, visible, fmi2True);   /* see 7. above */
         if (!inst->real) {
-            free(xml);
             free_record(inst);
-            return NULL;
+            inst = NULL;
+        } else {
+            after_new_slave(inst);
         }
-        after_new_slave(inst);
+    } else {
+        free(key);
     }
     free(xml);
-    pthread_mutex_lock(&lock);
-    if (!inst->reusable && inst->key) inst->reusable = seen_before(inst->key);
-    inst->next = instances;
-    instances = inst;
-    pthread_mutex_unlock(&lock);
-    return inst;   /* the host's handle is our record; every call below finds the real one in it */
+    fmi2Component handle = NULL;
+    if (inst) {
+        pthread_mutex_lock(&lock);
+        handle = inst->handle = new_handle();
+        if (handle) {
+            if (!inst->reusable && inst->key) inst->reusable = seen_before(inst->key);
+            inst->next = instances;
+            instances = inst;
+        }
+        pthread_mutex_unlock(&lock);
+        if (!handle) {
+            log_error(inst, "fmi2Instantiate: no address space is left for a new instance handle");
+            free_for_real(inst);
+        }
+    }
+    if (--depth == 0 && deferred) free_later();
+    return handle;   /* the host's handle of our record; every call below finds the real one in it */
 }
 
-EXPORT void fmi2FreeInstance(fmi2Component c) {
-    if (!c) return;                                   /* nothing to free, as free(NULL) */
-    keep_thread_state();
-    pthread_mutex_lock(&lock);
-    Instance *inst = unlink_from(&instances, c, NULL);   /* compares pointers only */
-    pthread_mutex_unlock(&lock);
-    if (!inst) {
-        live(c, K_fmi2FreeInstance);                  /* says so on stderr */
-        return;
-    }
+/* What becomes of an instance its host has freed, once no call is in progress on it: its live FMU
+ * states are freed, and it is parked, forgotten (state fatal, see 5. above) or freed for real. */
+static void dispose(Instance *inst) {
+    memset(&inst->host, 0, sizeof inst->host);        /* nothing reaches the old host from here on */
     free_states(inst);
     Instance *evicted = NULL;
     pthread_mutex_lock(&lock);
     if (inst->state == FATAL_STATE) {            /* see 5. above: kept, never freed nor reused */
-        memset(&inst->host, 0, sizeof inst->host);
         inst->next = forgotten;
         forgotten = inst;
     } else if (inst->reusable) {
-        memset(&inst->host, 0, sizeof inst->host);   /* nothing reaches the old host from here on */
         inst->next = parked;
         parked = inst;
         int n = 0;
@@ -1249,12 +1404,61 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     }
 }
 
+/* Wait until no call is in progress on inst (other threads'). The GIL, if this thread holds it (a
+ * Python host calling through ctypes.PyDLL), is released meanwhile: those calls may need it. */
+static void wait_idle(Instance *inst) {
+    if (!__atomic_load_n(&inst->busy, __ATOMIC_SEQ_CST)) return;
+    pthread_once(&py_once, py_lookup);
+    void *saved = py.ensure && py.check && py.initialized() && py.check() ? py.save() : NULL;
+    const struct timespec pause = {0, 200000};       /* 0.2 ms */
+    while (__atomic_load_n(&inst->busy, __ATOMIC_SEQ_CST)) nanosleep(&pause, NULL);
+    if (saved) py.restore(saved);
+}
+
+/* Dispose of the instances this thread freed from inside a call, now that its outermost call ended. */
+static void free_later(void) {
+    while (deferred) {
+        Instance *inst = deferred;
+        deferred = inst->next;
+        inst->next = NULL;
+        wait_idle(inst);
+        dispose(inst);
+    }
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component c) {
+    if (!c) return;                                   /* nothing to free, as free(NULL) */
+    keep_thread_state();
+    pthread_mutex_lock(&lock);
+    Instance *inst = NULL;
+    for (Instance **p = &instances; *p; p = &(*p)->next) {   /* compares handles only */
+        if ((*p)->handle == c) {
+            inst = *p;
+            *p = inst->next;
+            inst->next = NULL;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&lock);
+    if (!inst) {
+        live(c, K_fmi2FreeInstance);                  /* says so on stderr */
+        return;
+    }
+    if (depth > 0) {                                  /* inside a call of this thread: at its end */
+        memset(&inst->host, 0, sizeof inst->host);
+        inst->next = deferred;
+        deferred = inst;
+        return;
+    }
+    wait_idle(inst);
+    dispose(inst);
+}
+
 /* One FMI call on the export library's instance, once begin() has found the instance and
  * allowed the call. Null arguments the standard requires are refused before the call; next is
  * the state a successful call leads to (0: it stays), checked as for finish(). */
 #define CALL(fn, params, args, nulls, checked, next) EXPORT fmi2Status fn params { \
-    Instance *inst = begin(c, K_##fn); \
-    if (!inst) return fmi2Error; \
+    BEGIN(K_##fn); \
     fn##_t f = fn##_real(); \
     if (!f) return missing(inst, K_##fn); \
     if (nulls) return fail(inst, K_##fn, "a required pointer argument is NULL"); \
@@ -1265,15 +1469,21 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
 
 /* Debug logging is the shim's filter (7. above): the export library always logs. */
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    Instance *inst = begin(c, K_fmi2SetDebugLogging);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2SetDebugLogging);
     if (n && !cat) return fail(inst, K_fmi2SetDebugLogging, "a required pointer argument is NULL");
     inst->logging_on = on != fmi2False;
     return set_categories(inst, n, cat) ? fmi2OK : fail(inst, K_fmi2SetDebugLogging, "out of memory");
 }
 
-CHECKED(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
-                              fmi2Real t1), (R, td, tol, t0, sd, t1), 0, 0)
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
+                                      fmi2Real t1) {
+    BEGIN(K_fmi2SetupExperiment);
+    fmi2SetupExperiment_t f = fmi2SetupExperiment_real();
+    if (!f) return missing(inst, K_fmi2SetupExperiment);
+    fmi2Status status = finish(inst, K_fmi2SetupExperiment, f(R, td, tol, t0, sd, t1), 1, 0);
+    if (status <= fmi2Warning) set_time(inst, 1, t0);
+    return status;
+}
 CHECKED(fmi2EnterInitializationMode, (fmi2Component c), (R), 0, INITIALIZATION_MODE)
 CHECKED(fmi2ExitInitializationMode, (fmi2Component c), (R), 0, STEP_COMPLETE)
 CHECKED(fmi2Terminate, (fmi2Component c), (R), 0, TERMINATED)
@@ -1281,20 +1491,21 @@ CHECKED(fmi2Terminate, (fmi2Component c), (R), 0, TERMINATED)
 /* The export library's fmi2Reset makes a new Python slave: it gets the values (9. above) only if
  * the reset succeeded. */
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *inst = begin(c, K_fmi2Reset);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2Reset);
     fmi2Reset_t f = fmi2Reset_real();
     if (!f) return missing(inst, K_fmi2Reset);
     before_new_slave(inst);
     fmi2Status status = finish(inst, K_fmi2Reset, f(R), 1, INSTANTIATED);
-    if (status <= fmi2Warning) after_new_slave(inst);
+    if (status <= fmi2Warning) {
+        after_new_slave(inst);
+        set_time(inst, 0, 0.0);
+    }
     return status;
 }
 
 /* Real inputs and outputs from the shared values, without Python (9. above); the rest as before. */
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
-    Instance *inst = begin(c, K_fmi2GetReal);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2GetReal);
     fmi2GetReal_t f = fmi2GetReal_real();
     if (!f) return missing(inst, K_fmi2GetReal);
     if (n && (!vr || !v)) return fail(inst, K_fmi2GetReal, "a required pointer argument is NULL");
@@ -1315,14 +1526,74 @@ FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference 
                                       const fmi2Integer order[], const fmi2Real v[]), (R, vr, n, order, v), 0, 0)
 FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], fmi2Real v[]), (R, vr, n, order, v), 0, 0)
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior), (R, t, h, noSetPrior), 0,
-        STEP_COMPLETE)
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    BEGIN(K_fmi2DoStep);
+    fmi2DoStep_t f = fmi2DoStep_real();
+    if (!f) return missing(inst, K_fmi2DoStep);
+    fmi2Status status = finish(inst, K_fmi2DoStep, f(R, t, h, noSetPrior), 0, STEP_COMPLETE);
+    if (status <= fmi2Warning) set_time(inst, 1, t + h);
+    return status;
+}
 FORWARD(fmi2CancelStep, (fmi2Component c), (R), 0, STEP_CANCELED)
-FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (R, k, v), !v, 0)
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (R, k, v), !v, 0)
-FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (R, k, v), !v, 0)
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (R, k, v), !v, 0)
-FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (R, k, v), !v, 0)
+
+/* 11. Status calls. The export library answers every fmi2Get*Status with fmi2Error ("FMI function not
+ * supported"), which would put the instance into state error; the shim answers them itself.
+ * fmi2GetRealStatus(fmi2LastSuccessfulTime): the end of the last step that succeeded (the start
+ * time before the first; after fmi2SetFMUstate the time of the FMU state). fmi2GetBooleanStatus(
+ * fmi2Terminated): fmi2False, the FMU never asks to end the simulation. Every other kind is
+ * fmi2Discard with a message: doStep is never pending here (fmi2DoStepStatus, fmi2PendingStatus),
+ * and FMI 2.0 defines no Integer status. The state rules of rules[] come first. */
+static const char *const KIND[] = {"fmi2DoStepStatus", "fmi2PendingStatus", "fmi2LastSuccessfulTime",
+                                   "fmi2Terminated"};
+
+static fmi2Status status_kind(Instance *inst, int call, fmi2StatusKind k, int defined, const char *why) {
+    if (defined) return fmi2OK;
+    char text[600];
+    if ((unsigned)k < 4)
+        snprintf(text, sizeof text, "%s: %s %s", rules[call].name, KIND[k], why);
+    else
+        snprintf(text, sizeof text, "%s: %d is no fmi2StatusKind", rules[call].name, (int)k);
+    if (inst->host.logger)
+        inst->host.logger(inst->host.componentEnvironment, inst->name, fmi2Discard, "logStatusDiscard", "%s", text);
+    return fmi2Discard;
+}
+
+#define NOT_HERE "is not available from this function (FMI 2.0, section 4.2.3)"
+#define NEVER_PENDING "is defined only while fmi2DoStep is pending, which it never is in this FMU"
+
+EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    BEGIN(K_fmi2GetStatus);
+    if (!v) return fail(inst, K_fmi2GetStatus, "a required pointer argument is NULL");
+    return status_kind(inst, K_fmi2GetStatus, k, 0, k == fmi2DoStepStatus ? NEVER_PENDING : NOT_HERE);
+}
+
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    BEGIN(K_fmi2GetRealStatus);
+    if (!v) return fail(inst, K_fmi2GetRealStatus, "a required pointer argument is NULL");
+    int known = k == fmi2LastSuccessfulTime && inst->time_known;
+    if (known) *v = inst->last_time;
+    return status_kind(inst, K_fmi2GetRealStatus, k, known, k == fmi2LastSuccessfulTime ?
+                       "is not known: the FMU state set last did not say its time" : NOT_HERE);
+}
+
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    BEGIN(K_fmi2GetIntegerStatus);
+    if (!v) return fail(inst, K_fmi2GetIntegerStatus, "a required pointer argument is NULL");
+    return status_kind(inst, K_fmi2GetIntegerStatus, k, 0, NOT_HERE);
+}
+
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    BEGIN(K_fmi2GetBooleanStatus);
+    if (!v) return fail(inst, K_fmi2GetBooleanStatus, "a required pointer argument is NULL");
+    if (k == fmi2Terminated) *v = fmi2False;
+    return status_kind(inst, K_fmi2GetBooleanStatus, k, k == fmi2Terminated, NOT_HERE);
+}
+
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    BEGIN(K_fmi2GetStringStatus);
+    if (!v) return fail(inst, K_fmi2GetStringStatus, "a required pointer argument is NULL");
+    return status_kind(inst, K_fmi2GetStringStatus, k, 0, k == fmi2PendingStatus ? NEVER_PENDING : NOT_HERE);
+}
 
 /* --- setting variables ---------------------------------------------------------------------- */
 
@@ -1376,8 +1647,7 @@ static int settable(Instance *inst, int call, char type, const fmi2ValueReferenc
 
 #define SETTER(fn, T, type) EXPORT fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t n, \
                                                  const T v[]) { \
-    Instance *inst = begin(c, K_##fn); \
-    if (!inst) return fmi2Error; \
+    BEGIN(K_##fn); \
     fn##_t f = fn##_real(); \
     if (!f) return missing(inst, K_##fn); \
     if (n && (!vr || !v)) return fail(inst, K_##fn, "a required pointer argument is NULL"); \
@@ -1387,8 +1657,7 @@ static int settable(Instance *inst, int call, char type, const fmi2ValueReferenc
 /* Real inputs into the shared values, without Python (9. above); the rest as before. The
  * refusals of settable() cannot concern an input in a state where fmi2SetReal is allowed. */
 EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
-    Instance *inst = begin(c, K_fmi2SetReal);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2SetReal);
     fmi2SetReal_t f = fmi2SetReal_real();
     if (!f) return missing(inst, K_fmi2SetReal);
     if (n && (!vr || !v)) return fail(inst, K_fmi2SetReal, "a required pointer argument is NULL");
@@ -1402,9 +1671,79 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
 
 SETTER(fmi2SetInteger, fmi2Integer, 'I')
 SETTER(fmi2SetBoolean, fmi2Boolean, 'B')
-SETTER(fmi2SetString, fmi2String, 'S')
+
+/* The offset of the first byte of s that is not part of strict UTF-8 (no overlong forms, no
+ * surrogates, at most U+10FFFF: what Python decodes), -1 if all of s is UTF-8. */
+static long not_utf8(const char *text) {
+    const unsigned char *s = (const unsigned char *)text;
+    for (long i = 0; s[i];) {
+        unsigned c = s[i];
+        int n = c < 0x80 ? 0 : (c & 0xE0) == 0xC0 ? 1 : (c & 0xF0) == 0xE0 ? 2 : (c & 0xF8) == 0xF0 ? 3 : -1;
+        if (n < 0 || c == 0xC0 || c == 0xC1 || c > 0xF4) return i;
+        unsigned code = n ? c & (0x3F >> n) : c;
+        for (int k = 1; k <= n; k++) {
+            if ((s[i + k] & 0xC0) != 0x80) return i;
+            code = code << 6 | (s[i + k] & 0x3F);
+        }
+        if ((n == 2 && (code < 0x800 || (code >= 0xD800 && code <= 0xDFFF))) || (n == 3 && (code < 0x10000 ||
+            code > 0x10FFFF)))
+            return i;
+        i += n + 1;
+    }
+    return -1;
+}
+
+/* A String value must be UTF-8 text: the export library makes a Python str of it, and bytes that are
+ * not UTF-8 raised into it (fmi2Fatal, with a message about something else). */
+EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
+    BEGIN(K_fmi2SetString);
+    fmi2SetString_t f = fmi2SetString_real();
+    if (!f) return missing(inst, K_fmi2SetString);
+    if (n && (!vr || !v)) return fail(inst, K_fmi2SetString, "a required pointer argument is NULL");
+    if (!settable(inst, K_fmi2SetString, 'S', vr, n)) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        const Variable *var = variable(inst, 'S', vr[i]);
+        char what[64];
+        snprintf(what, sizeof what, "value reference %u", vr[i]);
+        long at = v[i] ? not_utf8(v[i]) : -1;
+        if (!v[i])
+            return fail(inst, K_fmi2SetString, "the value of %s is NULL: give a string", var ? var->name : what);
+        if (at >= 0)
+            return fail(inst, K_fmi2SetString, "the value of %s is not UTF-8 text (byte 0x%02x at offset %ld): give "
+                        "UTF-8", var ? var->name : what, (unsigned char)v[i][at], at);
+    }
+    return finish(inst, K_fmi2SetString, f(R, vr, n, v), 1, 0);
+}
 
 /* --- FMU states ----------------------------------------------------------------------------- */
+
+/* The time of an FMU state of an FmuShell (its "_t", where the next step starts) into *t; 0 if unknown. */
+static int state_time(Instance *inst, fmi2FMUstate state, double *t) {
+    if (!inst->shared || !python_ready()) return 0;
+    int gil = py.ensure();
+    PyRef value = api.dict_get_string((PyRef)state, "_t");
+    double got = value ? api.as_double(value) : 0.0;
+    int known = value && !api.error();
+    if (known) *t = got;
+    api.clear();
+    py.release(gil);
+    return known;
+}
+
+/* Why FmuShell refused deserialised bytes, into why ("" if it did not): its _fmu_state_from_bytes
+ * gives a dict with only the key "_refused" and the reason (fmu_runtime/fmu_base.py), and the export
+ * library's fmi2FMUstate is that Python object. Asked only of a slave that took the shared values
+ * (an FmuShell); a class method cannot log, so the shim says it. */
+static void refused_state(Instance *inst, fmi2FMUstate state, char *why, size_t cap) {
+    if (!inst->shared || !python_ready()) return;
+    int gil = py.ensure();
+    PyRef reason = api.dict_get_string((PyRef)state, "_refused");
+    const char *text = reason ? api.utf8(reason) : NULL;
+    if (text) copy_text(why, cap, text[0] ? text : "refused by the FMU");
+    api.clear();
+    py.release(gil);
+}
+
 
 /* The link to the live FMU state s of inst; NULL if s is not one (it is only compared). */
 static Saved **saved_state(Instance *inst, fmi2FMUstate s) {
@@ -1441,8 +1780,7 @@ static fmi2Status hand_out(Instance *inst, int call, fmi2FMUstate fresh, int tak
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    Instance *inst = begin(c, K_fmi2GetFMUstate);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2GetFMUstate);
     fmi2GetFMUstate_t f = fmi2GetFMUstate_real();
     if (!f) return missing(inst, K_fmi2GetFMUstate);
     if (!s) return fail(inst, K_fmi2GetFMUstate, "a required pointer argument is NULL");
@@ -1458,20 +1796,24 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
-    Instance *inst = begin(c, K_fmi2SetFMUstate);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2SetFMUstate);
     fmi2SetFMUstate_t f = fmi2SetFMUstate_real();
     if (!f) return missing(inst, K_fmi2SetFMUstate);
     if (!s) return fail(inst, K_fmi2SetFMUstate, "a required pointer argument is NULL");
     Saved **saved = saved_state(inst, s);
     if (!saved) return not_live(inst, K_fmi2SetFMUstate, s);
-    return finish(inst, K_fmi2SetFMUstate, f(R, s), 1, (*saved)->taken_in);
+    fmi2Status status = finish(inst, K_fmi2SetFMUstate, f(R, s), 1, (*saved)->taken_in);
+    if (status <= fmi2Warning) {
+        double t = 0.0;
+        int known = state_time(inst, s, &t);
+        set_time(inst, known, t);
+    }
+    return status;
 }
 
 /* FMI 2.0: a NULL FMU state (or pointer to it) is ignored; *s is NULL afterwards. */
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    Instance *inst = begin(c, K_fmi2FreeFMUstate);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2FreeFMUstate);
     fmi2FreeFMUstate_t f = fmi2FreeFMUstate_real();
     if (!f) return missing(inst, K_fmi2FreeFMUstate);
     if (!s || !*s) return fmi2OK;
@@ -1486,8 +1828,7 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
-    Instance *inst = begin(c, K_fmi2SerializedFMUstateSize);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2SerializedFMUstateSize);
     fmi2SerializedFMUstateSize_t f = fmi2SerializedFMUstateSize_real();
     if (!f) return missing(inst, K_fmi2SerializedFMUstateSize);
     if (!s || !n) return fail(inst, K_fmi2SerializedFMUstateSize, "a required pointer argument is NULL");
@@ -1499,8 +1840,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, si
  * state of its own length: a smaller buffer would get a truncated state, a larger one bytes from
  * beyond. So the shim asks the length first and passes exactly that. */
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) {
-    Instance *inst = begin(c, K_fmi2SerializeFMUstate);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2SerializeFMUstate);
     fmi2SerializeFMUstate_t f = fmi2SerializeFMUstate_real();
     fmi2SerializedFMUstateSize_t size_of = fmi2SerializedFMUstateSize_real();
     if (!f || !size_of) return missing(inst, K_fmi2SerializeFMUstate);
@@ -1533,16 +1873,17 @@ static int serialised_initialized(const fmi2Byte *b, size_t n) {
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) {
-    Instance *inst = begin(c, K_fmi2DeSerializeFMUstate);
-    if (!inst) return fmi2Error;
+    BEGIN(K_fmi2DeSerializeFMUstate);
     fmi2DeSerializeFMUstate_t f = fmi2DeSerializeFMUstate_real();
     if (!f) return missing(inst, K_fmi2DeSerializeFMUstate);
     if (!s || (n && !b)) return fail(inst, K_fmi2DeSerializeFMUstate, "a required pointer argument is NULL");
     fmi2FMUstate fresh = NULL;
     fmi2Status status = finish(inst, K_fmi2DeSerializeFMUstate, f(R, b, n, &fresh), 1, 0);
-    if (status > fmi2Warning) {
+    char refused[1024] = "";
+    if (status <= fmi2Warning && fresh) refused_state(inst, fresh, refused, sizeof refused);
+    if (status > fmi2Warning || refused[0]) {
         if (fresh && fmi2FreeFMUstate_real()) fmi2FreeFMUstate_real()(R, &fresh);
-        return status;
+        return refused[0] ? fail(inst, K_fmi2DeSerializeFMUstate, "the bytes are %s", refused) : status;
     }
     int taken_in = n && serialised_initialized(b, n) ? STEP_COMPLETE : INSTANTIATED;
     fmi2Status handed = hand_out(inst, K_fmi2DeSerializeFMUstate, fresh, taken_in, s);

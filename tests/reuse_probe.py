@@ -5,7 +5,8 @@
 Each entry is one instance: a new host logger, fmi2Instantiate with that instance name,
 the parameters, initialisation, 50 steps of 0.1 ms with every Real input at 1.0, the
 Real outputs, fmi2Terminate (after a successful initialisation only, as FMI 2.0 allows) and
-fmi2FreeInstance. Prints, as JSON, a list with each instance's component address,
+fmi2FreeInstance. Prints, as JSON, a list with each instance's component address, the
+address of the shim's record of it (``record``: of the values it shares with the Python slave),
 initialisation status, outputs and log. Run in a subprocess, a crash fails the calling
 test instead of the test suite.
 """
@@ -13,6 +14,7 @@ test instead of the test suite.
 from __future__ import annotations
 
 import ctypes
+import gc
 import json
 import sys
 import tempfile
@@ -24,6 +26,15 @@ from fmpy.fmi2 import FMU2Slave
 from tests.fmu_probe import NAMES, host_callbacks
 
 
+def shared_values(name: str) -> int | None:
+    """The address of the values the shim shares with the live Python slave named ``name``: the shim's
+    record of the instance keeps them, so a parked instance taken back has the same (None: none)."""
+    gc.collect()
+    views = [o._values for o in gc.get_objects() if hasattr(type(o), "_share_values")
+             and o.__dict__.get("instance_name") == name and o.__dict__.get("_values") is not None]
+    return ctypes.addressof(ctypes.c_double.from_buffer(views[-1])) if len(views) == 1 else None
+
+
 def one_instance(md, unzip: str, spec: dict, keep: list) -> dict:
     log: list = []
     cb = host_callbacks(log)
@@ -33,7 +44,8 @@ def one_instance(md, unzip: str, spec: dict, keep: list) -> dict:
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=spec["name"])
     fmu.instantiate(callbacks=cb, loggingOn=True)
-    out = {"component": ctypes.cast(fmu.component, ctypes.c_void_p).value, "log": log, "outputs": {}}
+    out = {"component": ctypes.cast(fmu.component, ctypes.c_void_p).value, "record": shared_values(spec["name"]),
+           "log": log, "outputs": {}}
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     for name, value in spec.get("parameters", {}).items():

@@ -129,10 +129,10 @@ def test_calls_a_host_gets_wrong_give_an_error_status_and_a_message_never_a_cras
                 f"fmi2SetReal: parameters {real_parameter.name} are fixed after initialisation",
                 "fmi2GetRealStatus: a required pointer argument is NULL",
                 "fmi2SetFMUstate: a required pointer argument is NULL",
-                "probe: fmi2SetFMUstate failed: the bytes given to fmi2DeSerializeFMUstate are not a serialised "
-                "FMU state",
+                f"fmi2DeSerializeFMUstate: the bytes are not a serialised FMU state of {fmu} (Expecting property "
+                "name enclosed in double quotes",
                 "fmi2DoStep is not allowed in state error (allowed after fmi2ExitInitializationMode); "
-                "fmi2SetFMUstate returned fmi2Error: probe: fmi2SetFMUstate failed: the bytes given",
+                "fmi2DeSerializeFMUstate returned fmi2Error: the bytes are not a serialised FMU state",
                 "fmi2DoStep is not allowed in state terminated (allowed after fmi2ExitInitializationMode)"]
     assert len(messages) == len(expected), messages
     for message, part in zip(messages, expected):

@@ -88,8 +88,9 @@ def test_a_freed_instance_comes_back_as_a_fresh_one(fmus):
         {"name": "belt"}, {"name": "other"}])
     default, loaded = runs[0]["outputs"], runs[1]["outputs"]
     assert default != loaded
-    assert len({r["component"] for r in runs[1:6]}) == 1          # reused from the second on
-    assert runs[6]["component"] != runs[1]["component"]
+    assert len({r["record"] for r in runs[1:6]}) == 1 and runs[1]["record"]     # reused from the second on
+    assert runs[6]["record"] != runs[1]["record"]
+    assert len({r["component"] for r in runs}) == 7               # under a new handle each time
     assert runs[2]["outputs"] == default and runs[5]["outputs"] == default and runs[6]["outputs"] == default
     assert runs[3]["outputs"] == loaded
     assert runs[4]["init"] == "error"
@@ -100,7 +101,7 @@ def test_a_freed_instance_comes_back_as_a_fresh_one(fmus):
 @pytest.mark.parametrize("name", sorted(FMU_SOURCES))
 def test_every_fmu_reused_gives_what_a_new_one_gives(fmus, name):
     runs = reuse_probe(fmus[name], [{"name": "x"}] * 4)
-    assert runs[2]["component"] == runs[1]["component"] == runs[3]["component"]
+    assert runs[2]["record"] == runs[1]["record"] == runs[3]["record"] and runs[1]["record"]
     assert all(r["init"] == "ok" and r["outputs"] == runs[0]["outputs"] for r in runs), runs
 
 

@@ -276,14 +276,16 @@ def test_an_output_is_not_set_before_initialisation_either(fmus):
 
 
 def test_a_parked_instance_comes_back_in_state_instantiated(fmus):
-    """The third instance of one name and folder is the second, parked and reset: it starts anew."""
+    """The third instance of one name and folder is the second, parked and reset: it starts anew.
+
+    Its handle is new: a handle is never given out twice (a stale one stays stale)."""
     out = probe(fmus["BeltDrive"], {"steps": [{"h": 1e-4}], "calls": [
         ["terminate"], ["freeInstance"],
         ["instantiate"], ["setupExperiment"], ["enterInitializationMode"], ["exitInitializationMode"], ["terminate"],
         ["freeInstance"],
         ["instantiate"], ["doStep"], ["setupExperiment"], ["enterInitializationMode"], ["exitInitializationMode"],
         ["doStepAt", 0.0, 1e-4]]})
-    assert out["components"][2] == out["components"][1]
+    assert len(set(out["components"])) == 3           # a new handle each time, though the instance is reused
     assert out["calls"] == ["ok"] * 9 + ["error"] + ["ok"] * 4
     assert messages(out) == ["fmi2DoStep is not allowed in state instantiated (allowed after "
                              "fmi2ExitInitializationMode)"]
@@ -389,22 +391,27 @@ def _state_json(path, drop=(), extra=None):
 
 @pytest.mark.parametrize("case", ["foreign key", "format key", "unknown key", "missing key", "complete"])
 def test_deserialised_bytes_must_have_exactly_the_keys_of_a_state(fmus, case):
-    """{"do_step": 0} used to become an attribute that hid the method: the host crashed at doStep."""
+    """{"do_step": 0} used to become an attribute that hid the method: the host crashed at doStep.
+
+    Refused at fmi2DeSerializeFMUstate (it was at fmi2SetFMUstate): the instance is in state error,
+    and a live state lets it go on."""
     path = fmus["BeltDrive"]
     text = {"foreign key": '{"do_step": 0}', "format key": '{"%s%n 50%": 0}',
             "unknown key": _state_json(path, extra={"do_step": 0}),
             "missing key": _state_json(path, drop=["m_load", "_t"]), "complete": _state_json(path)}[case]
-    out = probe(path, {"steps": [{"h": 1e-4}], "calls": [
-        ["getFMUstate"], ["deSerialize", text], ["setFMUstate", 1], ["doStep"], ["setFMUstate", 0], ["doStep"]]})
     if case == "complete":                           # a state before initialisation: state instantiated
+        out = probe(path, {"steps": [{"h": 1e-4}], "calls": [
+            ["getFMUstate"], ["deSerialize", text], ["setFMUstate", 1], ["doStep"], ["setFMUstate", 0], ["doStep"]]})
         assert out["calls"] == ["ok", "ok", "ok", "error", "ok", "ok"]
         assert messages(out) == ["fmi2DoStep is not allowed in state instantiated (allowed after "
                                  "fmi2ExitInitializationMode)"]
         return
-    assert out["calls"] == ["ok", "ok", "error", "error", "ok", "ok"]
+    out = probe(path, {"steps": [{"h": 1e-4}], "calls": [
+        ["getFMUstate"], ["deSerialize", text], ["doStep"], ["setFMUstate", 0], ["doStep"]]})
+    assert out["calls"] == ["ok", "error", "error", "ok", "ok"]
     refused = messages(out)[0]
-    assert refused.startswith("probe: fmi2SetFMUstate failed: the bytes given to fmi2DeSerializeFMUstate are not "
-                              "a serialised FMU state (not the keys of a state of BeltDrive: "), refused
+    assert refused.startswith("fmi2DeSerializeFMUstate: the bytes are not a serialised FMU state of BeltDrive "
+                              "(not the keys of a state of BeltDrive: "), refused
     if case == "foreign key":
         assert "unknown keys 'do_step'; missing keys 'Kt', 'J_m'," in refused and "'_internal')" in refused
     elif case == "format key":                       # the message is text, never a printf format
@@ -414,3 +421,32 @@ def test_deserialised_bytes_must_have_exactly_the_keys_of_a_state(fmus, case):
     else:
         assert refused.endswith("missing keys 'm_load', '_t')")
     assert messages(out)[1].startswith("fmi2DoStep is not allowed in state error")
+
+
+def test_without_the_shim_a_state_of_other_types_is_refused_at_set_fmu_state(fmus, tmp_path):
+    """pythonfmu's export library alone: fmi2DeSerializeFMUstate cannot refuse, fmi2SetFMUstate logs why
+    and the next doStep is refused with it (it used to accept "_initialized": "yes")."""
+    from tests.test_value_buffer import _without_shim
+
+    plain = _without_shim(fmus["BeltDrive"], tmp_path / "BeltDrive.fmu")
+    text = _state_json(plain, extra={"_initialized": "yes"})
+    out = probe(plain, {"steps": [{"h": 1e-4}], "calls": [["deSerialize", text], ["setFMUstate", 0], ["doStep"]]})
+    assert out["calls"] == ["ok", "ok", "discard"]
+    assert messages(out) == [
+        "probe: fmi2SetFMUstate failed: the bytes given to fmi2DeSerializeFMUstate are not a serialised FMU state of "
+        "BeltDrive ('_initialized' is \"yes\", not true or false)",
+        "probe: doStep refused: fmi2SetFMUstate failed: the bytes given to fmi2DeSerializeFMUstate are not a "
+        "serialised FMU state of BeltDrive ('_initialized' is \"yes\", not true or false)"]
+
+
+def test_without_the_shim_the_fmu_refuses_to_set_an_output(fmus, tmp_path):
+    """The FMU shell itself refuses outputs (the shim does before it): pythonfmu alone used to set y_true."""
+    from tests.test_value_buffer import _without_shim
+
+    plain = _without_shim(fmus["BeltDrive"], tmp_path / "BeltDrive.fmu")
+    y_true, = vr(plain, "y_true")
+    out = probe(plain, {"steps": [{"h": 1e-4}], "calls": [["getReal", [y_true]], ["setReal", [y_true], [5.0]],
+                                                            ["getReal", [y_true]]]})
+    assert out["calls"] == ["ok", "ok", "ok"]                        # pythonfmu alone cannot return an error
+    assert out["values"][1] == out["values"][0] != [5.0]
+    assert messages(out) == ["probe: setReal: outputs y_true are computed by the FMU: the host cannot set them"]
