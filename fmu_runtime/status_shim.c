@@ -11,9 +11,9 @@
  *    pointer arguments are refused with fmi2Error and a message. fmi2Instantiate reads the
  *    resource location itself (a file URI of any spelling the standard allows, or a plain
  *    path: resource_folder()) and hands the export library the folder's absolute path, the one
- *    form it reads right; it refuses any other location, model exchange, NULL arguments, a
- *    folder that is not beside a readable modelDescription.xml, a GUID that is not the one in
- *    it, and a folder without slavemodule.txt or whose slavemodule.txt names a module file
+ *    form it reads right; it refuses any other location, model exchange, NULL arguments, a GUID
+ *    that is not the one in the modelDescription.xml beside the folder (if the host unzipped
+ *    it), and a folder without slavemodule.txt or whose slavemodule.txt names a module file
  *    (resources/<its first line>.py) that does not exist: the export library would crash the
  *    host there (it reads all of them without checking). fmi2SetString refuses a NULL value and
  *    bytes that are not UTF-8 (the export library raised into itself: fmi2Fatal).
@@ -469,28 +469,24 @@ static int resource_folder(const char *location, char *dir, size_t cap, char *wh
 /* --- modelDescription.xml ------------------------------------------------------------------ */
 
 /* The text of the modelDescription.xml beside the resources folder dir (an absolute path without
- * symbolic links; malloc'ed, NUL-terminated); NULL after writing why into why if it cannot be
- * read: the GUID and the variables are checked against it, so the instance is refused then. */
-static char *read_model_description(const char *dir, char *why, size_t why_cap) {
+ * symbolic links; malloc'ed, NUL-terminated); NULL if it cannot be read (fmpy's simulate_fmu, for
+ * one, unzips only binaries/ and resources/): the checks that need it (GUID, variables) are then
+ * left out, and the FMU itself refuses to set its outputs. */
+static char *read_model_description(const char *dir) {
     char path[PATH_MAX + 32];
     snprintf(path, sizeof path, "%s", dir);
     char *slash = strrchr(path, '/');
     if (!slash) return NULL;
     strcpy(slash + 1, "modelDescription.xml");
     FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
     char *text = NULL;
-    long size = -1;
-    if (f) {
-        size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
-        if (size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 && (text = malloc((size_t)size + 1))) {
-            size_t got = fread(text, 1, (size_t)size, f);
-            text[got] = '\0';
-        }
-        fclose(f);
+    long size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    if (size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 && (text = malloc((size_t)size + 1))) {
+        size_t got = fread(text, 1, (size_t)size, f);
+        text[got] = '\0';
     }
-    if (!text)
-        snprintf(why, why_cap, "%.600s %s: the resources folder must be the one of an unzipped FMU", path,
-                 !f ? "cannot be read" : size >= (64L << 20) ? "is larger than 64 MiB" : "cannot be read");
+    fclose(f);
     return text;
 }
 
@@ -1307,12 +1303,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     char guid_here[128], why[2048], dir[PATH_MAX];
     char *xml = NULL;
     if (!wrong && !resource_folder(resources, dir, sizeof dir, why, sizeof why)) wrong = why;
-    if (!wrong && !(xml = read_model_description(dir, why, sizeof why))) wrong = why;
-    if (!wrong && !model_guid(xml, guid_here, sizeof guid_here)) {
-        snprintf(why, sizeof why, "the modelDescription.xml beside %.600s has no guid attribute", dir);
-        wrong = why;
-    }
-    if (!wrong && strcmp(guid_here, guid) != 0) {
+    if (!wrong) xml = read_model_description(dir);
+    if (xml && model_guid(xml, guid_here, sizeof guid_here) && strcmp(guid_here, guid) != 0) {
         snprintf(why, sizeof why, "fmuGUID %.100s is not the GUID of this FMU, %s", guid, guid_here);
         wrong = why;
     }
@@ -1339,7 +1331,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         inst->mine = *callbacks;
         inst->mine.logger = logger;
         inst->mine.componentEnvironment = inst;
-        read_variables(inst, xml);
+        if (xml) read_variables(inst, xml);
         make_slots(inst);
         before_new_slave(inst);
         inst->real = f(name, type, guid, dir, &inst->mine, visible, fmi2True);   /* see 7. above */

@@ -111,7 +111,7 @@ def test_a_location_that_is_no_resources_folder_is_refused_naming_it(hostile_hos
         str(tmp_path / "missing"): f"the folder {tmp_path / 'missing'} does not exist",
         f"file://{tmp_path}/missing": f"the folder {tmp_path / 'missing'} does not exist",
         str(bare): f"fmi2Instantiate: {bare}/slavemodule.txt does not exist: it names the FMU's Python module",
-        str(tmp_path): f"{tmp_path.parent}/modelDescription.xml cannot be read",
+        str(tmp_path): f"fmi2Instantiate: {tmp_path}/slavemodule.txt does not exist",
         "http://example.com/resources": "is not a file URI: give file:///path/to/resources or the folder's path",
         f"file://hostonly{res}": "names the host 'hostonly': only a folder on this machine can be read",
         "file://hostonly": "names the host 'hostonly'",
@@ -129,8 +129,8 @@ def test_a_location_that_is_no_resources_folder_is_refused_naming_it(hostile_hos
     for (location, reason), line in zip(cases.items(), logged):
         assert line.startswith("log 3 fmi2Instantiate: "), line
         assert reason in line, (reason, line)
-        if location and "slavemodule.txt does not exist" not in reason and "modelDescription" not in reason:
-            assert f"fmuResourceLocation '{location}'" in line or not location, line
+        if location and "slavemodule.txt does not exist" not in reason:     # that one names the file
+            assert f"fmuResourceLocation '{location}'" in line, line
 
 
 # --- row 7: wrong GUIDs and outputs, on every path ---------------------------------------------
