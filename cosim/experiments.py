@@ -12,6 +12,8 @@ integer (0, 1, 2; :data:`cosim.master.VALUE_NAMES`).
 
 from __future__ import annotations
 
+import math
+import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -23,7 +25,35 @@ else:                                                    # pragma: no cover - Py
     import tomli as tomllib
 
 __all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BUILT_IN_DIR", "ExperimentFileError",
-           "experiment_from_dict", "load_experiment", "get_experiment"]
+           "experiment_from_dict", "load_experiment", "get_experiment", "name_problem", "component_name_problem"]
+
+#: an experiment's name is a plain file name: it names the output folder (results/NAME, sweep-NAME)
+#: and the figures (NAME-tracking.png); ``+`` joins a swapped controller's name (belt-sigmoid+pid)
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
+NAME_MAX = 100
+
+
+def name_problem(name) -> str | None:
+    """What makes ``name`` no plain experiment name (it would be a path, or no file name), else None."""
+    if not isinstance(name, str):
+        return f"{shown(name)} must be a string"
+    if not _PLAIN_NAME.fullmatch(name) or len(name) > NAME_MAX:
+        return (f"{shown(name)} is not a plain file name: give 1 to {NAME_MAX} letters, digits, '_', '.', '-' or '+', "
+                "not starting with '.', '-' or '+' (it names the output folder and the figures)")
+    return None
+
+
+def component_name_problem(name) -> str | None:
+    """What makes ``name`` no component name (it names columns ``NAME.variable`` and ``NAME.ssv``), else None."""
+    if not isinstance(name, str) or not name:
+        return f"{shown(name)} is no component name: give a non-empty name"
+    bad = [c for c in name if c in "/\\." or ord(c) < 32 or ord(c) == 127]
+    if bad:
+        return (f"{shown(name)} is no component name: it holds {bad[0]!r}; give a name without '/', '\\', '.' "
+                "or control characters (it names the columns NAME.variable and the file NAME.ssv)")
+    if len(name) > NAME_MAX:
+        return f"{shown(name)} is no component name: give at most {NAME_MAX} characters"
+    return None
 
 
 @dataclass(frozen=True)
@@ -96,6 +126,15 @@ class Experiment:
     source: str = "built-in"                   # where the experiment came from: "built-in" or a file
     start_time: float = 0.0                    # s
 
+    def __post_init__(self):
+        problem = name_problem(self.name)
+        if problem:
+            raise ValueError(f"experiment name {problem}")
+        for comp in self.fmus:
+            problem = component_name_problem(comp)
+            if problem:
+                raise ValueError(f"experiment {self.name}: component {problem}")
+
     def with_parameters(self, overrides: dict[str, Any]) -> "Experiment":
         """A copy with some parameters overridden (names are checked by the master)."""
         return replace(self, parameters={**self.parameters, **overrides})
@@ -121,13 +160,29 @@ class ExperimentFileError(ValueError):
     """An experiment file that cannot be read or does not follow the schema (docs/experiment-files.md)."""
 
 
+def shown(value, limit: int = 200) -> str:
+    """``repr(value)``, cut to about ``limit`` characters (a 400-digit number, a 10,000-character name)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit - 20]}...{text[-10:]} ({len(text)} characters)"
+
+
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:                                # an int beyond a double's range
+        return False
+
+
 def _check(where: str, key: str, value, kind) -> None:
     if kind == (int, float):
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok and not _finite(value):
+            raise ExperimentFileError(f"{where}: {key} = {shown(value)} must be a finite number "
+                                      "(at most about 1.8e308 in size)")
     else:
         ok = isinstance(value, kind)
     if not ok:
-        raise ExperimentFileError(f"{where}: {key} = {value!r} must be {_TYPE_NAMES[kind]}")
+        raise ExperimentFileError(f"{where}: {key} = {shown(value)} must be {_TYPE_NAMES[kind]}")
 
 
 def _fmu_value(where: str, comp: str, value, base: Path | None) -> str:
@@ -136,11 +191,14 @@ def _fmu_value(where: str, comp: str, value, base: Path | None) -> str:
     from cosim.build import FMU_SOURCES
     if value in FMU_SOURCES:
         return value
+    if "\0" in value or not value.strip():
+        raise ExperimentFileError(f"{where}: components.{comp} = {shown(value)} is no file name: give a project "
+                                  f"FMU ({', '.join(FMU_SOURCES)}) or the path of an .fmu file")
     path = Path(value).expanduser()
     if not path.is_absolute() and base is not None:
         path = base / path
     if path.suffix != ".fmu":
-        raise ExperimentFileError(f"{where}: components.{comp} = {value!r} is neither a project FMU "
+        raise ExperimentFileError(f"{where}: components.{comp} = {shown(value)} is neither a project FMU "
                                   f"({', '.join(FMU_SOURCES)}) nor the path of an .fmu file")
     return str(path.resolve())
 
@@ -178,6 +236,15 @@ def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", bas
     if not data["components"]:
         raise ExperimentFileError(f"{where}: [components] is empty: name each component's FMU, "
                                   "e.g. Plant = \"plant.fmu\"")
+    name = data.get("name", default_name)
+    problem = name_problem(name)
+    if problem:
+        raise ExperimentFileError(f"{where}: name = {problem}"
+                                  + ("" if "name" in data else ": the file's name is not one, give name = \"...\""))
+    for comp in data["components"]:
+        problem = component_name_problem(comp)
+        if problem:
+            raise ExperimentFileError(f"{where}: components: {problem}")
     fmus = {c: _fmu_value(where, c, f, base) for c, f in data["components"].items()}
     connections = []
     for i, pair in enumerate(data.get("connections", [])):
@@ -190,6 +257,8 @@ def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", bas
         if not isinstance(ch, dict) or set(ch) - set(_CHANNEL_KEYS) or not {"label", "reference", "output"} <= set(ch):
             raise ExperimentFileError(f"{where}: channels[{i}] must be a table with label, reference, output "
                                       f"and optionally unit, got {ch!r}")
+        for key, value in ch.items():
+            _check(where, f"channels[{i}].{key}", value, str)
         channels.append(Channel(ch["label"], ch["reference"], ch["output"], ch.get("unit", "")))
     for key in ("controls", "weights"):
         for label, col in data.get(key, {}).items():
@@ -211,9 +280,11 @@ def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", bas
         for k, v in spec.items():
             _check(where, f"step_response.{k}", v, _STEP_KEYS[k])
         step_response = StepSpec(**{k: float(v) if _STEP_KEYS[k] == (int, float) else v for k, v in spec.items()})
+    for i, comp in enumerate(data.get("order", ())):
+        _check(where, f"order[{i}]", comp, str)
     order = tuple(data.get("order", list(fmus)))
     return Experiment(
-        name=data.get("name", default_name), description=data.get("description", ""), fmus=fmus,
+        name=name, description=data.get("description", ""), fmus=fmus,
         connections=tuple(connections), parameters=_flat_parameters(where, data.get("parameters", {})),
         stop_time=float(data["stop_time"]), order=order, channels=tuple(channels),
         controls=tuple(data.get("controls", {}).items()), weights=tuple(data.get("weights", {}).items()),
@@ -226,7 +297,7 @@ def load_experiment(path: str | Path, *, source: str | None = None) -> Experimen
     """The experiment of a TOML file (schema: docs/experiment-files.md); ExperimentFileError if it is not one."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")     # a byte-order mark in front is UTF-8 too
     except OSError as exc:
         raise ExperimentFileError(f"{str(path)!r}: cannot read it ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -235,6 +306,9 @@ def load_experiment(path: str | Path, *, source: str | None = None) -> Experimen
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentFileError(f"{str(path)!r}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ExperimentFileError(f"{str(path)!r}: arrays or tables nested too deeply to read: the schema "
+                                  "nests at most three levels (docs/experiment-files.md)") from None
     return experiment_from_dict(data, where=str(path), base=path.parent.resolve(),
                                 source=source or str(path.resolve()), default_name=path.stem)
 
@@ -260,6 +334,8 @@ def get_experiment(name: str | Path, *, step: float | None = None) -> Experiment
     (``step`` [s] for one that gives none); KeyError listing the known ones."""
     text = str(name)
     if isinstance(name, Path) or text.endswith((".toml", ".ssp")):
+        if Path(name).is_dir():
+            raise KeyError(f"experiment file {text!r} is a folder: give a .toml file or an .ssp archive")
         if not Path(name).is_file():
             raise KeyError(f"experiment file {text!r} does not exist")
         if text.endswith(".ssp"):
