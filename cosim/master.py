@@ -232,7 +232,11 @@ def record_every_for(output_interval: float, step: float) -> int:
     if isinstance(output_interval, bool) or not (isinstance(output_interval, (int, float))
                                                  and math.isfinite(output_interval) and output_interval > 0):
         raise ConfigurationError(f"output interval {output_interval!r} s: must be a finite number > 0")
-    k = round(output_interval / step)
+    ratio = output_interval / step
+    if not math.isfinite(ratio):
+        raise ConfigurationError(f"output interval {output_interval!r} s is more steps of {step!r} s than a number "
+                                 "can hold: give a shorter interval")
+    k = round(ratio)
     if k < 1 or abs(k * step - output_interval) > 1e-9 * output_interval:
         lower = max(1, math.floor(output_interval / step))
         raise ConfigurationError(f"output interval {output_interval!r} s is not a whole multiple of the step "
@@ -465,7 +469,11 @@ class Master:
         if not (isinstance(stop_time, (int, float)) and math.isfinite(stop_time) and stop_time > start_time):
             raise ConfigurationError(f"stop time {stop_time!r} s must be a finite number > start time "
                                      f"{start_time!r} s")
-        n_steps = round((stop_time - start_time) / h)
+        ratio = (stop_time - start_time) / h
+        if not math.isfinite(ratio):                       # 1e308 s in steps of 5e-324 s: no step count
+            raise ConfigurationError(f"step {h!r} s: the run from {start_time!r} s to {stop_time!r} s would take "
+                                     "more steps than a number can hold: give a larger step or a shorter run")
+        n_steps = round(ratio)
         if n_steps < 1 or abs(n_steps * h - (stop_time - start_time)) > 1e-9 * max(1.0, abs(stop_time)):
             raise ConfigurationError(f"step {h!r} s does not divide the run from {start_time!r} s to "
                                      f"{stop_time!r} s into whole steps")
@@ -989,9 +997,10 @@ def _convert(qname: str, var, value, model: str | None = None):
             raise ValueError
         if t == "String":
             return str(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):      # OverflowError: an int beyond a double's range
         pass
     accepted = {"Real": "a finite number", "Integer": f"a whole number from {INT32[0]} to {INT32[1]}",
                 "Boolean": "true or false",
                 "String": "a string"}.get(t, t)
-    raise ConfigurationError(f"{qname} = {value!r}: {qname} is {t}, give {accepted}")
+    from cosim.experiments import shown
+    raise ConfigurationError(f"{qname} = {shown(value)}: {qname} is {t}, give {accepted}")

@@ -26,6 +26,7 @@ chooses (libcosim: Jacobi); the experiment's Gauss-Seidel order is not part of S
 from __future__ import annotations
 
 import json
+import math
 import re
 import zipfile
 from pathlib import Path
@@ -211,13 +212,17 @@ def export_ssp(experiment: Experiment | str, path: Path | str, overrides: Mappin
     ssd = _ssd(system, fmu_names, names)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
-        for comp, params in by_component.items():
-            z.writestr(f"resources/{names[comp]}.ssv", _ssv(names[comp], params))
-        for fmu in sorted(set(fmu_names.values())):
-            z.write(system.paths[next(c for c, f in fmu_names.items() if f == fmu)], f"resources/{fmu}.fmu")
-    tmp.replace(path)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ssd)
+            for comp, params in by_component.items():
+                z.writestr(f"resources/{names[comp]}.ssv", _ssv(names[comp], params))
+            for fmu in sorted(set(fmu_names.values())):
+                z.write(system.paths[next(c for c, f in fmu_names.items() if f == fmu)], f"resources/{fmu}.fmu")
+        tmp.replace(path)
+    except BaseException:                    # a full disk, a signal: no half-written archive is left
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -292,6 +297,48 @@ def export_ssp_command(experiment: str, path: str, overrides: Mapping[str, str],
 EXPERIMENT_ANNOTATION = "org.sliding-mode-neuro-fmi.experiment"
 _EXP_NS = "urn:sliding-mode-neuro-fmi:experiment"
 _SSV_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+#: what the experiment annotation may hold (what :func:`_experiment_annotation` writes)
+_ANNOTATION_KEYS = ("name", "description", "algorithm", "order", "t_metrics", "figures", "channels", "controls",
+                    "weights", "step_response")
+
+
+def _xml(where: str, data: bytes):
+    """The root element of an XML entry, or ConfigurationError naming it and the line; no entity is
+    resolved and nothing is fetched from the network."""
+    parser = etree.XMLParser(resolve_entities=False, no_network=True)
+    try:
+        return etree.fromstring(data, parser)
+    except etree.XMLSyntaxError as exc:
+        raise ConfigurationError(f"{where}: not well-formed XML (line {exc.lineno}: {exc.msg})") from None
+
+
+def _seconds(where: str, text, default: float | None = None) -> float | None:
+    """A time attribute [s] as a finite number (``default`` when absent), or ConfigurationError."""
+    if text is None:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ConfigurationError(f"{where} = {text[:40]!r}: give a finite number of seconds")
+    return value
+
+
+def _annotation(where: str, text) -> dict:
+    """The experiment annotation's JSON object, or ConfigurationError saying what is wrong with it."""
+    try:
+        data = json.loads(text or "")
+    except json.JSONDecodeError as exc:
+        raise ConfigurationError(f"{where}: not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise ConfigurationError(f"{where}: nested too deeply to read") from None
+    if not isinstance(data, dict):
+        raise ConfigurationError(f"{where}: {type(data).__name__} where a JSON object belongs")
+    unknown = [k for k in data if k not in _ANNOTATION_KEYS]
+    if unknown:
+        raise ConfigurationError(f"{where}: unknown key {unknown[0]!r}: the keys are {', '.join(_ANNOTATION_KEYS)}")
+    return data
 
 
 def _experiment_annotation(exp: Experiment, names: Mapping[str, str]) -> dict:
@@ -366,7 +413,7 @@ def _bindings(archive: zipfile.ZipFile, owner: str, el, prefix_owner: str | None
             except KeyError:
                 raise ConfigurationError(f"{owner}: the parameter binding's source {source!r} is not in the "
                                          "archive") from None
-            items = _parameter_set(f"{owner}: {name}", etree.fromstring(data))
+            items = _parameter_set(f"{owner}: {name}", _xml(f"{owner}: {name}", data))
         else:
             inline = b.find("ssd:ParameterValues/ssv:ParameterSet", NAMESPACES)
             if inline is None:
@@ -413,7 +460,7 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
         raise ConfigurationError(f"{where}: not an SSP archive (not a zip file)") from None
     with archive:
         try:
-            root = etree.fromstring(archive.read("SystemStructure.ssd"))
+            root = _xml(f"{where}: SystemStructure.ssd", archive.read("SystemStructure.ssd"))
         except KeyError:
             raise ConfigurationError(f"{where}: no SystemStructure.ssd in the archive") from None
         system = root.find("ssd:System", NAMESPACES)
@@ -433,6 +480,9 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
         parameters: dict[str, Any] = {}
         for comp in elements:
             name, source = comp.get("name"), comp.get("source")
+            if not name:
+                raise ConfigurationError(f"{where}: SystemStructure.ssd line {comp.sourceline}: an ssd:Component "
+                                         "without a name: give every component a name")
             kind = comp.get("type", "application/x-fmu-sharedlibrary")
             if kind != "application/x-fmu-sharedlibrary":
                 raise ConfigurationError(f"{where}: component {name!r} is of type {kind!r}: only FMUs "
@@ -470,17 +520,24 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
                 raise ConfigurationError(f"{where}: connection {c.get('startConnector')} -> {c.get('endConnector')} "
                                          "goes to the system's own connector: only component-to-component "
                                          "connections are supported")
+            if not c.get("startConnector") or not c.get("endConnector"):
+                raise ConfigurationError(f"{where}: SystemStructure.ssd line {c.sourceline}: connection {a} -> {b} "
+                                         "lacks startConnector or endConnector")
             connections.append([f"{a}.{c.get('startConnector')}", f"{b}.{c.get('endConnector')}"])
         de = root.find("ssd:DefaultExperiment", NAMESPACES)
-        start = float(de.get("startTime", 0.0)) if de is not None else 0.0
-        stop = de.get("stopTime") if de is not None else None
+        start = _seconds(f"{where}: DefaultExperiment startTime", de.get("startTime"), 0.0) if de is not None else 0.0
+        stop = _seconds(f"{where}: DefaultExperiment stopTime", de.get("stopTime")) if de is not None else None
         found_step = None
         for xpath in ("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm",
                       "ssd:System/ssd:Annotations/ssc:Annotation/oms:Annotations/oms:SimulationInformation/"
                       "oms:FixedStepMaster"):
             el = root.find(xpath, NAMESPACES)
             if el is not None:
-                found_step = float(el.get("baseStepSize") or el.get("stepSize"))
+                what = "baseStepSize" if "FixedStepAlgorithm" in xpath else "stepSize"
+                found_step = _seconds(f"{where}: {etree.QName(el).localname} {what}", el.get(what))
+                if found_step is None or found_step <= 0:
+                    raise ConfigurationError(f"{where}: {etree.QName(el).localname} {what} = {el.get(what)!r}: "
+                                             "give a step in seconds > 0")
                 break
         ours = system.find(f"ssd:Annotations/ssc:Annotation[@type='{EXPERIMENT_ANNOTATION}']", NAMESPACES)
     if step is None and found_step is None:
@@ -492,7 +549,7 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
                             "stop_time": float(stop), "step": float(step if step is not None else found_step),
                             "components": fmus, "connections": connections, "parameters": parameters}
     if ours is not None and len(ours):
-        data.update(json.loads(ours[0].text))
+        data.update(_annotation(f"{where}: the {EXPERIMENT_ANNOTATION} annotation", ours[0].text))
     if start != 0.0:
         data["start_time"] = start
     return experiment_from_dict(data, where=where, source=str(path.resolve()), default_name=path.stem)
