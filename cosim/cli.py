@@ -39,6 +39,13 @@ class UsageError(Exception):
     """Bad command-line input."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, its refusals in one line (``cosim: error: ...``, exit 2) with where to get help."""
+
+    def error(self, message):
+        self.exit(2, f"cosim: error: {message} (see {self.prog} --help)\n")
+
+
 def _parse_sets(items) -> dict[str, str]:
     overrides = {}
     for item in items or ():
@@ -376,13 +383,69 @@ def _cmd_host_env(args) -> int:
     return host_env_command()
 
 
+def _disk_full(args) -> str:
+    """The line for a full disk (polars' and zipfile's errors name no file): where, and what was kept."""
+    target = getattr(args, "file", None) or getattr(args, "out", None)
+    if target is None and args.command == "run":
+        with contextlib.suppress(Exception):
+            target = Path("results") / _experiment(args.experiment, args.controller).name
+    kept = {"run": f"nothing of this run was written ({'the folder' if target else 'its output folder'} is as it "
+                   "was before the run)",
+            "build": "the FMUs written before are kept, whole",
+            "export-ssp": "nothing was written"}.get(args.command, "what was written before is kept")
+    where = f" for {str(target)!r}" if target else ""
+    return f"no space left on the device{where}: {kept}; free some space and run it again"
+
+
+def _negative_values(argv: list[str]) -> list[str]:
+    """``--start-time -1e-3`` as ``--start-time=-1e-3``: argparse takes a value starting with ``-``
+    for an option unless it looks like ``-1`` or ``-0.5``; a number is a value."""
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and arg.startswith("-") and arg != "--":
+            try:
+                float(arg)
+            except ValueError:
+                pass
+            else:
+                out[-1] = f"{out[-1]}={arg}"
+                continue
+        out.append(arg)
+    return out
+
+
+def _reader_gone(stream) -> bool:
+    """Whether ``stream`` is a pipe whose reading end is closed (``cosim info X | head``)."""
+    import select
+    try:
+        poll = select.poll()
+        poll.register(stream.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="cosim", description="Sliding-mode neuro-controller co-simulation")
+    try:
+        code = _main(argv)
+        sys.stdout.flush()                           # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:
+        if not _reader_gone(sys.stdout):
+            raise
+        # the reader of stdout has gone: stop quietly, as Unix tools do (128 + SIGPIPE); what is
+        # still buffered goes nowhere (Python's recipe: docs.python.org/3/library/signal.html)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13
+
+
+def _main(argv=None) -> int:
+    parser = _Parser(prog="cosim", description="Sliding-mode neuro-controller co-simulation")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     from cosim import __version__
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     # --debug after the command too (``cosim run X --debug``); SUPPRESS keeps the main one's value
-    debug = argparse.ArgumentParser(add_help=False)
+    debug = _Parser(add_help=False)
     debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -461,7 +524,7 @@ def main(argv=None) -> int:
     p.add_argument("--output", required=True, help="the plant's position output")
     p.add_argument("--amplitude", type=float, default=1.0, metavar="U", help="held input U (default 1)")
     p.add_argument("--duration", type=float, default=0.05, metavar="T", help="length of each run [s] (default 0.05)")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     from cosim.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
@@ -471,6 +534,8 @@ def main(argv=None) -> int:
         for option in ("out", "fmus"):           # Path("") would be the current folder
             if getattr(args, option, None) == "":
                 raise UsageError(f"--{option} '': give a folder")
+            if getattr(args, option, None) is not None and Path(getattr(args, option)).is_file():
+                raise UsageError(f"--{option} {str(getattr(args, option))!r} is a file: give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
                 "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
                 "host-env": _cmd_host_env, "identify": _cmd_identify}[args.command](args)
@@ -481,10 +546,16 @@ def main(argv=None) -> int:
         print(f"cosim: interrupted by {getattr(exc, 'name', 'SIGINT')}", file=sys.stderr)
         return 128 + signum
     except Exception as exc:
+        if isinstance(exc, BrokenPipeError) and _reader_gone(sys.stdout):
+            raise                                    # stdout's reader has gone: main() stops quietly
+        from cosim.experiments import ExperimentFileError
         from cosim.master import ConfigurationError
         if args.debug:
             traceback.print_exc()
-        if isinstance(exc, (UsageError, ConfigurationError, KeyError, OSError)):
+        if isinstance(exc, OSError) and (exc.errno == errno.ENOSPC or "(os error 28)" in str(exc)):
+            print(f"cosim: error: {_disk_full(args)}", file=sys.stderr)
+            return 2
+        if isinstance(exc, (UsageError, ConfigurationError, ExperimentFileError, KeyError, OSError)):
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             print(f"cosim: error: {msg}", file=sys.stderr)
             return 2
