@@ -200,7 +200,8 @@ def test_a_name_that_is_a_path_writes_nothing_outside_the_output_folder(hostile,
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
     name = "escaped-" + uuid.uuid4().hex
-    exp = toml(work, "exp.toml", f'name = "../../{name}"\nstop_time = 0.01\n{TRAJ}')
+    exp = toml(work, "exp.toml", f'name = "../../{name}"\nstop_time = 0.01\n{TRAJ}'
+                                 '[[channels]]\nlabel = "y"\nreference = "T.y"\noutput = "T.y"\n')   # a figure to draw
     for extra in (["--out", str(work / "out"), "--plot"], []):
         one_line_error(cosim("run", exp, *extra, cwd=work), "not a plain file name")
     assert sorted(p.name for p in work.iterdir()) == ["exp.toml"]
