@@ -614,7 +614,8 @@ def resolve_fmus(values, out: Path | str = DEFAULT_OUT) -> dict[str, Path]:
             continue
         path = Path(v)
         if path.suffix != ".fmu" or not path.is_file():
-            what = "no such file" if path.suffix == ".fmu" else "not a project FMU"
+            what = ("a folder, not a file" if path.is_dir() else "no such file") if path.suffix == ".fmu" \
+                else "not a project FMU"
             raise KeyError(f"unknown FMU {v!r} ({what}): give a project FMU ({', '.join(FMU_SOURCES)}) or the "
                            "path of an .fmu file")
         paths[v] = path

@@ -7,6 +7,7 @@ experiment: each component's parameters with the value the experiment sets, or t
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 __all__ = ["fmu_variables", "info_lines"]
@@ -72,7 +73,10 @@ def info_lines(target: str, fmu_dir: str | Path) -> list[str]:
     else:
         raise KeyError(f"cosim info {target!r}: not an experiment ({', '.join(EXPERIMENTS)}, or FILE.toml), a "
                        f"project FMU ({', '.join(FMU_SOURCES)}) or an existing .fmu file")
-    rows = fmu_variables(path)
+    try:
+        rows = fmu_variables(path)
+    except (zipfile.BadZipFile, KeyError) as exc:      # not a zip file; no modelDescription.xml in it
+        raise KeyError(f"cosim info {target!r}: not an FMU ({exc.args[0] if exc.args else exc})") from None
     lines = [f"{path}"]
     for causality in ("parameter", "input", "output"):
         chosen = [r for r in rows if r["causality"] == causality]

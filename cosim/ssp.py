@@ -25,6 +25,7 @@ chooses (libcosim: Jacobi); the experiment's Gauss-Seidel order is not part of S
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import re
@@ -210,9 +211,9 @@ def export_ssp(experiment: Experiment | str, path: Path | str, overrides: Mappin
     for comp, sv, value in system.parameters:
         by_component.setdefault(comp, []).append((sv, value))
     ssd = _ssd(system, fmu_names, names)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
             for comp, params in by_component.items():
@@ -220,8 +221,11 @@ def export_ssp(experiment: Experiment | str, path: Path | str, overrides: Mappin
             for fmu in sorted(set(fmu_names.values())):
                 z.write(system.paths[next(c for c, f in fmu_names.items() if f == fmu)], f"resources/{fmu}.fmu")
         tmp.replace(path)
-    except BaseException:                    # a full disk, a signal: no half-written archive is left
+    except BaseException as exc:             # a full disk, a signal: no half-written archive is left
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.errno != errno.ENOSPC:     # a full disk: cosim names it
+            raise ConfigurationError(f"{str(path)!r}: cannot write the archive there "
+                                     f"({exc.strerror or exc})") from None
         raise
     return path
 

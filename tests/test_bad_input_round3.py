@@ -83,6 +83,10 @@ def hostile(tmp_path_factory, fmus):
     }
     (d / "folder.toml").mkdir()
     files["folder"] = str(d / "folder.toml")
+    (d / "folder.fmu").mkdir()
+    (d / "junk.fmu").write_bytes(b"not a zip file, " * 64)
+    files.update(junkfmu=str(d / "junk.fmu"),
+                 folderfmu=toml(d, "folderfmu.toml", f'stop_time = 1\n[components]\nT = "{d / "folder.fmu"}"\n'))
     base = d / "base.ssp"
     assert cosim("export-ssp", "belt-pulse", str(base)).returncode == 0
     with zipfile.ZipFile(base) as z:
@@ -162,6 +166,10 @@ CASES = [
     (("run", "{latin1}", "--out", "{out}"), ["latin1.toml': not a UTF-8 text file"]),
     (("run", "{folder}", "--out", "{out}"), ["folder.toml' is a folder: give a .toml file or an .ssp archive"]),
     (("run", "belt-pulse", "--fmus", "{big}"), ["--fmus ", "big.toml' is a file: give a folder"]),
+    (("run", "{folderfmu}", "--out", "{out}"), ["folder.fmu' (a folder, not a file): give a project FMU"]),
+    (("info", "{junkfmu}"), ["junk.fmu': not an FMU (File is not a zip file)"]),
+    (("export-ssp", "belt-pulse", "/proc/no-such-folder/x.ssp"),
+     ["'/proc/no-such-folder/x.ssp': cannot write the archive there (No such file or directory)"]),
     (("run", "belt-pulse", "--step-size", "5e-324", "--out", "{out}"),
      ["step 5e-324 s: the run from 0.0 s to 2.0 s would take more steps than a number can hold"]),
     (("run", "belt-pulse", "--stop-time", "1e308", "--out", "{out}"), ["to 1e+308 s would take more steps"]),
