@@ -51,7 +51,8 @@ def start(*args, stderr: Path, tmpdir: Path | None = None) -> subprocess.Popen:
                                 env=_env(tmpdir), preexec_fn=_default_signals)
 
 
-def wait_for(predicate, proc: subprocess.Popen, what: str, timeout: float = 120) -> None:
+def wait_for(predicate, proc: subprocess.Popen, what: str, timeout: float = 600) -> None:
+    """Poll until ``predicate()``; the bound is generous (a busy machine), the run ending first fails."""
     deadline = time.monotonic() + timeout
     while not predicate():
         assert proc.poll() is None, f"the run ended (exit {proc.returncode}) before {what}"
@@ -72,29 +73,38 @@ def last_time(csv: Path) -> float:
     return float(lines[-1].split(",", 1)[0])
 
 
-def interrupt_mid_run(tmp_path: Path, sig: int, name: str) -> tuple[subprocess.Popen, str, Path, Path]:
-    """Start a 30 s belt-sigmoid run, wait until it shows progress, send ``sig``; (proc, stderr, out, TMPDIR)."""
+def progress_time(text: str) -> float:
+    """The latest simulated time [s] the progress bar has shown (-inf before it shows)."""
+    return max((float(t) for t in re.findall(r"%  t = (\S+) / ", text)), default=-math.inf)
+
+
+def interrupt_mid_run(tmp_path: Path, sig: int, name: str) -> tuple[subprocess.Popen, str, Path, Path, float]:
+    """Start a 30 s belt-sigmoid run, wait until its progress bar shows t >= 1 s, send ``sig``;
+    (proc, stderr, out, TMPDIR, the t shown). Waiting on the run's own progress, not on the clock,
+    holds on a busy machine too."""
     out, err, tmpdir = tmp_path / f"out-{name}", tmp_path / f"{name}.err", tmp_path / f"tmp-{name}"
     proc = start("run", "belt-sigmoid", "--stop-time", "30", "--out", str(out), stderr=err, tmpdir=tmpdir)
     try:
-        wait_for(lambda: "%  t = " in err.read_text(), proc, "the progress output")   # 2 s into the run
+        wait_for(lambda: progress_time(err.read_text()) >= 1.0, proc, "the progress bar at t >= 1 s")
+        shown = progress_time(err.read_text())
         proc.send_signal(sig)
-        proc.wait(timeout=120)
+        proc.wait(timeout=600)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    return proc, err.read_text(), out, tmpdir
+    return proc, err.read_text(), out, tmpdir, shown
 
 
-def check_interrupted(proc, stderr: str, out: Path, tmpdir: Path, code: int, name: str) -> None:
+def check_interrupted(proc, stderr: str, out: Path, tmpdir: Path, shown: float, code: int, name: str) -> None:
+    """Exit ``code``, the partial result up to where the signal stopped it (at or after the t shown)."""
     assert proc.returncode == code, stderr[-3000:]              # never negative: no crash, no core dump
     assert "Fatal" not in stderr and "fatal" not in stderr and "Traceback" not in stderr, stderr[-3000:]
     summary = strict_json((out / "metrics.json").read_text())
     status = summary["status"]
     assert status.startswith("interrupted at t = ") and status.endswith(f" s by {name}"), status
     t = float(re.match(r"interrupted at t = (\S+) s", status).group(1))
-    assert 1.0 < t < 30.0
+    assert 1.0 <= shown <= t < 30.0
     assert math.isclose(last_time(out / "result.csv"), t, abs_tol=1e-6)
     assert summary["metrics"]["e_rms"] > 0                      # judged on the partial result
     assert f"cosim: {status}; results written" in stderr
@@ -106,13 +116,13 @@ def check_interrupted(proc, stderr: str, out: Path, tmpdir: Path, code: int, nam
 # --- row 2 (and 10): SIGINT and SIGTERM stop the run between steps -------------------------------
 def test_sigint_stops_the_run_between_steps_and_writes_the_partial_result(fmus, tmp_path):
     for attempt in range(3):                                   # a crash at exit used to come now and then
-        proc, stderr, out, tmpdir = interrupt_mid_run(tmp_path / str(attempt), signal.SIGINT, "SIGINT")
-        check_interrupted(proc, stderr, out, tmpdir, 130, "SIGINT")
+        proc, stderr, out, tmpdir, shown = interrupt_mid_run(tmp_path / str(attempt), signal.SIGINT, "SIGINT")
+        check_interrupted(proc, stderr, out, tmpdir, shown, 130, "SIGINT")
 
 
 def test_sigterm_stops_the_run_writes_the_partial_result_and_leaves_no_temp_folder(fmus, tmp_path):
-    proc, stderr, out, tmpdir = interrupt_mid_run(tmp_path, signal.SIGTERM, "SIGTERM")
-    check_interrupted(proc, stderr, out, tmpdir, 143, "SIGTERM")
+    proc, stderr, out, tmpdir, shown = interrupt_mid_run(tmp_path, signal.SIGTERM, "SIGTERM")
+    check_interrupted(proc, stderr, out, tmpdir, shown, 143, "SIGTERM")
 
 
 def sigterm_during_the_build(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, str, Path, Path]:
@@ -123,7 +133,7 @@ def sigterm_during_the_build(tmp_path: Path, *args: str) -> tuple[subprocess.Pop
     try:
         wait_for(lambda: any(tmpdir.iterdir()), proc, "the build's temporary files")
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=120)
+        proc.wait(timeout=600)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -160,17 +170,23 @@ def test_a_signal_while_the_results_are_written_waits_for_them(fmus, tmp_path, m
         return write(*args, **kwargs)
 
     monkeypatch.setattr(cosim.runner, "write_outputs", signalled_write)
-    before = signal.getsignal(signal.SIGTERM)
-    assert main(["run", "belt-pulse", "--stop-time", "0.2", "--out", str(tmp_path / "out")]) == 143
-    assert "SIGTERM received after the last step; results written" in capsys.readouterr().err
-    assert strict_json((tmp_path / "out" / "metrics.json").read_text())["status"] == "ok"
-    assert math.isclose(last_time(tmp_path / "out" / "result.csv"), 0.2)
-    assert signal.getsignal(signal.SIGTERM) is before              # restored after the run
+    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)     # as a shell starts a command, not as inherited
+    try:
+        before = signal.getsignal(signal.SIGTERM)
+        assert main(["run", "belt-pulse", "--stop-time", "0.2", "--out", str(tmp_path / "out")]) == 143
+        assert "SIGTERM received after the last step; results written" in capsys.readouterr().err
+        assert strict_json((tmp_path / "out" / "metrics.json").read_text())["status"] == "ok"
+        assert math.isclose(last_time(tmp_path / "out" / "result.csv"), 0.2)
+        assert signal.getsignal(signal.SIGTERM) is before          # restored after the run
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def test_stop_signals_restore_the_previous_handlers_and_keep_an_ignored_signal_ignored():
     from cosim.runner import Interrupted, StopSignals
 
+    # SIGINT as Python sets it up in a shell's foreground; a job started with `&` inherits it ignored
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     before = signal.getsignal(signal.SIGINT)
     previous_term = signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
@@ -188,6 +204,7 @@ def test_stop_signals_restore_the_previous_handlers_and_keep_an_ignored_signal_i
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGTERM, previous_term)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 # --- row 10: every way `cosim run` ends leaves the temp folder as it found it --------------------
