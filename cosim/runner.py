@@ -51,7 +51,7 @@ from cosim.coupling import InputSignals
 from cosim.experiments import Experiment, get_experiment
 from cosim.inputs import FileInputs, InputTable
 from cosim.leftovers import remove_dead_beside
-from cosim.master import CoSimulationError, Master
+from cosim.master import CoSimulationError, ConfigurationError, Master
 from cosim.master import _open_fmu as open_fmu      # the master's own reading of an FMU (cached)
 from cosim.metrics import columns_needed, compute_metrics, json_safe
 from cosim.provenance import column_info, csv_metadata, provenance
@@ -225,6 +225,11 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
                     record=record, echo_log=fmi_logging, inputs=inputs)
+    try:
+        _check_judged_columns(exp, master)
+    except ConfigurationError:
+        master.close()
+        raise
     interrupted = failure = None
     stream = _csv_stream(master, stream_to, output_variables)
     result = None
@@ -253,6 +258,17 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
                output_variables=list(output_variables) if output_variables is not None else None,
                parameters_set={f"{c}.{v.name}": value for c, v, value in master.parameters},
                csv_file=csv_file, failure=failure)
+
+
+def _check_judged_columns(exp: Experiment, master: Master) -> None:
+    """ConfigurationError, before the run, for a channel, control, weight or step-response column the
+    metrics cannot judge: a Boolean or a String (they judge numbers)."""
+    types = dict(zip(master.recorded_names, master.recorded_types))
+    for name in columns_needed(exp):
+        if types.get(name) in ("Boolean", "String"):
+            raise ConfigurationError(f"{exp.name}: the metrics judge {name}, which is {types[name]}: channels, "
+                                     "controls, weights and the step response take Real, Integer or Enumeration "
+                                     "columns")
 
 
 def stream_file_for(out: Path | str) -> Path:

@@ -225,3 +225,21 @@ def test_a_folder_written_before_the_marker_existed_is_still_replaced(tmp_path):
     (other / "metrics.json").write_text('{"accuracy": 0.9}')
     with pytest.raises(OutputError, match=r"not a run's results \(metrics.json\)"):
         check_replaceable(other)
+
+
+def test_a_channel_of_a_string_or_boolean_column_is_refused_before_the_run(tmp_path):
+    """The metrics judge numbers: a Boolean or String channel is one line, exit 2 (it was a TypeError
+    after the run)."""
+    from tests.c_fmus import build_c_fmu
+    fmu = build_c_fmu("TypesPassThrough", tmp_path)
+    for column in ("T.bool_out", "T.string_out"):
+        path = tmp_path / "typed.toml"
+        path.write_text(f'stop_time = 0.2\nstep = 0.1\n[components]\nT = "{fmu}"\n'
+                        f'[[channels]]\nlabel = "e"\nreference = "T.real_out"\noutput = "{column}"\n')
+        proc = cosim("run", path, "--out", tmp_path / "out")
+        assert proc.returncode == 2, proc.stderr
+        kind = "Boolean" if "bool" in column else "String"
+        assert proc.stderr.strip() == (f"cosim: error: typed: the metrics judge {column}, which is {kind}: channels, "
+                                       "controls, weights and the step response take Real, Integer or "
+                                       "Enumeration columns"), proc.stderr
+        assert not (tmp_path / "out").exists()
