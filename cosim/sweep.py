@@ -579,6 +579,7 @@ def _gather(client, tasks: Sequence[Task], shipped: str, token: str, deliver) ->
             event[1]["index"], (time.monotonic(), event[1]["worker"])))
     pending = {client.submit(execute_shipped, i, task, shipped, topic, pure=False): i
                for i, task in enumerate(tasks)}
+    no_workers_since = None
     try:
         while pending:
             try:
@@ -594,6 +595,14 @@ def _gather(client, tasks: Sequence[Task], shipped: str, token: str, deliver) ->
                 deliver(i, res)
             if timed:
                 _give_up_stuck(client, tasks, pending, started, deliver)
+            if pending and not done:
+                no_workers_since = _no_workers_since(client, no_workers_since)
+                if no_workers_since is not None and time.monotonic() - no_workers_since > NO_WORKERS_GRACE:
+                    for fut, i in sorted(pending.items(), key=lambda item: item[1]):
+                        deliver(i, TaskResult(tasks[i].key, "failed",
+                                              f"not run: the cluster has had no worker for {NO_WORKERS_GRACE:g} s "
+                                              "(its workers died and none came back)", {}, math.nan))
+                    break
     finally:
         if topic:
             try:
@@ -602,6 +611,22 @@ def _gather(client, tasks: Sequence[Task], shipped: str, token: str, deliver) ->
                 pass
         if pending:
             client.cancel(list(pending))
+
+
+#: s a sweep waits with runs left and no worker in the cluster before it gives those runs up
+NO_WORKERS_GRACE = 120.0
+
+
+def _no_workers_since(client, since: float | None) -> float | None:
+    """When the cluster was first seen without workers (monotonic s), kept while it has none; None
+    while it has some (or cannot be asked)."""
+    try:
+        workers = client.scheduler_info().get("workers", {})
+    except Exception:                                       # the scheduler cannot be asked: no verdict
+        return since
+    if workers:
+        return None
+    return time.monotonic() if since is None else since
 
 
 def _give_up_stuck(client, tasks, pending: dict, started: dict, deliver) -> None:

@@ -94,3 +94,34 @@ def test_a_second_sweep_or_study_into_a_folder_in_use_is_refused_naming_the_pid(
     finally:
         first.kill()
         first.wait()
+
+
+def test_a_sweep_whose_workers_are_all_gone_gives_its_runs_up(monkeypatch):
+    """Runs left waiting in a cluster without workers (all died, none came back) become failed rows
+    after NO_WORKERS_GRACE, instead of a sweep that waits for ever."""
+    import distributed
+
+    from cosim import sweep as sw
+
+    class Future:
+        def result(self):                                  # pragma: no cover - never completes
+            raise AssertionError("not done")
+
+    class Client:
+        def submit(self, *args, **kwargs):
+            return Future()
+
+        def scheduler_info(self):
+            return {"workers": {}}
+
+        def cancel(self, futures):
+            self.cancelled = list(futures)
+
+    monkeypatch.setattr(distributed, "wait", lambda futures, timeout, return_when: ((), set(futures)))
+    monkeypatch.setattr(sw, "NO_WORKERS_GRACE", 0.0)
+    tasks = [sw.Task(key=f"p{i}", experiment=None) for i in range(3)]
+    client, got = Client(), {}
+    sw._gather(client, tasks, "shipped", "token", lambda i, res: got.setdefault(i, res))
+    assert sorted(got) == [0, 1, 2]
+    assert all(r.status == "failed" and "no worker" in r.error for r in got.values())
+    assert len(client.cancelled) == 3
