@@ -120,8 +120,8 @@ def _cmd_run(args) -> int:
         raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
     exp = _experiment(args.experiment, args.controller, step=args.step_size, start_time=args.start_time,
                       stop_time=args.stop_time)
-    if args.stop_time is not None and not args.stop_time > 0:
-        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0 and finite (a time in seconds)")
     start = exp.start_time if args.start_time is None else args.start_time
     if not math.isfinite(start):
         raise UsageError(f"--start-time {start!r}: give a finite time in seconds")
@@ -283,8 +283,8 @@ def _cmd_sweep(args) -> int:
     from cosim import sweep as sw
 
     exp = _experiment(args.experiment, args.controller)
-    if args.stop_time is not None and not args.stop_time > 0:
-        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0 and finite (a time in seconds)")
     _check_workers(args)
     if (args.samples is not None or args.seed is not None) and not args.sample:
         raise UsageError("--samples and --seed need at least one --sample")
@@ -439,8 +439,8 @@ def _cmd_export_ssp(args) -> int:
     from cosim.ssp import export_ssp_command
 
     _experiment(args.experiment, None)
-    if args.stop_time is not None and not args.stop_time > 0:
-        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0")
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0 and finite (a time in seconds)")
     return export_ssp_command(args.experiment, args.file, _parse_sets(args.set), stop_time=args.stop_time,
                               fmu_dir=args.fmus)
 
