@@ -310,9 +310,12 @@ def export_ssp_command(experiment: str, path: str, overrides: Mapping[str, str],
 EXPERIMENT_ANNOTATION = "org.sliding-mode-neuro-fmi.experiment"
 _EXP_NS = "urn:sliding-mode-neuro-fmi:experiment"
 _SSV_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
-#: what the experiment annotation may hold (what :func:`_experiment_annotation` writes)
+#: what the experiment annotation may add to the SSD (what SSP 1.0 cannot say; what
+#: :func:`_experiment_annotation` writes); components, connections, parameters, times and the step
+#: are the SSD's alone (:data:`_SSD_KEYS`)
 _ANNOTATION_KEYS = ("name", "description", "algorithm", "order", "t_metrics", "figures", "channels", "controls",
                     "weights", "step_response")
+_SSD_KEYS = ("components", "connections", "parameters", "step", "stop_time", "start_time")
 
 
 def _xml(where: str, data: bytes):
@@ -349,6 +352,9 @@ def _annotation(where: str, text) -> dict:
     if not isinstance(data, dict):
         raise ConfigurationError(f"{where}: {type(data).__name__} where a JSON object belongs")
     unknown = [k for k in data if k not in _ANNOTATION_KEYS]
+    if unknown and unknown[0] in _SSD_KEYS:
+        raise ConfigurationError(f"{where} gives {unknown[0]!r}, which is the SSD's to say: the annotation may give "
+                                 f"{', '.join(_ANNOTATION_KEYS)}")
     if unknown:
         raise ConfigurationError(f"{where}: unknown key {unknown[0]!r}: the keys are {', '.join(_ANNOTATION_KEYS)}")
     return data
@@ -375,10 +381,6 @@ def _experiment_annotation(exp: Experiment, names: Mapping[str, str]) -> dict:
     return out
 
 
-#: what the experiment annotation may add to the SSD (what SSP 1.0 cannot say); components, connections,
-#: parameters, times and the step are the SSD's alone
-_ANNOTATION_KEYS = ("name", "description", "algorithm", "order", "t_metrics", "figures", "channels", "controls",
-                    "weights", "step_response")
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: the connector kinds of FMU variables; FMI 2.0: the kind is the variable's causality
 _CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
@@ -833,12 +835,7 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
                             "components": fmus, "connections": [], "parameters": parameters,
                             "start_time": start}
     if ours is not None and len(ours):
-        extra = _annotation(f"{where}: the {EXPERIMENT_ANNOTATION} annotation", ours[0].text)
-        bad = [k for k in extra if k not in _ANNOTATION_KEYS]
-        if bad:
-            raise ConfigurationError(f"{where}: the {EXPERIMENT_ANNOTATION} annotation gives {bad[0]!r}, which is "
-                                     f"the SSD's to say: the annotation may give {', '.join(_ANNOTATION_KEYS)}")
-        data.update(extra)
+        data.update(_annotation(f"{where}: the {EXPERIMENT_ANNOTATION} annotation", ours[0].text))
     exp = experiment_from_dict(data, where=where, source=str(path.resolve()), default_name=path.stem)
     return replace(exp, connections=tuple(connections))
 

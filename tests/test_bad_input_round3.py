@@ -190,7 +190,7 @@ CASES = [
                                                    "annotation: nested too deeply"]),
     (("run", "{ssp-listjson}", "--out", "{out}"), ["annotation: list where a JSON object belongs"]),
     (("run", "{ssp-null}", "--out", "{out}"), ["null.ssp: t_metrics = None must be a number"]),
-    (("run", "{ssp-stopkey}", "--out", "{out}"), ["annotation: unknown key 'stop_time': the keys are name,"]),
+    (("run", "{ssp-stopkey}", "--out", "{out}"), ["annotation gives 'stop_time', which is the SSD's to say: the annotation may give name,"]),
     (("run", "{ssp-stop}", "--out", "{out}"), ["stop.ssp: DefaultExperiment stopTime = 'abc': give a finite number"]),
     (("run", "{ssp-stopinf}", "--out", "{out}"), ["DefaultExperiment stopTime = '1e999': give a finite number"]),
     (("run", "{ssp-step0}", "--out", "{out}"), ["step0.ssp: FixedStepAlgorithm baseStepSize = '0': give a step"]),
