@@ -104,7 +104,7 @@ def check_interrupted(proc, stderr: str, out: Path, tmpdir: Path, shown: float, 
     status = summary["status"]
     assert status.startswith("interrupted at t = ") and status.endswith(f" s by {name}"), status
     t = float(re.match(r"interrupted at t = (\S+) s", status).group(1))
-    assert 1.0 <= shown <= t < 30.0
+    assert 1.0 <= shown and shown - 5e-4 <= t < 30.0           # the bar shows t to 3 decimals, rounded
     assert math.isclose(last_time(out / "result.csv"), t, abs_tol=1e-6)
     assert summary["metrics"]["e_rms"] > 0                      # judged on the partial result
     assert f"cosim: {status}; results written" in stderr
