@@ -10,6 +10,7 @@ import cosim.master as master
 from cosim.coupling import Linear, ValueMap
 from cosim.experiments import get_experiment
 from cosim.master import ConfigurationError, Master
+from tests.test_native_loop import assert_identical, both  # noqa: F401  (the two loops compared bit for bit)
 
 
 @pytest.fixture(scope="module")
@@ -24,22 +25,6 @@ def belt(fmus, loop="python", connections=None, **kw):
     exp = get_experiment("belt-sigmoid")
     return Master({c: fmus[f] for c, f in exp.fmus.items()}, exp.connections if connections is None else connections,
                   parameters=exp.parameters, step=exp.step, order=exp.order, loop=loop, **kw)
-
-
-def both(make, *args, **kw):
-    """The results of the Python and the native loop (the masters made by ``make(loop)``)."""
-    out = []
-    for loop in ("python", "native"):
-        m = make(loop)
-        out.append(m.run(*args, **kw))
-        assert m.used_loop == loop
-    return out
-
-
-def assert_identical(a, b):
-    assert a.names == b.names and a.data.shape == b.data.shape
-    assert a.time.tobytes() == b.time.tobytes()
-    assert a.data.tobytes() == b.data.tobytes()
 
 
 # --- connection transforms ----------------------------------------------------------------------
