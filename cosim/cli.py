@@ -310,16 +310,23 @@ def _cmd_sweep(args) -> int:
     # process, in FMU code, where Ctrl-C stays Python's own
     signals = StopSignals() if args.workers or args.scheduler else contextlib.nullcontext()
     with _holding(out):
+        try:
+            sw.clear_outputs(out)                    # the folder describes one sweep: no older figures or runs/
+        except sw.SweepError as exc:
+            raise UsageError(f"--out {exc}") from None
         return _sweep_into(args, sw, exp, points, fixed, record_every, out, stream, signals)
 
 
 def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: Path, signals) -> int:
-    """The sweep's runs and table, holding its folder's lock."""
+    """The sweep's runs, table and figures, holding its folder's lock."""
+    kept: dict[int, tuple[str | None, str | None]] = {}
     try:
         with signals:
             rows = sw.sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
                             scheduler=args.scheduler, fmu_dir=args.fmus, timeout=args.timeout,
-                            record_every=record_every, stream=stream)
+                            record_every=record_every, stream=stream,
+                            keep=out / "runs" if args.keep_results else None,
+                            on_result=lambda i, r: kept.__setitem__(i, (r.folder, r.folder_error)))
     except sw.SweepError as exc:                     # no scheduler answered, or not one
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
@@ -336,7 +343,53 @@ def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: P
     print(f"{exp.name}: {len(rows)} runs, {failed} failed" + (f" ({timed_out} timed out)" if timed_out else "")
           + f", {wall:.1f} s of run wall time")
     print(f"table in {files['csv']} and {files['md']}")
+    if args.keep_results:
+        _report_run_folders(out / "runs", kept, len(rows))
+    if args.plot:
+        _sweep_figures(args, sw, exp.with_parameters(fixed), rows, out)
     return 1 if failed == len(rows) else 0
+
+
+def _report_run_folders(runs: Path, kept: dict, count: int) -> None:
+    """Say where the runs' folders are, and which could not be written (or are not on this machine)."""
+    from cosim.sweep import run_folder_name
+
+    missing = {i: why for i, (folder, why) in kept.items() if folder is None}
+    elsewhere = sorted(i for i, (folder, _) in kept.items() if folder is not None and not Path(folder).is_dir())
+    written = len(kept) - len(missing) - len(elsewhere)
+    print(f"run folders in {runs}/ ({written} of {count}, {run_folder_name(0, count)}/ to "
+          f"{run_folder_name(count - 1, count)}/ as the table's run: result.csv, result.csv-metadata.json, "
+          "metrics.json)")
+    if missing:
+        i = min(missing)
+        print(f"cosim: warning: {len(missing)} run folder{'s' if len(missing) > 1 else ''} not written "
+              f"(run {i}: {missing[i]})", file=sys.stderr)
+    if elsewhere:
+        print(f"cosim: warning: {len(elsewhere)} run folders were written on the workers' machines, not here "
+              f"(run {elsewhere[0]}): --keep-results with --scheduler needs a folder the workers share", file=sys.stderr)
+
+
+def _sweep_figures(args, sw, exp, rows, out: Path) -> None:
+    """The sweep's figures beside its table; one that cannot be drawn is a warning line, the table kept."""
+    from cosim import figures_sweep
+
+    axes = {n: "grid" for n in (sw.parse_grid(g)[0] for g in args.grid or ())}
+    axes.update({n: "sample" for n in (sw.parse_sample(x)[0] for x in args.sample or ())})
+    log_axes = [sw.parse_sample(x)[0] for x in args.sample or () if sw.parse_sample(x)[1] == "loguniform"]
+    before = {p.name for p in out.glob("*.png")}
+    try:
+        units = figures_sweep.variable_units(exp, args.fmus)
+        drawn = figures_sweep.sweep_figures(rows, exp, axes, out, units=units, log_axes=log_axes)
+    except Exception as exc:                         # noqa: BLE001 - any failure: one line, the table kept
+        for p in out.glob("*.png"):
+            if p.name not in before:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+        why = str(exc) if type(exc) is ValueError else f"{type(exc).__name__}: {exc}"
+        print(f"cosim: warning: no sweep figures drawn: {(why.splitlines() or [''])[0]}", file=sys.stderr)
+        return
+    sw.write_marker(out, drawn.values())
+    print(f"figures in {out}/ ({', '.join(sorted(p.name for p in drawn.values()))})")
 
 
 def _cmd_study(args) -> int:
@@ -620,6 +673,10 @@ def _main(argv=None) -> int:
     p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
                    help="wall-time limit of each run: a run past it is a row with status timeout")
     p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
+    p.add_argument("--plot", action="store_true",
+                   help="a figure per swept parameter, the headline metrics against it (PNG, beside the table)")
+    p.add_argument("--keep-results", action="store_true",
+                   help="each run's folder (result.csv, its metadata, metrics.json) as OUT/runs/NNNN, NNNN the table's run")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = command("study", help="robustness studies: paper's law against the baselines")
     p.add_argument("study", choices=("belt", "hold", "piezo", "all", "controllers"))

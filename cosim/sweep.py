@@ -30,6 +30,7 @@ something must answer there, and as a Dask scheduler.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -50,7 +51,8 @@ from cosim.master import CoSimulationError
 __all__ = ["Task", "TaskResult", "grid_points", "sample_points", "parse_grid", "parse_sample", "run_tasks",
            "sweep", "sweep_rows", "write_table", "markdown_table", "SweepError", "SchedulerError", "RunTimedOut",
            "RowWriter", "check_scheduler", "hard_timeout", "CONNECT_TIMEOUT", "combine_points", "check_fixed",
-           "check_point_count", "POINT_BYTES"]
+           "check_point_count", "POINT_BYTES", "run_folder_name", "clear_runs",
+           "clear_outputs", "write_marker", "SWEEP_MARKER"]
 
 #: distributions of ``--sample NAME=DIST:ARGS``
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "int", "choice")
@@ -217,7 +219,9 @@ class Task:
 
     ``columns`` names result columns to return, decimated to every ``keep_every``-th
     recorded row (default: none, metrics only). ``timeout`` [s of wall time] stops a run
-    that takes longer: its status is then ``timeout``.
+    that takes longer: its status is then ``timeout``. With ``folder``, the worker writes the
+    run's folder there (:func:`cosim.runner.write_outputs`: result.csv, its metadata and
+    metrics.json), finished, failed or stopped.
     """
 
     key: Any
@@ -228,11 +232,13 @@ class Task:
     columns: tuple[str, ...] = ()
     keep_every: int = 1
     timeout: float | None = None
+    folder: str | None = None
 
 
 @dataclass
 class TaskResult:
-    """What a worker sends back: status (ok, failed, timeout), error, metrics, wall time, optional columns."""
+    """What a worker sends back: status (ok, failed, timeout), error, metrics, wall time, optional columns;
+    with :attr:`Task.folder`, the run's folder as written (``folder``) or why it was not (``folder_error``)."""
 
     key: Any
     status: str
@@ -240,6 +246,8 @@ class TaskResult:
     metrics: dict
     wall_s: float
     series: dict | None = None
+    folder: str | None = None
+    folder_error: str | None = None
 
 
 class RunTimedOut(CoSimulationError):
@@ -314,6 +322,7 @@ def execute_task(task: Task, blobs: dict[str, tuple[str, bytes]] | None = None,
     (:class:`cosim.sweep_worker.ShipFmus`); else they come from ``fmu_dir`` (built when stale).
     """
     t0 = time.perf_counter()
+    run = None
     try:
         if blobs is not None or shipped is not None:
             if shipped is not None and shipped not in _WORKER_FMUS:
@@ -336,9 +345,36 @@ def execute_task(task: Task, blobs: dict[str, tuple[str, bytes]] | None = None,
                 if c in run.result:
                     series[c] = run.result[c][::k].copy()
         status = "ok" if run.error is None else "timeout" if deadline is not None and deadline.fired else "failed"
-        return TaskResult(task.key, status, run.error, dict(run.metrics), time.perf_counter() - t0, series)
+        res = TaskResult(task.key, status, run.error, dict(run.metrics), time.perf_counter() - t0, series)
     except Exception as exc:                                   # a bad name, a bad value, anything
-        return TaskResult(task.key, "failed", f"{type(exc).__name__}: {exc}", {}, time.perf_counter() - t0)
+        res = TaskResult(task.key, "failed", f"{type(exc).__name__}: {exc}", {}, time.perf_counter() - t0)
+    if task.folder is not None:
+        res.folder, res.folder_error = _keep_folder(task, run, res)
+    return res
+
+
+def run_folder_name(index: int, count: int) -> str:
+    """The folder of run ``index`` of ``count`` under a sweep's ``runs/``: its number, zero-padded to
+    at least 4 digits (``0007``), so the folders sort in the table's order."""
+    return f"{index:0{max(4, len(str(count - 1)))}d}"
+
+
+def _keep_folder(task: Task, run, res: TaskResult) -> tuple[str | None, str | None]:
+    """Write the run's folder :attr:`Task.folder` here, on the worker (so the client holds no run's
+    rows), holding its lock as ``cosim run`` does; a run that failed before its first step gets one
+    too, with no rows and its status. Returns (folder, None) or (None, why not)."""
+    from cosim.result import Result
+    from cosim.runner import Run, output_lock, write_outputs
+
+    if run is None:                                            # refused before it ran: its status, no rows
+        exp = with_stop_time(task.experiment, task.stop_time)
+        run = Run(exp, Result([], [], [], status=f"failed: {res.error}"), {}, res.error)
+    try:
+        with output_lock(task.folder):
+            write_outputs(run, task.folder)
+    except Exception as exc:                                   # a full disk, a folder in use: the row is kept
+        return None, f"{type(exc).__name__}: {exc}"
+    return task.folder, None
 
 
 def _run(task: Task, paths: dict, deadline: _Deadline | None = None):
@@ -670,12 +706,18 @@ def local_cluster_options(workers: int, scratch: str | None = None) -> dict:
 def sweep(experiment: Experiment | str | os.PathLike, points: Sequence[dict], *, fixed: dict | None = None,
           stop_time: float | None = None, workers: int = 2, scheduler: str | None = None,
           fmu_dir=None, progress=True, timeout: float | None = None, record_every: int = 1,
-          stream: str | os.PathLike | None = None, connect_timeout: float | None = None) -> list[dict]:
+          stream: str | os.PathLike | None = None, connect_timeout: float | None = None,
+          keep: str | os.PathLike | None = None,
+          on_result: Callable[[int, TaskResult], None] | None = None) -> list[dict]:
     """Run ``experiment`` at every point (``fixed`` overrides at all of them); one row per point.
 
     ``timeout`` [s] limits each run (a row with status ``timeout``, the sweep goes on);
     ``record_every`` decimates each run's recording. With ``stream``, each row is written to
     that CSV file as its run finishes (finishing order), so an interrupted sweep keeps them.
+    With ``keep`` (a folder), each run's folder is written by its worker as ``keep/NNNN``
+    (:func:`run_folder_name`, NNNN the row's ``run``; no figures: ``cosim run --plot`` of the
+    point draws them); the workers must see that folder (a LocalCluster does; a remote one needs a shared file
+    system). ``on_result(index, result)`` is called as each run finishes.
     ``experiment`` is an :class:`Experiment`, a built-in name or an experiment file.
     """
     if isinstance(experiment, (str, os.PathLike)):
@@ -685,16 +727,98 @@ def sweep(experiment: Experiment | str | os.PathLike, points: Sequence[dict], *,
         raise SweepError(f"--timeout {timeout!r}: must be a number of seconds > 0")
     fixed = dict(fixed or {})
     check_fixed(fixed, points)
-    tasks = [Task(i, experiment, {**fixed, **p}, stop_time, record_every=record_every, timeout=timeout)
-             for i, p in enumerate(points)]
+    folders = [None] * len(points) if keep is None else \
+        [os.path.join(os.path.abspath(keep), run_folder_name(i, len(points))) for i in range(len(points))]
+    tasks = [Task(i, experiment, {**fixed, **p}, stop_time, record_every=record_every, timeout=timeout,
+                  folder=folders[i]) for i, p in enumerate(points)]
     writer = None
     if stream is not None:
         axes = list(dict.fromkeys(k for p in points for k in p))
         writer = RowWriter(stream, ["run", *axes, "status", "error", "wall_s"])
-    on_result = (lambda i, r: writer.add(sweep_rows([points[i]], [r], first=i)[0])) if writer else None
+
+    def delivered(i: int, r: TaskResult) -> None:
+        if writer is not None:
+            writer.add(sweep_rows([points[i]], [r], first=i)[0])
+        if on_result is not None:
+            on_result(i, r)
+
     results = run_tasks(tasks, workers=workers, scheduler=scheduler, fmu_dir=fmu_dir, progress=progress,
-                        on_result=on_result, connect_timeout=connect_timeout)
+                        on_result=delivered, connect_timeout=connect_timeout)
     return sweep_rows(points, results)
+
+
+def clear_runs(runs: str | os.PathLike) -> None:
+    """Remove the run folders an earlier sweep wrote into ``runs`` (``NNNN/``, each a run's folder
+    :func:`cosim.runner.check_replaceable` accepts) and what killed runs left beside them, then
+    ``runs`` itself; SweepError, before anything is removed, if it holds anything else."""
+    import re
+    import shutil
+
+    from cosim.runner import OutputError, check_replaceable
+
+    runs = Path(runs)
+    if not os.path.lexists(runs):
+        return
+    if not runs.is_dir() or runs.is_symlink():
+        raise SweepError(f"{str(runs)!r} is not a folder of run folders: a sweep writes its runs there "
+                         "(--keep-results): move it away, or give another --out")
+    folders, leftovers = [], []
+    for entry in sorted(os.scandir(runs), key=lambda e: e.name):
+        if entry.is_dir(follow_symlinks=False) and entry.name.isdigit():
+            try:
+                check_replaceable(entry.path)
+            except OutputError as exc:
+                raise SweepError(f"{str(runs)!r} holds {entry.name}/, which is no sweep's run folder ({exc})") from None
+            folders.append(entry.path)
+        elif re.fullmatch(r"\.\d+\.(lock|(partial|old)-\d+-.*|result-\d+\.csv)", entry.name):
+            leftovers.append(entry)
+        else:
+            raise SweepError(f"{str(runs)!r} holds {entry.name}, which no sweep wrote: a sweep replaces its "
+                             "runs/ folder whole, so move that away, or give another --out")
+    for path in folders:
+        shutil.rmtree(path)
+    for entry in leftovers:
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+    with contextlib.suppress(OSError):
+        runs.rmdir()
+
+
+#: the file a sweep writes into its folder: the figures it drew there (JSON), removed by the next sweep
+SWEEP_MARKER = ".cosim-sweep.json"
+
+
+def clear_outputs(out: str | os.PathLike) -> None:
+    """Remove what an earlier sweep into ``out`` wrote beside its table: the figures its
+    :data:`SWEEP_MARKER` lists and its ``runs/`` (:func:`clear_runs`), so the folder describes one
+    sweep. SweepError, before anything is removed, if ``runs/`` holds files no sweep wrote."""
+    import json
+
+    out = Path(out)
+    clear_runs(out / "runs")
+    marker = out / SWEEP_MARKER
+    try:
+        listed = json.loads(marker.read_text(encoding="utf-8")).get("figures", [])
+    except (OSError, ValueError, AttributeError):
+        listed = []
+    for name in listed if isinstance(listed, list) else []:
+        if isinstance(name, str) and name.endswith(".png") and "/" not in name and os.sep not in name:
+            with contextlib.suppress(OSError):
+                os.unlink(out / name)
+    with contextlib.suppress(OSError):
+        marker.unlink()
+
+
+def write_marker(out: str | os.PathLike, figures: Iterable[str | os.PathLike]) -> None:
+    """:data:`SWEEP_MARKER` in ``out``, listing the figures (file names) the sweep drew there."""
+    import json
+
+    with replaced(Path(out) / SWEEP_MARKER) as f:
+        f.write(json.dumps({"written_by": "cosim sweep", "figures": sorted(Path(p).name for p in figures)},
+                           indent=1) + "\n")
 
 
 def sweep_rows(points: Sequence[dict], results: Sequence[TaskResult], first: int = 0) -> list[dict]:
