@@ -78,15 +78,22 @@ def test_a_run_folder_holds_the_result_cosim_run_writes_for_that_point(swept, tm
         (tmp_path / "run" / "result.csv-metadata.json").read_bytes()
 
 
-def test_a_failed_point_gets_its_folder_with_its_status_and_no_figure_is_a_warning(fmus, tmp_path, capsys):
-    code = main(["sweep", "belt-sigmoid", "--grid", "BeltDrive.m_load=-1", "--stop-time", "0.1", "--workers", "0",
-                 "--plot", "--keep-results", "--out", str(tmp_path)])
+def test_failed_points_get_their_folders_with_their_status_and_no_figure_is_a_warning(fmus, tmp_path, capsys):
+    """Run 0 is refused before its first step (m_load out of range), run 1 leaves the stroke at 1.36 s."""
+    code = main(["sweep", "belt-sigmoid", "--grid", "BeltDrive.m_load=-1,2", "--grid", "Trajectory.A=2.0",
+                 "--workers", "0", "--plot", "--keep-results", "--out", str(tmp_path)])
     assert code == 1                                         # every run failed
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["cosim: warning: no sweep figures drawn: none of the 1 runs ended ok: nothing to draw"]
-    assert [r["status"] for r in table(tmp_path)] == ["failed"]      # the table is kept
-    meta = json.loads((tmp_path / "runs" / "0000" / "metrics.json").read_text())
-    assert meta["status"].startswith("failed: ") and "BeltDrive.m_load = -1 kg is below its minimum" in meta["status"]
+    assert err[-1] == "cosim: warning: no sweep figures drawn: none of the 2 runs ended ok: nothing to draw"
+    assert [r["status"] for r in table(tmp_path)] == ["failed", "failed"]      # the table is kept
+    refused = json.loads((tmp_path / "runs" / "0000" / "metrics.json").read_text())
+    assert refused["status"].startswith("failed: ") and "BeltDrive.m_load = -1 kg is below its minimum" in refused["status"]
+    assert (tmp_path / "runs" / "0000" / "result.csv").read_text().count("\n") <= 1       # no rows
+    stopped = json.loads((tmp_path / "runs" / "0001" / "metrics.json").read_text())
+    assert stopped["status"].startswith("failed at t = 1.3558 s") and "has left its stroke" in stopped["status"]
+    rows = (tmp_path / "runs" / "0001" / "result.csv").read_text().splitlines()
+    assert len(rows) == 13560 and float(rows[-1].split(",")[0]) == pytest.approx(1.3558)   # up to the failure
+    assert stopped["metrics"]["e_rms"] == float(table(tmp_path)[1]["e_rms"])
     assert not list(tmp_path.glob("*.png"))
 
 
