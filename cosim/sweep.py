@@ -23,6 +23,9 @@ same ``--sample`` specs, ``--samples`` and ``--seed``) give the same table; only
 ``wall_s`` (the run's wall time) differs between repetitions. ``cosim sweep`` also
 writes each row to ``sweep.csv`` as its run finishes (:class:`RowWriter`), so an
 interrupted sweep keeps the rows it has; the finished sweep rewrites the file in order.
+With ``keep`` (``cosim sweep --keep-results``) each worker also writes its run's folder, as
+``cosim run`` does, under ``runs/NNNN`` (:func:`run_folder_name`); the client holds no run's rows.
+A sweep into a folder first removes what an earlier one wrote beside its table (:func:`clear_outputs`).
 
 ``--scheduler ADDRESS`` is checked first (:func:`check_scheduler`): within 10 s
 something must answer there, and as a Dask scheduler.
