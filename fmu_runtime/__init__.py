@@ -12,6 +12,6 @@ variables with :func:`parameter`, :func:`input_` and :func:`output` (units, desc
     from fmu_runtime import FmuShell, input_, output, parameter
 """
 
-from .fmu_base import FmuShell, input_, output, parameter  # noqa: F401  (the public names)
+from .fmu_base import FmuShell, StepRefused, input_, local, output, parameter  # noqa: F401  (the public names)
 
-__all__ = ["FmuShell", "parameter", "input_", "output"]
+__all__ = ["FmuShell", "StepRefused", "parameter", "input_", "output", "local"]

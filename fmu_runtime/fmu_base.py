@@ -19,14 +19,21 @@ that call's fmi2Error status, and enforces the FMI 2.0 call order before a call 
 here (a doStep after that failed initialisation is then refused by the shim, with
 fmi2Error and both messages). The checks here stay for an FMU built without the shim.
 
-Shared values: the shim serves fmi2GetReal/fmi2SetReal of Real inputs and outputs from an
-array it owns, without entering Python (its section 9). Each new FmuShell leaves a weak
-reference to itself in ``sys.fmu_shell_new_slaves`` (by thread id); the shim hands the one
-the export library has just made the array through :meth:`FmuShell._share_values`. From
-then on the inputs are pulled from the array at the start of doStep, exitInitializationMode
-and the FMU state calls, and inputs and outputs are pushed into it at the end of each call
-that may change them. Without the shim (pythonfmu's own export library) nobody calls
-``_share_values`` and the attributes are the only store, as before.
+Shared values: the shim serves fmi2GetReal/fmi2GetInteger/fmi2GetBoolean of every variable of
+those types and fmi2SetReal of Real inputs from an array it owns, without entering Python (its
+section 9). Each new FmuShell leaves a weak reference to itself in ``sys.fmu_shell_new_slaves`` (by
+thread id); the shim hands the one the export library has just made the array through
+:meth:`FmuShell._share_values`. From then on the inputs are pulled from the array at the start of
+doStep, exitInitializationMode, the FMU state calls and the sets that enter Python; inputs, outputs
+and locals are pushed into it at the end of doStep, and every value at the end of
+exitInitializationMode, fmi2SetFMUstate and such a set. Without the shim (pythonfmu's own export
+library) nobody calls ``_share_values`` and the attributes are the only store, as before.
+
+An exception in the model's code (:meth:`FmuShell.step`, :meth:`FmuShell.initialize`) never reaches
+pythonfmu: in a step it is logged with status error, its type, text and time, and the shim makes
+that doStep fmi2Error (the export library alone gives fmi2Discard). A step the model refuses on
+purpose raises :class:`StepRefused`, and the checks of inputs and step size refuse theirs: fmi2Discard,
+logged with status discard.
 """
 
 from __future__ import annotations
@@ -45,18 +52,23 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-__all__ = ["Variable", "FmuShell", "PlantShell", "SampleClock", "parameter", "input_", "output", "dataclass_parameters"]
+__all__ = ["Variable", "FmuShell", "PlantShell", "SampleClock", "StepRefused", "parameter", "input_", "output", "local",
+           "dataclass_parameters"]
 
 
 @dataclass(frozen=True)
 class Variable:
     """One FMU variable: name, causality, start value, unit, description, range.
 
-    ``causality`` is "parameter", "input" or "output"; the Python type of
-    ``start`` (float, int, bool, str) gives the FMI type. ``min``/``max`` are the
+    ``causality`` is "parameter", "input", "output" or "local" (a value the model
+    computes that is no output: the host may read it, not connect it); the Python type
+    of ``start`` (float, int, bool, str) gives the FMI type. ``min``/``max`` are the
     accepted range of a parameter (checked at initialisation) or the physical
     range of an input or output (written to the model description).
     ``min_open`` makes the lower bound exclusive (value must be > min).
+    ``tunable`` lets the host set a parameter between steps too (the model's
+    :meth:`FmuShell.step` reads it from the attribute); other parameters are fixed
+    once initialisation ends.
     """
 
     name: str
@@ -67,6 +79,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     min_open: bool = False
+    tunable: bool = False
 
     def check(self, value) -> str | None:
         """A message if ``value`` is outside the accepted range, else None."""
@@ -86,9 +99,10 @@ class Variable:
         return None
 
 
-def parameter(name, start, unit="", description="", min=None, max=None, min_open=False) -> Variable:
-    """A parameter row (fixed during the run)."""
-    return Variable(name, "parameter", start, unit, description, min, max, min_open)
+def parameter(name, start, unit="", description="", min=None, max=None, min_open=False,
+              tunable=False) -> Variable:
+    """A parameter row (fixed during the run, unless ``tunable``)."""
+    return Variable(name, "parameter", start, unit, description, min, max, min_open, tunable)
 
 
 def input_(name, start, unit="", description="", min=None, max=None) -> Variable:
@@ -99,6 +113,11 @@ def input_(name, start, unit="", description="", min=None, max=None) -> Variable
 def output(name, start, unit="", description="", min=None, max=None) -> Variable:
     """An output row."""
     return Variable(name, "output", start, unit, description, min, max)
+
+
+def local(name, start, unit="", description="") -> Variable:
+    """A local row: a value the model computes that the host may read (plot, record), not connect."""
+    return Variable(name, "local", start, unit, description)
 
 
 def dataclass_parameters(datacls, table) -> tuple[Variable, ...]:
@@ -148,11 +167,19 @@ def _first_not_finite(names, values):
     return None
 
 
+class StepRefused(ValueError):
+    """Raised by :meth:`FmuShell.step` to refuse a step the model cannot make as asked (a step size
+    its sampling does not fit, a carriage that left its stroke): fmi2Discard, with the message. The
+    host may go on from an FMU state or with another step. Any other exception in the model's code
+    is an error of the model: fmi2Error, with the exception's type, text and the time."""
+
+
 class SampleClock:
     """Which samples of period Ts fall into a communication step [t, t + h).
 
     A step h that is a whole multiple of Ts computes h/Ts samples; a step that
-    divides Ts computes one sample every Ts/h steps. Anything else is refused.
+    divides Ts computes one sample every Ts/h steps. Anything else is refused
+    (:class:`StepRefused`).
     """
 
     def __init__(self, Ts: float, t0: float = 0.0):
@@ -161,17 +188,17 @@ class SampleClock:
         self.next_k = 0
 
     def samples(self, t: float, h: float) -> int:
-        """Number of sample instants t0 + k Ts in [t, t + h); raises ValueError if h fits not."""
+        """Number of sample instants t0 + k Ts in [t, t + h); raises StepRefused if h fits not."""
         Ts = self.Ts
         ratio = h / Ts
         if ratio >= 1.0:
             if abs(ratio - round(ratio)) > 1e-6 * ratio:
-                raise ValueError(f"communication step {h!r} s is neither a multiple nor a divisor "
+                raise StepRefused(f"communication step {h!r} s is neither a multiple nor a divisor "
                                  f"of the sampling time Ts = {Ts!r} s")
         else:
             inv = Ts / h
             if abs(inv - round(inv)) > 1e-6 * inv:
-                raise ValueError(f"communication step {h!r} s is neither a multiple nor a divisor "
+                raise StepRefused(f"communication step {h!r} s is neither a multiple nor a divisor "
                                  f"of the sampling time Ts = {Ts!r} s")
         eps = 1e-6 * min(h, Ts)
         end = t + h - eps
@@ -207,17 +234,18 @@ class FmuShell(Fmi2Slave):
             discrete = not isinstance(v.start, float)
             if v.causality == "parameter":
                 var = cls(v.name, causality=Fmi2Causality.parameter,
-                          variability=Fmi2Variability.fixed, description=v.description or None)
+                          variability=Fmi2Variability.tunable if v.tunable else Fmi2Variability.fixed,
+                          description=v.description or None)
             elif v.causality == "input":
                 var = cls(v.name, causality=Fmi2Causality.input,
                           variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
                           description=v.description or None)
-            elif v.causality == "output":
-                var = cls(v.name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
+            elif v.causality in ("output", "local"):
+                var = cls(v.name, causality=getattr(Fmi2Causality, v.causality), initial=Fmi2Initial.exact,
                           variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
                           description=v.description or None)
             else:
-                raise ValueError(f"{v.name}: causality {v.causality!r} is not parameter, input or output")
+                raise ValueError(f"{v.name}: causality {v.causality!r} is not parameter, input, output or local")
             self.register_variable(var)
         self._inputs = tuple(v.name for v in self.variables
                              if v.causality == "input" and isinstance(v.start, float))
@@ -228,37 +256,63 @@ class FmuShell(Fmi2Slave):
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
         self._settable_real_names = self._settable(False)
         self._parameters_fixed = False
+        self._tunable = {v.name: v for v in self.variables if v.causality == "parameter" and v.tunable}
         self._get_inputs = _tuple_getter(self._inputs)
         self._get_outputs = _tuple_getter(self._outputs)
         self._values = None         # the status shim's shared values (see _share_values), if it gave them
-        self._shared_names = self._inputs + self._outputs
-        self._get_shared = _tuple_getter(self._shared_names)
-        self._pack = struct.Struct(f"{len(self._shared_names)}d").pack_into
+        self._n_stepped = 0         # ... how many of their first slots a doStep may change (inputs, outputs, locals)
         self._unpack_inputs = struct.Struct(f"{len(self._inputs)}d").unpack_from
-        self._input_slot = {}
         sys.__dict__.setdefault(NEW_SLAVES, {})[get_ident()] = weakref.ref(self)
 
     # --- values shared with the status shim ----------------------------------------------
-    def _share_values(self, values, vrs) -> bool:
-        """Take the shim's shared values (bytes of doubles) laid out by ``vrs`` (bytes of value references).
+    def _share_values(self, values, vrs, kinds) -> bool:
+        """Take the shim's shared values (bytes of doubles) laid out by ``vrs`` and ``kinds`` (bytes of
+        value references, and of their types 'R', 'I', 'B').
 
-        Taken, and filled with the current values, only if ``vrs`` are exactly this FMU's Real
-        inputs and then its Real outputs, in the order of the variable table; True if taken.
-        Called by the status shim right after the export library made this slave; never raises.
+        The layout (status_shim.c, make_slots): this FMU's Real inputs in the order of the variable
+        table, then variables a doStep changes (outputs, locals), then others (parameters, ...), each
+        a registered variable of that type. Taken, and filled with the current values, only if it is
+        such a layout; True if taken. Called by the status shim right after the export library made
+        this slave; never raises.
         """
         try:
-            vr_of = {sv.name: vr for vr, sv in self.vars.items() if isinstance(sv, Real)}
-            layout = [vr_of.get(name) for name in self._shared_names]
             view = values.cast("d")
-            if vrs.cast("I").tolist() != layout or len(view) != len(layout):
+            layout = list(zip(bytes(kinds).decode("ascii"), vrs.cast("I").tolist()))
+            kind_of = {Real: "R", Integer: "I", Boolean: "B"}
+            variables = [self.vars.get(vr) for _, vr in layout]
+            if len(view) != len(layout) or any(kind_of.get(type(sv)) != kind for sv, (kind, _) in
+                                               zip(variables, layout)):
                 return False
+            n_in = len(self._inputs)
+            if [sv.name for sv in variables[:n_in]] != list(self._inputs):
+                return False
+            changing = (Fmi2Causality.output, Fmi2Causality.local)
+            stepped = [sv.causality in changing for sv in variables[n_in:]]
+            n_stepped = n_in + stepped.count(True)
+            if any(stepped[n_stepped - n_in:]) or any(sv.name in self._inputs for sv in variables[n_in:]):
+                return False
+            self._get_stepped = self._slot_getter(variables[:n_stepped])
+            self._get_all = self._slot_getter(variables)
+            self._pack_stepped = struct.Struct(f"{n_stepped}d").pack_into
+            self._pack_all = struct.Struct(f"{len(variables)}d").pack_into
+            self._slot_variables = variables
+            self._n_stepped = n_stepped
             self._values = view
-            self._input_slot = {vr: slot for slot, vr in enumerate(layout[:len(self._inputs)])}
-            self._push()
+            self._push(everything=True)
             return True
         except Exception:
             self._values = None
             return False
+
+    def _slot_getter(self, variables):
+        """A function giving the tuple of the values of ``variables`` (registered variables) of an
+        instance: the attributes in one C call if they are all rows of the variable table, their
+        getters otherwise."""
+        names = {v.name for v in self.variables}
+        if all(sv.name in names for sv in variables):
+            return _tuple_getter([sv.name for sv in variables])
+        getters = [sv.getter for sv in variables]
+        return lambda obj: tuple(get() for get in getters)
 
     def _pull(self) -> tuple:
         """The host's input values from the shared values into the attributes; returns them."""
@@ -267,14 +321,18 @@ class FmuShell(Fmi2Slave):
             setattr(self, name, value)
         return inputs
 
-    def _push(self) -> None:
-        """The inputs and outputs into the shared values (one that is no number as nan); never raises."""
+    def _push(self, everything: bool = False) -> None:
+        """The values a doStep changes (inputs, outputs, locals), or ``everything``, into the shared
+        values (one that is no number as nan, which the shim does not serve); never raises."""
         try:
-            self._pack(self._values, 0, *self._get_shared(self))
+            if everything:
+                self._pack_all(self._values, 0, *self._get_all(self))
+            else:
+                self._pack_stepped(self._values, 0, *self._get_stepped(self))
         except Exception:
-            for slot, name in enumerate(self._shared_names):
+            for slot, sv in enumerate(self._slot_variables[:None if everything else self._n_stepped]):
                 try:
-                    self._values[slot] = getattr(self, name)
+                    self._values[slot] = sv.getter()
                 except Exception:
                     self._values[slot] = math.nan
 
@@ -282,9 +340,10 @@ class FmuShell(Fmi2Slave):
     # Nothing here raises into pythonfmu (that is fmi2Fatal): a value reference that is not a
     # variable of the call's type, or a parameter set after initialisation, is logged as an
     # error and ignored (the status shim then returns fmi2Error for the call).
-    # With shared values the shim serves the Real inputs and outputs itself: a call gets here when it
-    # names another variable too, and reads the host's inputs from the shared values (get) or
-    # writes them there as well (set).
+    # With shared values the shim serves every get of a Real, Integer or Boolean variable and the sets
+    # of Real inputs itself: a call gets here when it names another variable (a String, one the model
+    # description does not have) or sets one that needs checking. A get reads the host's inputs from
+    # the shared values first; a set does too, and then puts every value back there.
     def get_real(self, vrs):
         names = self._real_names
         if self._values is not None:
@@ -297,14 +356,17 @@ class FmuShell(Fmi2Slave):
 
     def set_real(self, vrs, values):
         names = self._settable_real_names
-        shared, slot_of = self._values, self._input_slot
+        if self._parameters_fixed and self._tunable and self._tunable_out_of_range("setReal", vrs, values):
+            return
+        if self._values is not None:
+            self._pull()
         try:
             for vr, value in zip(vrs, values):
                 setattr(self, names[vr], value)
-                if shared is not None and vr in slot_of:
-                    shared[slot_of[vr]] = value
         except (IndexError, TypeError):
             self._error(self._refused("setReal", vrs, Real))
+        if self._values is not None:
+            self._push(everything=True)
 
     def get_integer(self, vrs):
         return self._get("getInteger", vrs, Integer, int, 0)
@@ -333,11 +395,30 @@ class FmuShell(Fmi2Slave):
     def _set(self, call, vrs, values, kind):
         variables = [self.vars.get(vr) for vr in vrs]
         if any(not isinstance(v, kind) or v.causality == Fmi2Causality.output
-               or (self._parameters_fixed and v.causality == Fmi2Causality.parameter) for v in variables):
+               or (self._parameters_fixed and v.causality == Fmi2Causality.parameter
+                   and v.variability != Fmi2Variability.tunable) for v in variables):
             self._error(self._refused(call, vrs, kind))
             return
+        if self._parameters_fixed and self._tunable and self._tunable_out_of_range(call, vrs, values):
+            return
+        if self._values is not None:
+            self._pull()
         for v, value in zip(variables, values):
             v.setter(value)
+        if self._values is not None:
+            self._push(everything=True)
+
+    def _tunable_out_of_range(self, call, vrs, values) -> bool:
+        """True, after logging an error naming it, if a value set for a tunable parameter after
+        initialisation is outside its accepted range (nothing is set then)."""
+        for vr, value in zip(vrs, values):
+            sv = self.vars.get(vr)
+            row = self._tunable.get(sv.name) if sv is not None else None
+            problem = row.check(value) if row is not None else None
+            if problem:
+                self._error(f"{self.instance_name}: {call}: {problem}")
+                return True
+        return False
 
     def _refused(self, call, vrs, kind) -> str:
         """Why a value access was refused: references that are not of ``kind``, outputs or fixed parameters."""
@@ -346,7 +427,7 @@ class FmuShell(Fmi2Slave):
             return f"{self.instance_name}: {call}: value references {wrong} are not {kind.__name__} variables"
         outputs = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.output]
         fixed = [self.vars[vr].name for vr in vrs if self.vars[vr].causality == Fmi2Causality.parameter
-                 and self._parameters_fixed]
+                 and self.vars[vr].variability != Fmi2Variability.tunable and self._parameters_fixed]
         return f"{self.instance_name}: {call}: " + "; ".join(part for part in (
             f"outputs {', '.join(outputs)} are computed by the FMU: the host cannot set them" if outputs else "",
             f"parameters {', '.join(fixed)} are fixed after initialisation: set them before "
@@ -373,6 +454,26 @@ class FmuShell(Fmi2Slave):
         # (a string parameter) cannot make a host that formats the message read arguments
         self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
+    def _discard(self, msg: str) -> None:
+        """Log why a step is refused (fmi2Discard, the status doStep returns)."""
+        self.log(msg.replace("%", "%%"), Fmi2Status.discard)
+
+    def log(self, msg: str, status=Fmi2Status.ok, category=None, debug=None) -> None:
+        """Log a message to the host's logger; ``status`` an Fmi2Status or its number (0 ok to 4 fatal).
+
+        A status that is neither (``status="bad"``, 7) is logged as an error saying so: pythonfmu's
+        export library would otherwise fail on it, and the call would be fmi2Fatal.
+        """
+        if not isinstance(status, Fmi2Status):
+            try:
+                status = Fmi2Status(status)
+            except (ValueError, TypeError):
+                msg = f"{msg} (logged with status {status!r}, which is no FMI status: give 0 to 4 or an Fmi2Status)"
+                status = Fmi2Status.error
+        if category is not None and not isinstance(category, str):
+            category = str(category)
+        super().log(str(msg), status, category)
+
     def read_parameters(self, datacls):
         """An instance of a parameter dataclass from this FMU's parameter values."""
         return datacls(**{f.name: getattr(self, f.name) for f in fields(datacls)})
@@ -395,7 +496,7 @@ class FmuShell(Fmi2Slave):
         try:
             return self._exit_initialization_mode()
         finally:
-            self._push()
+            self._push(everything=True)
 
     def _exit_initialization_mode(self):
         # Never raise into pythonfmu: its export library turns an exception into fmi2Fatal
@@ -418,8 +519,9 @@ class FmuShell(Fmi2Slave):
 
     def _settable(self, initialized: bool) -> tuple:
         """The attribute name of each Real variable the host may set (None for the others), by value reference."""
-        kept = (Fmi2Causality.output, Fmi2Causality.parameter) if initialized else (Fmi2Causality.output,)
-        return tuple(None if sv.causality in kept else name for sv, name in zip(self.vars.values(), self._real_names))
+        return tuple(None if sv.causality == Fmi2Causality.output or (
+            initialized and sv.causality == Fmi2Causality.parameter and sv.variability != Fmi2Variability.tunable)
+            else name for sv, name in zip(self.vars.values(), self._real_names))
 
     def terminate(self):
         self._initialized = False
@@ -435,21 +537,21 @@ class FmuShell(Fmi2Slave):
                 setattr(self, name, value)
         try:
             if not self._initialized:
-                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s before "
-                            "initialisation (call enterInitializationMode and exitInitializationMode first)"
-                            if not self._failed else f"{self.instance_name}: doStep refused: {self._failed}")
+                self._discard(f"{self.instance_name}: doStep at t = {current_time!r} s before "
+                              "initialisation (call enterInitializationMode and exitInitializationMode first)"
+                              if not self._failed else f"{self.instance_name}: doStep refused: {self._failed}")
                 return False
             if not (math.isfinite(step_size) and step_size > 0.0):
-                self._error(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
+                self._discard(f"{self.instance_name}: communication step {step_size!r} s must be finite and > 0")
                 return False
             if not abs(current_time - self._t) <= 1e-9 * max(1.0, abs(self._t)):
-                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
-                            f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
+                self._discard(f"{self.instance_name}: doStep at t = {current_time!r} s, but the instance is at "
+                              f"t = {self._t!r} s: a step starts where the last one ended (fmi2SetFMUstate moves it)")
                 return False
             bad = _first_not_finite(self._inputs, inputs)
             if bad is not None:
-                self._error(f"{self.instance_name}: input {bad[0]} = {bad[1]!r} at t = {current_time!r} s "
-                            "is not finite")
+                self._discard(f"{self.instance_name}: input {bad[0]} = {bad[1]!r} at t = {current_time!r} s "
+                              "is not finite")
                 return False
             try:
                 self.step(current_time, step_size)
@@ -457,10 +559,16 @@ class FmuShell(Fmi2Slave):
                 # it, rather than by the FMU it feeds (which would refuse its input and be blamed)
                 bad = _first_not_finite(self._outputs, self._get_outputs(self))
                 if bad is not None:
-                    self._error(self._not_finite(bad[0], current_time + step_size))
+                    self._discard(self._not_finite(bad[0], current_time + step_size))
                     return False
+            except StepRefused as exc:
+                self._discard(f"{self.instance_name}: doStep at t = {current_time!r} s refused: {exc}")
+                return False
             except Exception as exc:
-                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {exc}")
+                # the model's own error: logged with status error, which the status shim returns as
+                # doStep's fmi2Error (the export library would give fmi2Discard); never raised into
+                # pythonfmu, which would be fmi2Fatal
+                self._error(f"{self.instance_name}: doStep at t = {current_time!r} s failed: {_exception_text(exc)}")
                 return False
             self._t = current_time + step_size
             return True
@@ -565,7 +673,7 @@ class FmuShell(Fmi2Slave):
         try:
             return self._restore(state)
         finally:
-            self._push()
+            self._push(everything=True)
 
     def _restore(self, state):
         """fmi2SetFMUstate on the attributes."""
@@ -604,6 +712,19 @@ class FmuShell(Fmi2Slave):
             self._initialized = False
             self._failed = f"fmi2SetFMUstate failed: {exc}"
             self._error(f"{self.instance_name}: {self._failed}")
+
+
+def _exception_text(exc: BaseException) -> str:
+    """``ZeroDivisionError: division by zero (in step, stage.py line 30)``: the exception's type and
+    text, and where in the model's code it was raised (the innermost frame outside this file)."""
+    import traceback
+
+    text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename != __file__]
+    if frames:
+        last = frames[-1]
+        text += f" (in {last.name}, {last.filename.rsplit('/', 1)[-1]} line {last.lineno})"
+    return text
 
 
 def _plain(value):

@@ -7,7 +7,9 @@
  * 1. Statuses. pythonfmu cannot return an error from the value access, initialisation and
  *    FMU state calls: the FMUs log it (and never raise, which would be fmi2Fatal). The shim
  *    watches the statuses logged during such a call and returns fmi2Error if one was an
- *    error; fmi2DoStep keeps the export library's status (fmi2Discard when refused). Null
+ *    error. fmi2DoStep keeps the export library's status (fmi2Discard when the FMU refused the step,
+ *    logging why with status discard), but a discarded step that logged an error is fmi2Error: an
+ *    exception in the model's code (FmuShell logs it with status error and returns False). Null
  *    pointer arguments are refused with fmi2Error and a message. fmi2Instantiate reads the
  *    resource location itself (a file URI of any spelling the standard allows, or a plain
  *    path: resource_folder()) and hands the export library the folder's absolute path, the one
@@ -95,25 +97,34 @@
  * 8. Thread states. The shim keeps one Python thread state per host thread (described where
  *    it does, before begin() below).
  *
- * 9. Shared values. fmi2GetReal and fmi2SetReal of Real inputs and outputs do not enter
- *    Python: the shim serves them from an array of doubles per instance that it owns and the
- *    FMU's Python slave (fmu_runtime/fmu_base.py, FmuShell) shares, one slot per Real input
- *    (first, by value reference) and output (then). Python pulls the inputs from it at the
- *    start of every call that reads them (fmi2DoStep, fmi2ExitInitializationMode,
- *    fmi2GetFMUstate, fmi2SetFMUstate) and pushes its inputs and outputs into it at the end of
- *    every call that may change them (the same, but fmi2GetFMUstate). A call with any other
- *    value reference (a parameter, one the model description does not have) goes to Python
- *    as before, whose get pulls first and whose set writes the slots too; the call-order rules
- *    and the refusal of outputs (3. above) come first either way. The handshake: every new
+ * 9. Shared values. fmi2GetReal, fmi2GetInteger and fmi2GetBoolean of every variable of those
+ *    types, and fmi2SetReal of Real inputs, do not enter Python: the shim serves them from an
+ *    array of doubles per instance that it owns and the FMU's Python slave (fmu_runtime/fmu_base.py,
+ *    FmuShell) shares, one slot per variable: the Real inputs first, then the values a doStep
+ *    changes (outputs, locals), then the others (parameters, constants, Integer and Boolean inputs),
+ *    each group by type and value reference (make_slots()). Python pulls the inputs from it at the
+ *    start of every call that reads them (fmi2DoStep, fmi2ExitInitializationMode, fmi2GetFMUstate,
+ *    fmi2SetFMUstate, a set that enters Python) and pushes into it at the end of every call that
+ *    may change a value: after fmi2DoStep the inputs, outputs and locals; after
+ *    fmi2ExitInitializationMode, fmi2SetFMUstate and every set that entered Python every slot; a
+ *    new slave (fmi2Instantiate, fmi2Reset) its start values. So no value served is ever older than
+ *    the last call that could change it. A call with any other value reference (a String, one the
+ *    model description does not have), and every set but of Real inputs (a parameter, an Integer:
+ *    the FMU checks them), goes to Python as before; the call-order rules and the refusals of 3.
+ *    above come first either way. An Integer or Boolean slot that holds no whole number within
+ *    int32 (a value Python could not push) sends the get to Python. With COSIM_SHIM_VALUES=io in the
+ *    environment at fmi2Instantiate only Real inputs and outputs get slots, as before the others
+ *    did (to measure the difference: benchmarks/bench.py, row (p0)). The handshake: every new
  *    FmuShell puts a weak reference to itself into the dict sys.fmu_shell_new_slaves under the
  *    id of the thread it is made on; the shim removes this thread's entry before the export
  *    library's fmi2Instantiate or fmi2Reset (each makes a new Python slave) and, after the call,
- *    hands the slave found there the array and its value references (slave._share_values(
- *    values, vrs)). The slave takes them only if they are exactly its Real inputs and outputs;
- *    then it pushes its start values, and the shim serves the slots from then on. Otherwise (an
- *    FMU class that is no FmuShell, no Python C API in the process, a model description that
- *    does not match) everything goes to Python. FMUs without the shim run as before. The
- *    array lives as long as the shim's record of the instance (parked instances keep it).
+ *    hands the slave found there the array, the value reference and the type of each slot
+ *    (slave._share_values(values, vrs, kinds)). The slave takes them only if they are laid out as
+ *    above over its own variables; then it pushes its start values, and the shim serves the slots
+ *    from then on. Otherwise (an FMU class that is no FmuShell, no Python C API in the process, a
+ *    model description that does not match) everything goes to Python. FMUs without the shim run
+ *    as before. The array lives as long as the shim's record of the instance (parked instances
+ *    keep it).
  *
  * 10. Calls in progress. fmi2FreeInstance takes the instance out of use at once, and frees it
  *    once no call on it is in progress: it waits for the calls of other threads; from inside a
@@ -242,12 +253,13 @@ typedef struct Instance {
     size_t n_categories;
     char *key;
     char name[256];      /* the instance name, for the shim's own messages */
-    double *values;      /* 9. the shared values: Real inputs, then Real outputs */
+    double *values;      /* 9. the shared values: Real inputs, outputs and locals, then the others */
     fmi2ValueReference *value_vrs;   /* ... the value reference of each slot */
+    char *value_kinds;   /* ... and its type: 'R'eal, 'I'nteger, 'B'oolean */
     size_t n_values, n_inputs;
-    int *slot_of;        /* the slot of a value reference below n_slot_of, -1 if it has none */
-    size_t n_slot_of;
-    int shared;          /* the Python slave shares the values: the shim serves its Real inputs and outputs */
+    int *slot_of[3];     /* by type (Real, Integer, Boolean): the slot of a value reference below n_slot_of, or -1 */
+    size_t n_slot_of[3];
+    int shared;          /* the Python slave shares the values: the shim serves them */
     fmi2Component handle; /* 2. what the host holds: never the same for two instantiations (new_handle) */
     int busy;            /* 10. calls in progress on it (atomic; raised under the lock while it is in use) */
     int time_known;      /* 11. last_time is the end of the last step that succeeded (or the start time) */
@@ -1012,56 +1024,103 @@ __attribute__((destructor)) static void forget_key(void) {   /* dlclose: no dest
 
 /* --- 9. shared values ------------------------------------------------------------------------ */
 
+/* The index of a type in inst->slot_of: 0 Real, 1 Integer, 2 Boolean; -1 for a String. */
+static int kind_index(char type) {
+    return type == 'R' ? 0 : type == 'I' ? 1 : type == 'B' ? 2 : -1;
+}
+
+/* The group of a variable's slot: 0 a Real input (not constant), which the host sets and Python
+ * pulls; 1 a value a doStep may change (an output, a local, the independent variable), pushed
+ * after every step; 2 any other (parameters, constants, Integer and Boolean inputs), pushed when
+ * initialisation ends and after every set and FMU state that entered Python; -1 none (a String). */
+static int slot_group(const Variable *v, int real_io_only) {
+    if (kind_index(v->type) < 0) return -1;
+    if (v->type == 'R' && v->causality == INPUT && v->variability != CONSTANT) return 0;
+    if (real_io_only) return v->type == 'R' && v->causality == OUTPUT ? 1 : -1;
+    if (v->causality == OUTPUT || v->causality == LOCAL || v->causality == INDEPENDENT) return 1;
+    return 2;
+}
+
+static void free_slots(Instance *inst) {
+    free(inst->values);
+    free(inst->value_vrs);
+    free(inst->value_kinds);
+    inst->values = NULL;
+    inst->value_vrs = NULL;
+    inst->value_kinds = NULL;
+    for (int k = 0; k < 3; k++) {
+        free(inst->slot_of[k]);
+        inst->slot_of[k] = NULL;
+        inst->n_slot_of[k] = 0;
+    }
+    inst->n_values = inst->n_inputs = 0;
+}
+
 /* The slots of inst's shared values from its variables: each Real input (not constant), then each
- * Real output, by value reference. None (everything goes to Python) if the model description has
- * none, gives two Real variables one value reference (an alias: the shim could not tell when the
- * other one changes it) or one too large for the table, or memory is short. */
+ * output, local and independent variable, then every other Real, Integer and Boolean variable,
+ * each group by type and value reference. With COSIM_SHIM_VALUES=io in the environment only Real
+ * inputs and outputs get slots (what the shim served before parameters, locals, Integers and
+ * Booleans were shared too; benchmarks/bench.py measures both side by side). None (everything
+ * goes to Python) if the model description has none, gives two variables of one type one value
+ * reference (an alias: the shim could not tell when the other one changes it) or one too large
+ * for the table, or memory is short. */
 static void make_slots(Instance *inst) {
-    size_t n = 0, n_in = 0, top = 0;
+    const char *mode = getenv("COSIM_SHIM_VALUES");
+    int real_io_only = mode && strcmp(mode, "io") == 0;
+    size_t n = 0, n_in = 0, top[3] = {0, 0, 0};
     for (size_t i = 0; i < inst->n_vars; i++) {          /* sorted by type and value reference */
         const Variable *v = &inst->vars[i];
-        if (v->type != 'R') continue;
-        if (v->vr >= 1u << 20 || (i && inst->vars[i - 1].type == 'R' && inst->vars[i - 1].vr == v->vr)) return;
-        if (v->vr + 1 > top) top = v->vr + 1;
-        if (v->causality == INPUT && v->variability != CONSTANT) n_in++;
-        else if (v->causality != OUTPUT) continue;
+        int k = kind_index(v->type), group = slot_group(v, real_io_only);
+        if (k < 0) continue;
+        if (v->vr >= 1u << 20 || (i && inst->vars[i - 1].type == v->type && inst->vars[i - 1].vr == v->vr)) return;
+        if (v->vr + 1 > top[k]) top[k] = v->vr + 1;
+        if (group < 0) continue;
+        n_in += group == 0;
         n++;
     }
     if (!n) return;
     inst->values = calloc(n, sizeof *inst->values);
     inst->value_vrs = calloc(n, sizeof *inst->value_vrs);
-    inst->slot_of = malloc(top * sizeof *inst->slot_of);
-    if (!inst->values || !inst->value_vrs || !inst->slot_of) {
-        free(inst->values);
-        free(inst->value_vrs);
-        free(inst->slot_of);
-        inst->values = NULL;
-        inst->value_vrs = NULL;
-        inst->slot_of = NULL;
+    inst->value_kinds = calloc(n, 1);
+    int short_of_memory = !inst->values || !inst->value_vrs || !inst->value_kinds;
+    for (int k = 0; k < 3; k++) {
+        inst->slot_of[k] = malloc((top[k] ? top[k] : 1) * sizeof *inst->slot_of[k]);
+        short_of_memory |= !inst->slot_of[k];
+        for (size_t j = 0; inst->slot_of[k] && j < top[k]; j++) inst->slot_of[k][j] = -1;
+        inst->n_slot_of[k] = top[k];
+    }
+    if (short_of_memory) {
+        free_slots(inst);
         return;
     }
-    for (size_t k = 0; k < top; k++) inst->slot_of[k] = -1;
-    size_t at_in = 0, at_out = n_in;
-    for (size_t i = 0; i < inst->n_vars; i++) {
-        const Variable *v = &inst->vars[i];
-        int input = v->causality == INPUT && v->variability != CONSTANT;
-        if (v->type != 'R' || (!input && v->causality != OUTPUT)) continue;
-        size_t slot = input ? at_in++ : at_out++;
-        inst->slot_of[v->vr] = (int)slot;
-        inst->value_vrs[slot] = v->vr;
+    size_t slot = 0;
+    for (int group = 0; group < 3; group++) {
+        for (size_t i = 0; i < inst->n_vars; i++) {
+            const Variable *v = &inst->vars[i];
+            if (slot_group(v, real_io_only) != group) continue;
+            inst->slot_of[kind_index(v->type)][v->vr] = (int)slot;
+            inst->value_vrs[slot] = v->vr;
+            inst->value_kinds[slot] = v->type;
+            slot++;
+        }
     }
     inst->n_values = n;
     inst->n_inputs = n_in;
-    inst->n_slot_of = top;
 }
 
-/* True if inst's values are shared and every one of vr[0..n) has a slot (an input's, for
- * inputs_only): the shim serves the call. False: it goes to Python. */
-static int served(const Instance *inst, const fmi2ValueReference vr[], size_t n, int inputs_only) {
-    if (!inst->shared) return 0;
+/* The slot of the variable of this type and value reference, -1 if it has none. */
+static int slot_at(const Instance *inst, int kind, fmi2ValueReference vr) {
+    return vr < inst->n_slot_of[kind] ? inst->slot_of[kind][vr] : -1;
+}
+
+/* True if inst's values are shared and every one of vr[0..n) of this type has a slot (a Real
+ * input's, for inputs_only): the shim serves the call. False: it goes to Python. */
+static int served(const Instance *inst, char type, const fmi2ValueReference vr[], size_t n, int inputs_only) {
+    int kind = kind_index(type);
+    if (!inst->shared || kind < 0 || (inputs_only && kind != 0)) return 0;
     size_t limit = inputs_only ? inst->n_inputs : inst->n_values;
     for (size_t i = 0; i < n; i++) {
-        int k = vr[i] < inst->n_slot_of ? inst->slot_of[vr[i]] : -1;
+        int k = slot_at(inst, kind, vr[i]);
         if (k < 0 || (size_t)k >= limit) return 0;
     }
     return 1;
@@ -1156,9 +1215,11 @@ static void after_new_slave(Instance *inst) {
                                       PY_BUF_WRITE) : NULL;
     PyRef vrs = values ? api.memory((char *)inst->value_vrs, (ssize_t)(inst->n_values * sizeof *inst->value_vrs),
                                     PY_BUF_READ) : NULL;
-    PyRef taken = vrs ? api.call_method(slave, "_share_values", "OO", values, vrs) : NULL;
+    PyRef kinds = vrs ? api.memory(inst->value_kinds, (ssize_t)inst->n_values, PY_BUF_READ) : NULL;
+    PyRef taken = kinds ? api.call_method(slave, "_share_values", "OOO", values, vrs, kinds) : NULL;
     inst->shared = taken && api.is_true(taken) == 1;
     api.decref(taken);
+    api.decref(kinds);
     api.decref(vrs);
     api.decref(values);
     api.decref(slave);
@@ -1248,9 +1309,7 @@ static void free_states(Instance *inst) {
 static void free_record(Instance *inst) {
     set_categories(inst, 0, NULL);
     free_variables(inst);
-    free(inst->values);
-    free(inst->value_vrs);
-    free(inst->slot_of);
+    free_slots(inst);
     free(inst->key);
     free(inst);
 }
@@ -1501,14 +1560,38 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
     fmi2GetReal_t f = fmi2GetReal_real();
     if (!f) return missing(inst, K_fmi2GetReal);
     if (n && (!vr || !v)) return fail(inst, K_fmi2GetReal, "a required pointer argument is NULL");
-    if (!served(inst, vr, n, 0)) return finish(inst, K_fmi2GetReal, f(R, vr, n, v), 1, 0);
-    for (size_t i = 0; i < n; i++) v[i] = inst->values[inst->slot_of[vr[i]]];
+    if (!served(inst, 'R', vr, n, 0)) return finish(inst, K_fmi2GetReal, f(R, vr, n, v), 1, 0);
+    for (size_t i = 0; i < n; i++) v[i] = inst->values[inst->slot_of[0][vr[i]]];
     return fmi2OK;
 }
-CHECKED(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (R, vr, n, v),
-        n && (!vr || !v), 0)
-CHECKED(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (R, vr, n, v),
-        n && (!vr || !v), 0)
+
+/* True if every slot of vr[0..n) of this kind (1 Integer, 2 Boolean) holds a value of its type: a
+ * whole number within int32 (0 or 1 for a Boolean). A value Python could not push is nan there. */
+static int whole_values(const Instance *inst, int kind, const fmi2ValueReference vr[], size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        double x = inst->values[inst->slot_of[kind][vr[i]]];
+        if (!(x >= -2147483648.0 && x <= 2147483647.0 && x == (double)(long)x)) return 0;
+    }
+    return 1;
+}
+
+/* Integer and Boolean variables from the shared values, without Python (9. above); the rest, and
+ * a slot without a value of the type, as before. */
+#define DISCRETE_GETTER(fn, T, type, kind, convert) \
+EXPORT fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[]) { \
+    BEGIN(K_##fn); \
+    fn##_t f = fn##_real(); \
+    if (!f) return missing(inst, K_##fn); \
+    if (n && (!vr || !v)) return fail(inst, K_##fn, "a required pointer argument is NULL"); \
+    if (!served(inst, type, vr, n, 0) || !whole_values(inst, kind, vr, n)) \
+        return finish(inst, K_##fn, f(R, vr, n, v), 1, 0); \
+    for (size_t i = 0; i < n; i++) { \
+        double x = inst->values[inst->slot_of[kind][vr[i]]]; \
+        v[i] = convert; \
+    } \
+    return fmi2OK; }
+DISCRETE_GETTER(fmi2GetInteger, fmi2Integer, 'I', 1, (fmi2Integer)x)
+DISCRETE_GETTER(fmi2GetBoolean, fmi2Boolean, 'B', 2, x != 0.0 ? fmi2True : fmi2False)
 CHECKED(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (R, vr, n, v),
         n && (!vr || !v), 0)
 FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
@@ -1522,7 +1605,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     BEGIN(K_fmi2DoStep);
     fmi2DoStep_t f = fmi2DoStep_real();
     if (!f) return missing(inst, K_fmi2DoStep);
-    fmi2Status status = finish(inst, K_fmi2DoStep, f(R, t, h, noSetPrior), 0, STEP_COMPLETE);
+    fmi2Status status = f(R, t, h, noSetPrior);
+    if (status == fmi2Discard && inst->worst >= fmi2Error) status = fmi2Error;   /* the model's error: 1. above */
+    status = finish(inst, K_fmi2DoStep, status, 0, STEP_COMPLETE);
     if (status <= fmi2Warning) set_time(inst, 1, t + h);
     return status;
 }
@@ -1653,8 +1738,8 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     fmi2SetReal_t f = fmi2SetReal_real();
     if (!f) return missing(inst, K_fmi2SetReal);
     if (n && (!vr || !v)) return fail(inst, K_fmi2SetReal, "a required pointer argument is NULL");
-    if (served(inst, vr, n, 1)) {
-        for (size_t i = 0; i < n; i++) inst->values[inst->slot_of[vr[i]]] = v[i];
+    if (served(inst, 'R', vr, n, 1)) {
+        for (size_t i = 0; i < n; i++) inst->values[inst->slot_of[0][vr[i]]] = v[i];
         return fmi2OK;
     }
     if (!settable(inst, K_fmi2SetReal, 'R', vr, n)) return fmi2Error;

@@ -6,7 +6,7 @@ state at the end of the step (no direct feed-through).
 
 from __future__ import annotations
 
-from fmu_runtime.fmu_base import PlantShell, dataclass_parameters, input_, output
+from fmu_runtime.fmu_base import PlantShell, StepRefused, dataclass_parameters, input_, output
 from plant_models.belt_drive import BeltDrive as BeltDriveModel
 from plant_models.belt_drive import BeltDriveParameters
 
@@ -64,7 +64,7 @@ class BeltDrive(PlantShell):
         self.publish()
         problem = self.model.stroke_violation()
         if problem:
-            raise ValueError(problem)
+            raise StepRefused(problem)
 
     def publish(self):
         """Outputs from the model state."""

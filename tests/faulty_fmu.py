@@ -1,4 +1,4 @@
-"""A test FMU that fails on purpose: doStep returns discard from ``t_fail`` on."""
+"""A test FMU that fails on purpose: its step raises from ``t_fail`` on, which is fmi2Error."""
 
 from __future__ import annotations
 

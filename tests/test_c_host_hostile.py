@@ -190,7 +190,7 @@ def test_free_instance_from_inside_the_logger_is_done_at_the_end_of_the_call(hos
     belt = folders["BeltDrive"]
     lines = run(hostile_host, belt, "free-in-logger", f"file://{belt}/resources", env={"PYTHONMALLOC": "debug"})
     assert lines == [
-        "log 3 freed_in_logger: communication step -1.0 s must be finite and > 0", "freed in the logger",
+        "log 2 freed_in_logger: communication step -1.0 s must be finite and > 0", "freed in the logger",
         "failing doStep -> 2", "doStep on the freed handle -> 3", "instantiated again -> 0 0 0 0",
         "log 3 fmi2DoStep is not allowed in state instantiated (allowed after fmi2ExitInitializationMode)",
         "freed in the logger", "doStep before initialisation -> 3", "setup on the freed handle -> 3"]
@@ -202,7 +202,7 @@ def test_free_instance_while_another_thread_steps_waits_for_the_step(hostile_hos
     belt = folders["BeltDrive"]
     lines = run(hostile_host, belt, "free-while-stepping", f"file://{belt}/resources", 5,
                 env={"PYTHONMALLOC": "debug"})
-    assert sorted(lines) == sorted(["log 3 stepping: communication step -1.0 s must be finite and > 0",
+    assert sorted(lines) == sorted(["log 2 stepping: communication step -1.0 s must be finite and > 0",
                                     "doStep on the second thread returned 2",
                                     "freed; the doStep in progress had left the logger: yes",
                                     "a call on the freed handle -> 3"] * 5)

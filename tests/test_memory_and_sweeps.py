@@ -106,7 +106,7 @@ def test_an_fmu_whose_output_is_not_finite_discards_the_step_naming_itself(fmus,
     assert main(["run", "belt-sigmoid", "--set", "Trajectory.A=1e308", "--stop-time", "0.01",
                  "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
-    assert ("AdalineSmc: fmi2DoStep at t = 0 s returned discard: [error] AdalineSmc: output u = nan at "
+    assert ("AdalineSmc: fmi2DoStep at t = 0 s returned discard: [discard] AdalineSmc: output u = nan at "
             "t = 0.0001 s is not finite (inputs y_ref = 0.0, dy_ref = 3.6318294961947513e+304, y = 0.0)") in err, err
     assert "i_ref" not in err
 

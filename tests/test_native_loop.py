@@ -88,7 +88,7 @@ def test_an_fmu_failing_part_way_gives_the_same_error_and_partial_result(fmus, f
         errors.append(err.value)
         assert m.used_loop == loop
     py, c = errors
-    assert str(c) == str(py) and "Faulty: fmi2DoStep at t = 0.05 s returned discard" in str(c)
+    assert str(c) == str(py) and "Faulty: fmi2DoStep at t = 0.05 s returned error" in str(c)
     assert "simulated sensor fault at t = 0.0500 s" in str(c)
     assert (c.component, c.call, c.time, c.status, c.messages) == (py.component, py.call, py.time, py.status,
                                                                    py.messages)

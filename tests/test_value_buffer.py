@@ -29,6 +29,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
+from pythonfmu.enums import Fmi2Status
 
 from cosim.build import ROOT, _export_library
 from cosim.hosts import host_env
@@ -77,6 +78,10 @@ class Fmu:
 
     def errors(self):
         return [m for status, m in self.log if status == "error"]
+
+    def discards(self):
+        """The messages logged with status discard: why a step was refused."""
+        return [m for status, m in self.log if status == "discard"]
 
 
 def close(s):
@@ -127,7 +132,9 @@ def test_the_shim_hands_its_values_to_the_new_slave_and_takes_its_entry(belt, ad
         s = fmu.instance(name, initialize=False)
         py = slave(name)
         assert py._values is not None, "the shim did not share its values with the slave"
-        assert len(py._values) == len(py._inputs) + len(py._outputs)
+        assert len(py._values) == len([v for v in py.variables if not isinstance(v.start, str)]), \
+            "a slot for every Real, Integer and Boolean variable"
+        assert py._n_stepped == len(py._inputs) + len([v for v in py.variables if v.causality == "output"])
         assert get_ident() not in getattr(sys, NEW_SLAVES, {}), "the shim leaves no entry behind"
         s.exitInitializationMode()
         close(s)
@@ -177,7 +184,7 @@ def test_a_non_finite_input_is_refused_at_doStep_with_todays_message(belt):
         with pytest.raises(FMICallException) as refused:
             s.doStep(0.0, H)
         assert refused.value.status == 2                          # fmi2Discard
-        assert belt.errors() == [f"non_finite: input i_ref = {text} at t = 0.0 s is not finite"]
+        assert belt.discards() == [f"non_finite: input i_ref = {text} at t = 0.0 s is not finite"]
         s.fmi2FreeInstance(s.component)                            # stepFailed: fmi2Terminate is allowed, not needed
 
 
@@ -187,7 +194,7 @@ def test_a_non_finite_input_among_finite_ones_is_named(adaline):
     adaline.set(s, y_ref=1e-3, dy_ref=math.inf, y=math.nan)
     with pytest.raises(FMICallException):
         s.doStep(0.0, H)
-    assert adaline.errors() == ["non_finite_among: input dy_ref = inf at t = 0.0 s is not finite"]
+    assert adaline.discards() == ["non_finite_among: input dy_ref = inf at t = 0.0 s is not finite"]
     s.fmi2FreeInstance(s.component)
 
 
@@ -217,7 +224,8 @@ def test_the_finiteness_checks_in_one_sum_look_at_each_value_when_the_sum_is_not
     assert s.log_queue[-1].msg == "sum: input b = nan at t = 0.0 s is not finite"
     s.a, s.b, s.z = 1.0, 2.0, None                 # an output that is no number: math.isfinite's message
     assert s.do_step(0.0, H) is False
-    assert s.log_queue[-1].msg == "sum: doStep at t = 0.0 s failed: must be real number, not NoneType"
+    assert s.log_queue[-1].msg == "sum: doStep at t = 0.0 s failed: TypeError: must be real number, not NoneType"
+    assert s.log_queue[-1].status == Fmi2Status.error              # the model's own error, not a refusal
     s.z = 0.0
     assert s.do_step(0.0, H) is True and s.y == 3.0
 
@@ -409,7 +417,7 @@ def test_without_the_shim_the_fmu_runs_as_before_to_the_same_numbers(fmus, tmp_p
         assert out["steps"] == ["ok"] * 200, out["log"]
         assert out["calls"] == ["ok", "ok", "discard"]
         status, message = out["log"][-1]
-        assert status == "error" and message.startswith("probe: input i_ref = nan at t = 0.0") and \
+        assert status == "discard" and message.startswith("probe: input i_ref = nan at t = 0.0") and \
             message.endswith(" s is not finite"), out["log"]
     assert outs[0]["log"][-1] == outs[1]["log"][-1]
     assert outs[0]["outputs"] == outs[1]["outputs"]
