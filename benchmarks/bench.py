@@ -26,7 +26,9 @@ The plant alone, its inputs held at 0.1 (floor (b'): its model code inside run (
 C host, (f') our master, (i) one ``fmpy.simulate_fmu`` call of 1 s (extraction and instantiation
 included) and, for BeltDrive, (p) a C host reading every Real variable (all causalities, as the
 FMU Compliance Checker does) with one fmi2GetReal each after every step, 30,000 steps
-(tests/c_host/pervar_host.c). Then C host / our master per call (get, set, doStep; our master's
+(tests/c_host/pervar_host.c), and (p0) the same with ``COSIM_SHIM_VALUES=io``: the status shim then
+serves only Real inputs and outputs, and every parameter read enters Python, as before the shim served
+parameters, locals, Integers and Booleans. Then C host / our master per call (get, set, doStep; our master's
 from a profiled run) and per step, and a breakdown of (a): FMI calls per component, the model
 code inside each FMU, recording and the master's own overhead; a profiled run times each call from
 Python, so it runs the master's Python loop, not the native one (cosim/stepper.c) that (a) uses.
@@ -252,10 +254,11 @@ class CHosts:
             out[label] = tuple(float(x) for x in m.groups())
         return out
 
-    def pervar(self, runs=1, steps=30000, comp="BeltDrive"):
+    def pervar(self, runs=1, steps=30000, comp="BeltDrive", values=None):
         """((median, min, max) seconds, number of variables) for ``steps`` steps of ``comp`` alone
         (inputs held at 0.1), every Real variable read with one fmi2GetReal each after every step
-        (pervar_host.c)."""
+        (pervar_host.c); ``values="io"`` sets COSIM_SHIM_VALUES=io (only Real inputs and outputs served
+        by the shim)."""
         from tests.test_c_host_loop import write_system
         from tests.test_c_host_pervar import alone, real_variables, run_pervar
 
@@ -263,7 +266,8 @@ class CHosts:
         names = real_variables(self.paths[self.exp.fmus[comp]], comp)
         system = self.work / f"pervar_{comp}.txt"
         write_system(one, self.paths, self.work / "fmus", system, names)
-        summary, _ = run_pervar(self.exe["pervar_host.c"], system, runs, rows=False)
+        summary, _ = run_pervar(self.exe["pervar_host.c"], system, runs, rows=False,
+                                env={"COSIM_SHIM_VALUES": values} if values else None)
         return tuple(float(x) for x in summary.groups()[2:]), len(names)
 
 
@@ -419,7 +423,7 @@ def experiment_table(name, args, oms_python):
     paths = ensure_built(sorted(set(exp.fmus.values())))
     n, h, comp = round(exp.stop_time / exp.step), exp.step, plant(exp)
     skip = set(args.skip)
-    keys = ("a", "a10", "b", "b1", "c", "d", "f1", "i", "p")
+    keys = ("a", "a10", "b", "b1", "c", "d", "f1", "i", "p", "p0")
     times = {k: [] for k in keys}
     work = tempfile.TemporaryDirectory(prefix="bench_c_hosts_")
     hosts = CHosts.make(Path(work.name), name) if "chost" not in skip or "pervar" not in skip else None
@@ -449,6 +453,7 @@ def experiment_table(name, args, oms_python):
         if hosts and comp == "BeltDrive" and "pervar" not in skip:
             (seconds, _, _), n_vars = hosts.pervar(1)
             times["p"].append(seconds)
+            times["p0"].append(hosts.pervar(1, values="io")[0][0])
     work.cleanup()
     med = {k: stats(v) if v else None for k, v in times.items()}
     floor, floor1 = med["b"][0] / n * 1e6, med["b1"][0] / n * 1e6
@@ -516,7 +521,11 @@ def experiment_table(name, args, oms_python):
     if times["p"]:
         s_med, s_lo, s_hi = med["p"]
         print(_row(f"(p)  C host, {n_vars} fmi2GetReal (one per Real) a step", med["p"], 30000, floor1, h,
-                   f"30,000 steps: {s_med:.3f} s [{s_lo:.3f}, {s_hi:.3f}] (target <= 1.5 s)"))
+                   f"30,000 steps: {s_med:.3f} s [{s_lo:.3f}, {s_hi:.3f}] (target <= 1.0 s)"))
+    if times["p0"]:
+        s_med, s_lo, s_hi = med["p0"]
+        print(_row("(p0) the same, parameters read through Python", med["p0"], 30000, floor1, h,
+                   f"30,000 steps: {s_med:.3f} s [{s_lo:.3f}, {s_hi:.3f}] (COSIM_SHIM_VALUES=io)"))
     if chost:
         mg, ms, md = calls
         cg, cs, cd, cl = chost["loop"]

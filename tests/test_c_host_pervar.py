@@ -51,10 +51,11 @@ def real_variables(path, comp: str) -> list[str]:
     return [f"{comp}.{v.name}" for v in read_model_description(str(path)).modelVariables if v.type == "Real"]
 
 
-def run_pervar(exe: Path, system: Path, runs: int, rows: bool):
+def run_pervar(exe: Path, system: Path, runs: int, rows: bool, env: dict | None = None):
     """(summary match: steps, variables, median, min, max seconds; rows as an array or None) of one
-    pervar_host process."""
-    done = subprocess.run([str(exe), str(system), str(runs), *(["print"] if rows else [])], env=_bare_env(),
+    pervar_host process; ``env`` is added to its environment."""
+    done = subprocess.run([str(exe), str(system), str(runs), *(["print"] if rows else [])],
+                          env={**_bare_env(), **(env or {})},
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, (done.stdout[-2000:], done.stderr[-3000:])
     lines = done.stdout.splitlines()
