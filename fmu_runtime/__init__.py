@@ -6,7 +6,9 @@ Nothing here imports the host side (``cosim``); ``cosim build`` copies these mod
 under a package name of that FMU build's own.
 
 An FMU class of one's own (docs/your-own-plant.md) derives from :class:`FmuShell` and lists its
-variables with :func:`parameter`, :func:`input_` and :func:`output` (units, descriptions, ranges);
+variables with :func:`parameter` (``tunable=True``: settable between steps), :func:`input_`,
+:func:`output` and :func:`local` (units, descriptions, ranges); its ``step`` raises
+:class:`StepRefused` to refuse a step (fmi2Discard), and any other exception there is fmi2Error.
 ``cosim build-fmu PATH.py:CLASS`` builds it::
 
     from fmu_runtime import FmuShell, input_, output, parameter

@@ -214,8 +214,11 @@ class FmuShell(Fmi2Slave):
 
     Subclasses set ``variables`` and implement :meth:`initialize` (build the
     model from the parameters; raise ValueError for bad ones), :meth:`step`
-    (advance from t by h, read inputs, write outputs) and, for FMU state,
-    :meth:`get_internal_state` / :meth:`set_internal_state`.
+    (advance from t by h, read inputs and parameters, write outputs and locals;
+    raise :class:`StepRefused` to refuse the step) and, for FMU state,
+    :meth:`get_internal_state` / :meth:`set_internal_state`. A step does not
+    change parameters: with the status shim a host reads them from the values
+    Python gave it when they were last set, which a step does not refresh.
     """
 
     variables: ClassVar[Sequence[Variable]] = ()
