@@ -190,16 +190,14 @@ def test_fmpy_gets_the_same_values_as_the_c_host(values_host, stage, tmp_path):
 def test_the_project_fmus_values_are_never_stale_in_a_c_host(values_host, fmus, tmp_path):
     f = Fmu(fmus["BeltDrive"], tmp_path / "belt")
     every = f.gets()
+    line = f.get("R", ["m_load", "i_max", "y_true"])
     script = ["instantiate belt", "setup 0", "enter", *every, f.set(m_load=3.0, i_max=4.0),
-              f.set(encoder_cpr=4096, substeps=2), f.set(quantize=0), *every, "exit", *every,
+              f.set(encoder_cpr=4096, substeps=2), f.set(quantize=0), *every, line, "exit", *every,
               f.set(i_ref=0.4), *[f"step {k * H!r} {H!r}" for k in range(3)], *every, "getstate 0",
               f"step {3 * H!r} {H!r}", *every, "setstate 0", *every, "reset", "setup 0", "enter", *every, "free"]
     served = run_c(values_host, f, script)
     assert served == run_c(values_host, f, script, values="io")
-    line = f.get("R", ["m_load", "i_max", "y_true"])
-    script_with = script[:script.index("exit")] + [line] + script[script.index("exit"):]
-    printed = run_c(values_host, f, script_with)
-    assert values_of(printed, line) == ["3", "4", "0"]
+    assert values_of(served, line) == ["3", "4", "0"]
     ints = [p.split(" -> ")[1].split()[1:] for p in served if p.startswith(f.get("I", f.names("I")) + " -> ")]
     assert ints[0] == ["16384", "1"] and ints[1] == ["4096", "2"] and ints[-1] == ["16384", "1"]
 
