@@ -11,6 +11,8 @@
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
+    cosim tune EXPERIMENT|FILE --controller NAME --objective METRIC [--limit METRIC<=X ...] [--budget N]
+               [--seed S] [--params NAME=LO:HI,...] [--workers N | --scheduler ADDRESS] [--stop-time T] [--out DIR]
     cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp [--out DIR] [--workers N]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
@@ -339,6 +341,61 @@ def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: P
     return 1 if failed == len(rows) else 0
 
 
+def _cmd_tune(args) -> int:
+    """``cosim tune``: a seeded search over the controller's gains (cosim.gain_search); exit 1 when no
+    trial was feasible."""
+    from cosim import gain_search as gs
+    from cosim.metrics import metric_names
+    from cosim.studies import controller_component, project_fmu
+
+    exp = _experiment(args.experiment, args.controller)
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time!r}: must be > 0 and finite (a time in seconds)")
+    _check_workers(args)
+    try:
+        component, _ = controller_component(exp)
+        limits = [gs.parse_limit(spec, metric_names(exp)) for spec in args.limit or ()]
+        ranges = gs.parse_params(args.params, project_fmu(exp.fmus[component])) if args.params else None
+        gs.check_search(exp, objective=args.objective, limits=limits, budget=args.budget, batch=args.batch,
+                        ranges=ranges)
+    except ValueError as exc:                         # GainSearchError, or no single controller to tune
+        raise UsageError(str(exc)) from None
+    out = _writable(args.out or Path("results") / f"tune-{exp.name}")
+    header = (f"cosim tune {exp.name}: {args.budget} trials minimising {args.objective}"
+              + (f" with {', '.join(map(str, limits))}" if limits else "") + f", seed {args.seed}"
+              + (f", stop time {args.stop_time:g} s" if args.stop_time is not None else ""))
+    from cosim.runner import StopSignals
+    from cosim.sweep import write_table
+
+    def batch_done(rows):                             # the table so far: an interrupted search keeps it
+        write_table(rows, out, "trials")
+        gs.progress_line(rows, args.budget, args.objective)
+    # as in cosim sweep: on Dask, SIGTERM like Ctrl-C stops the search at once
+    signals = StopSignals() if args.workers or args.scheduler else contextlib.nullcontext()
+    with _holding(out):
+        try:
+            with signals:
+                result = gs.gain_search(exp, objective=args.objective, limits=limits, budget=args.budget,
+                                        seed=args.seed, ranges=ranges, batch=args.batch, stop_time=args.stop_time,
+                                        workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus,
+                                        on_batch=batch_done)
+        except ValueError as exc:                     # no Dask scheduler answered there, or not one
+            raise UsageError(str(exc)) from None
+        except KeyboardInterrupt:
+            if (out / "trials.csv").is_file():
+                print(f"cosim: search interrupted: the trials of the finished batches are in {out / 'trials.csv'}",
+                      file=sys.stderr)
+            raise
+        files = gs.write_results(result, out, args.objective, limits, header)
+    print(header)
+    print(gs.short_table(result.rows, result, args.objective, limits, gs.SHOWN))
+    if len(result.rows) > gs.SHOWN:
+        print(f"({len(result.rows) - gs.SHOWN} more trials in {files['md']})")
+    print(gs.summary_line(result, args.objective, limits))
+    print(f"trials in {files['csv']} and {files['md']}" + (f"; best gains in {files['toml']}" if "toml" in files else ""))
+    return 0 if result.best is not None else 1
+
+
 def _cmd_study(args) -> int:
     from cosim import studies
 
@@ -633,6 +690,25 @@ def _main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
+    p = command("tune", help="search the controller's gains (Optuna, each trial a run on Dask), seeded")
+    p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
+    p.add_argument("--controller", default=None, metavar="CHOICE",
+                   help="the controller whose gains are searched (as for run; default the experiment's own)")
+    p.add_argument("--objective", required=True, metavar="METRIC", help="the metric minimised, e.g. e_rms")
+    p.add_argument("--limit", action="append", metavar="METRIC<=X",
+                   help="a bound on a metric (<= or >=); a trial past it is infeasible (repeatable)")
+    p.add_argument("--budget", type=int, default=40, help="number of trials (runs; default 40)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampler (default 0)")
+    p.add_argument("--batch", type=int, default=4,
+                   help="trials asked at a time and run in parallel (default 4; with seed and budget it fixes the table)")
+    p.add_argument("--params", default=None, metavar="NAME=LO:HI,...",
+                   help="search exactly these controller parameters over these log-uniform ranges "
+                        "(default: the controller's gains around the experiment's values)")
+    p.add_argument("--workers", type=int, default=2, help=WORKERS_HELP)
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="use a running Dask scheduler instead")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time [s] of every trial")
+    p.add_argument("--out", default=None, help="output folder (default results/tune-EXPERIMENT)")
+    p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
     p = command("export-ssp", help="write an experiment as an SSP 1.0 archive")
     p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml or an SSP archive FILE.ssp")
     p.add_argument("file", help="the .ssp file to write")
@@ -666,7 +742,7 @@ def _main(argv=None) -> int:
         args.out = DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build-fmu":
         args.out = Path.cwd() / "fmus"
-    if args.command in ("run", "export-ssp", "sweep", "study", "info") and args.fmus is None:
+    if args.command in ("run", "export-ssp", "sweep", "study", "tune", "info") and args.fmus is None:
         args.fmus = DEFAULT_OUT
     try:
         for option in ("out", "fmus"):           # Path("") would be the current folder
@@ -675,7 +751,7 @@ def _main(argv=None) -> int:
             if getattr(args, option, None) is not None and Path(getattr(args, option)).is_file():
                 raise UsageError(f"--{option} {str(getattr(args, option))!r} is a file: give a folder")
         return {"build": _cmd_build, "list": _cmd_list, "run": _cmd_run, "export-ssp": _cmd_export_ssp,
-                "sweep": _cmd_sweep, "study": _cmd_study, "info": _cmd_info,
+                "sweep": _cmd_sweep, "study": _cmd_study, "tune": _cmd_tune, "info": _cmd_info,
                 "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare,
                 "build-fmu": _cmd_build_fmu, "cache": _cmd_cache}[args.command](args)
     except KeyboardInterrupt as exc:                 # SIGINT; cosim.runner.Interrupted: a signal before a run

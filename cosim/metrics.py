@@ -34,7 +34,7 @@ import numpy as np
 from cosim.experiments import Experiment
 from cosim.result import Result
 
-__all__ = ["columns_needed", "compute_metrics", "step_metrics", "json_safe", "SS_WINDOW", "WEIGHT_WINDOW"]
+__all__ = ["columns_needed", "metric_names", "compute_metrics", "step_metrics", "json_safe", "SS_WINDOW", "WEIGHT_WINDOW"]
 
 SS_WINDOW = 0.2      # s, steady-state window at the end of the run
 WEIGHT_WINDOW = 0.5  # s, window for the weights' range at the end of the run
@@ -52,6 +52,23 @@ def columns_needed(experiment: Experiment) -> list[str]:
     if spec is not None:
         names += [n for n in (spec.sigma, spec.rate_reference, spec.rate_output) if n]
     return list(dict.fromkeys(names))
+
+
+#: the metrics of a control (``u`` gives ``u_rms``, ...) and of a weight, as :func:`compute_metrics` names them
+CONTROL_METRICS = ("rms", "max", "min_value", "max_value", "tv")
+WEIGHT_METRICS = ("final", "range_last")
+STEP_METRICS = ("overshoot", "settling_time_2pct", "t_reach_sigma", "sliding_share", "t_reach_sigma_measured")
+
+
+def metric_names(experiment: Experiment) -> list[str]:
+    """The names of the metrics :func:`compute_metrics` gives for this experiment, before any run."""
+    names = [f"{ch.label}_{m}" for ch in experiment.channels for m in ("rms", "max", "ss")]
+    names += [f"{label}_{m}" for label, _ in experiment.controls for m in CONTROL_METRICS]
+    names += [f"{label}_{m}" for label, _ in experiment.weights for m in WEIGHT_METRICS]
+    spec = experiment.step_response
+    if spec is not None:
+        names += list(STEP_METRICS if spec.rate_reference else STEP_METRICS[:4])
+    return names
 
 
 def compute_metrics(result: Result, experiment: Experiment,

@@ -30,6 +30,7 @@ something must answer there, and as a Dask scheduler.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -50,7 +51,7 @@ from cosim.master import CoSimulationError
 __all__ = ["Task", "TaskResult", "grid_points", "sample_points", "parse_grid", "parse_sample", "run_tasks",
            "sweep", "sweep_rows", "write_table", "markdown_table", "SweepError", "SchedulerError", "RunTimedOut",
            "RowWriter", "check_scheduler", "hard_timeout", "CONNECT_TIMEOUT", "combine_points", "check_fixed",
-           "check_point_count", "POINT_BYTES"]
+           "check_point_count", "POINT_BYTES", "task_pool"]
 
 #: distributions of ``--sample NAME=DIST:ARGS``
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "int", "choice")
@@ -514,10 +515,29 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
         if on_result is not None:
             on_result(i, res)
 
+    with task_pool({f for t in tasks for f in t.experiment.fmus.values()}, workers=workers, scheduler=scheduler,
+                   fmu_dir=fmu_dir, connect_timeout=connect_timeout) as run:
+        run(tasks, deliver)
+    return results  # type: ignore[return-value]
+
+
+@contextlib.contextmanager
+def task_pool(fmus: Iterable[str], *, workers: int = 2, scheduler: str | None = None, fmu_dir=None,
+              connect_timeout: float | None = None):
+    """A place to run batches of tasks one after the other: yields ``run(tasks, deliver)``.
+
+    ``run`` runs the tasks (their experiments' FMUs among ``fmus``) and calls ``deliver(index,
+    result)`` as each finishes, in finishing order, and returns when all have. With ``workers``
+    0 the tasks run one after the other in this process; else on one Dask cluster (a
+    LocalCluster of ``workers`` processes, or the one at ``scheduler``) set up once, with the
+    FMUs shipped to its workers once, for every batch. :func:`run_tasks` is one batch.
+    """
     if scheduler is None and workers == 0:                 # serial, in this process (no Dask)
-        for i, task in enumerate(tasks):
-            deliver(i, execute_task(task, fmu_dir=fmu_dir))
-        return results  # type: ignore[return-value]
+        def serial(tasks: Sequence[Task], deliver) -> None:
+            for i, task in enumerate(tasks):
+                deliver(i, execute_task(task, fmu_dir=fmu_dir))
+        yield serial
+        return
     if connect_timeout is None:
         connect_timeout = CONNECT_TIMEOUT
     if scheduler is not None:
@@ -526,8 +546,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
 
     from cosim.sweep_worker import ShipFmus
 
-    names = {f for t in tasks for f in t.experiment.fmus.values()}
-    blobs = fmu_blobs(names, fmu_dir)
+    blobs = fmu_blobs(fmus, fmu_dir)
     cluster = None
     scratch = None
     if scheduler is None:
@@ -551,8 +570,7 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
                 raise SchedulerError(f"the Dask scheduler at {scheduler} has no workers (none within "
                                      f"{connect_timeout:g} s)") from None
         client.register_plugin(ShipFmus(blobs), name=plugin)   # on every worker, restarted ones too
-        _gather(client, tasks, _ship_key(blobs), token, deliver)
-        return results  # type: ignore[return-value]
+        yield lambda tasks, deliver: _gather(client, tasks, _ship_key(blobs), token, deliver)
     finally:
         try:
             client.unregister_worker_plugin(plugin)
