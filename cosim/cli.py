@@ -357,7 +357,7 @@ def _cmd_tune(args) -> int:
         limits = [gs.parse_limit(spec, metric_names(exp)) for spec in args.limit or ()]
         ranges = gs.parse_params(args.params, project_fmu(exp.fmus[component])) if args.params else None
         gs.check_search(exp, objective=args.objective, limits=limits, budget=args.budget, batch=args.batch,
-                        ranges=ranges)
+                        ranges=ranges, stop_time=args.stop_time)
     except ValueError as exc:                         # GainSearchError, or no single controller to tune
         raise UsageError(str(exc)) from None
     out = _writable(args.out or Path("results") / f"tune-{exp.name}")

@@ -206,7 +206,7 @@ def _status(res: TaskResult, objective: str, limits: Sequence[Limit]) -> tuple[s
         return res.status, res.error or ""
     value = res.metrics.get(objective, math.nan)
     if not (isinstance(value, float) and math.isfinite(value)):
-        return "failed", f"{objective} has no value ({value!r})"
+        return "failed", f"{objective} has no value ({res.metrics.get('note', value)})"
     broken = [str(lim) for lim in limits
               if not (math.isfinite(res.metrics.get(lim.metric, math.nan)) and lim.violation(res.metrics[lim.metric]) <= 0)]
     if broken:
@@ -215,7 +215,8 @@ def _status(res: TaskResult, objective: str, limits: Sequence[Limit]) -> tuple[s
 
 
 def check_search(experiment: Experiment, *, objective: str, limits: Sequence[Limit] = (), budget: int = 40,
-                 batch: int = BATCH, ranges: Sequence[Range] | None = None) -> tuple[str, list[Range], dict]:
+                 batch: int = BATCH, ranges: Sequence[Range] | None = None,
+                 stop_time: float | None = None) -> tuple[str, list[Range], dict]:
     """GainSearchError for a search that cannot run (see :func:`gain_search`), before anything runs;
     else ``(controller component, ranges, the experiment's values of the searched parameters)``."""
     from cosim.studies import controller_component, project_fmu
@@ -233,6 +234,9 @@ def check_search(experiment: Experiment, *, objective: str, limits: Sequence[Lim
     for option, value in (("--budget", budget), ("--batch", batch)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise GainSearchError(f"{option} {value!r}: give a whole number >= 1")
+    if stop_time is not None and stop_time <= experiment.t_metrics:
+        raise GainSearchError(f"--stop-time {stop_time:g}: the metrics of {experiment.name} count from "
+                              f"t = {experiment.t_metrics:g} s on: give a stop time after it")
     if ranges is None:
         ranges, start = search_space(experiment, component, fmu)
     else:
@@ -279,7 +283,7 @@ def gain_search(experiment: Experiment, *, objective: str, limits: Sequence[Limi
     import optuna
 
     component, ranges, start = check_search(experiment, objective=objective, limits=limits, budget=budget,
-                                            batch=batch, ranges=ranges)
+                                            batch=batch, ranges=ranges, stop_time=stop_time)
     distributions = {r.name: optuna.distributions.FloatDistribution(r.low, r.high, log=True) for r in ranges}
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)

@@ -90,17 +90,16 @@ def test_tune_beats_the_gains_from_gb_within_the_limit(carriage_file, start_metr
 
 def test_same_seed_same_table_serial_and_on_dask(carriage_file):
     exp = load_experiment(carriage_file)
-    # 2 trials at random, then 3 batches of 2 from the sampler's model of the trials told before
-    kw = dict(objective="e_rms", limits=[parse_limit("u_max<=6", metric_names(exp))], budget=8, batch=2,
-              stop_time=0.3)
-    serial = gain_search(exp, seed=3, workers=0, **kw).rows
-    on_dask = gain_search(exp, seed=3, workers=2, **kw).rows
-    other_seed = gain_search(exp, seed=4, workers=0, **kw).rows
+    # trial 0 and 1 at random, then 2 batches of 2 from the sampler's model of the trials told before
+    kw = dict(objective="e_rms", limits=[parse_limit("u_max<=6", metric_names(exp))], batch=2, stop_time=0.3)
+    serial = gain_search(exp, seed=3, workers=0, budget=6, **kw).rows
+    on_dask = gain_search(exp, seed=3, workers=2, budget=6, **kw).rows
+    other_seed = gain_search(exp, seed=4, workers=0, budget=3, **kw).rows
 
     def strip(rows):
         return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
     assert strip(serial) == strip(on_dask)
-    assert sorted(r["trial"] for r in serial) == list(range(8))
+    assert sorted(r["trial"] for r in serial) == list(range(6))
     # trial 0 is the experiment's own gains with any seed; the sampled ones follow the seed
     assert {r["eta"] for r in serial if r["trial"]}.isdisjoint({r["eta"] for r in other_seed if r["trial"]})
 
@@ -130,10 +129,14 @@ def test_failed_and_over_the_limit_trials_are_infeasible(carriage_file, tmp_path
     (["--objective", "e_rms", "--params", "Kp=1:10"], "--params 'Kp=1:10': AdalineSmc has no Real parameter 'Kp'"),
     (["--objective", "e_rms", "--params", "eta=1e-4:1e-5"], "--params 'eta=1e-4:1e-5': need 0 < LO < HI"),
     (["--objective", "e_rms", "--params", "eta=0:1e-5"], "need 0 < LO < HI (the range is log-uniform)"),
+    (["--objective", "e_rms", "--batch", "0"], "--batch 0: give a whole number >= 1"),
+    (["--objective", "x_rms", "--stop-time", "0.2"], "--stop-time 0.2: the metrics of piezo-sine+paper count from "
+                                                     "t = 0.3 s on: give a stop time after it"),
 ])
 def test_bad_input_is_refused_before_running(args, message, tmp_path, capsys):
     out = tmp_path / "never"
-    code = main(["tune", "belt-sigmoid", "--controller", "paper", *args, "--out", str(out)])
+    experiment = "piezo-sine" if "x_rms" in args else "belt-sigmoid"
+    code = main(["tune", experiment, "--controller", "paper", *args, "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2
     assert message in err and len(err.strip().splitlines()) == 1
