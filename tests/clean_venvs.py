@@ -68,6 +68,17 @@ def source_copy(root: Path, dest: Path) -> Path:
     return dest
 
 
+def extra_requirements(extra: str) -> list[str]:
+    """The requirements of the project's optional dependencies ``extra`` (e.g. "sweep"), as pinned in pyproject.toml."""
+    from importlib.metadata import requires
+    import cosim
+    marker = f'extra == "{extra}"'
+    found = [r.split(";")[0].strip() for r in (requires(cosim.DISTRIBUTION) or ()) if marker in r]
+    if not found:
+        raise ValueError(f"the project has no optional dependencies {extra!r}")
+    return found
+
+
 def installed_project(root: Path, scratch: Path, name: str, extra: list[str] = ()) -> Path:
     """The python of a venv with the project's dependencies (and ``extra``; cached) and the project
     installed from a copy of ``root``, not editable; the copy is removed afterwards."""
