@@ -10,7 +10,8 @@ command meant to run cannot be left out of the walk by its fence. A block added 
 
 Besides every block exiting 0, the page's promises are checked on what the blocks made: the built
 FMU validates in fmpy with no problem, ``cosim identify`` finds the plant's Kf/m, the closed loop
-tracks within the e_rms the page states, and the venv with only fmpy has none of the project.
+tracks within the e_rms the page states, and the same loop in the venv with only fmpy (none of the
+project there) gives our master's e_rms.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ GB_TRUE = KF / M                   # m/(A s^2)
 GB_TOLERANCE = 0.02
 #: the steps the page promises, each in an sh block
 PROMISED = ("cosim build-fmu plant.py:", "fmpy validate", "cosim info", "cosim identify", "python gains.py",
-            "cosim run voice-coil.toml --plot", "cosim sweep", "pytest", "fmpy-only/bin/python step_alone.py")
+            "cosim run voice-coil.toml --plot", "cosim sweep", "pytest", "fmpy-only/bin/python loop_alone.py")
 #: the e_rms bound the page states for its 0.5 s run, as it states it
 E_RMS_BOUND, E_RMS_TEXT = 3e-6, "e_rms under 3 µm"
 
@@ -118,7 +119,9 @@ def test_every_command_of_the_page_runs_in_an_empty_folder_outside_the_checkout(
     # the closed loop run from the experiment file tracks within the bound the page states
     metrics = json.loads((work / "results" / "voice-coil" / "metrics.json").read_text())["metrics"]
     assert metrics["e_rms"] < E_RMS_BOUND and E_RMS_TEXT in text, metrics
-    # the FMU ran where only fmpy is installed: nothing of the project there
+    # the closed loop ran where only fmpy is installed, with nothing of the project there, as in our master
+    alone_rms = float(re.search(r"e_rms = ([0-9.eE+-]+) m", output_of("loop_alone.py")).group(1))
+    assert abs(alone_rms - metrics["e_rms"]) <= 1e-3 * metrics["e_rms"], (alone_rms, metrics["e_rms"])
     alone = work / "fmpy-only" / "bin" / "python"
     bare = subprocess.run([str(alone), "-c", "import cosim"], cwd=work, env=env, capture_output=True, text=True)
     assert bare.returncode != 0 and "No module named 'cosim'" in bare.stderr, bare.stderr
