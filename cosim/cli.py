@@ -12,6 +12,8 @@
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
     cosim study {belt,hold,piezo,all} [--out DIR] [--workers N | --scheduler ADDRESS]
     cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp [--out DIR] [--workers N]
+    cosim study pareto --experiment EXPERIMENT|FILE.toml|FILE.ssp [--points N] [--conditions nominal,load5,coarse]
+                [--controllers paper,pid,bl-smc,frozen] [--load C.N=FACTOR] [--encoder C.N=FACTOR] [--stop-time T]
     cosim export-ssp EXPERIMENT FILE.ssp [--set COMPONENT.NAME=VALUE ...] [--stop-time T]
     cosim info EXPERIMENT|FMU|FILE.fmu [--fmus DIR]
     cosim identify FMU_OR_PATH --input NAME --output NAME [--amplitude U] [--duration T]
@@ -351,9 +353,14 @@ def _cmd_study(args) -> int:
                          f"give a stop time > {studies.HOLD_START:g} s")
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
-    if (args.study == "controllers") != (args.experiment is not None):
-        raise UsageError("cosim study controllers --experiment EXPERIMENT|FILE.toml|FILE.ssp: the controllers "
-                         "study needs --experiment, and only it takes one")
+    if (args.study in ("controllers", "pareto")) != (args.experiment is not None):
+        raise UsageError(f"cosim study {args.study if args.study == 'pareto' else 'controllers'} --experiment "
+                         "EXPERIMENT|FILE.toml|FILE.ssp: the controllers and pareto studies need --experiment, "
+                         "and only they take one")
+    pareto_only = [o for o in ("points", "conditions", "controllers", "load", "encoder")
+                   if getattr(args, o) is not None]
+    if pareto_only and args.study != "pareto":
+        raise UsageError(f"--{pareto_only[0]} is for the pareto study: cosim study pareto --experiment ...")
     out = _writable(args.out or Path("results") / "studies")
     with _holding(out):
         return _study_into(args, studies, stop, out)
@@ -364,6 +371,8 @@ def _study_into(args, studies, stop, out: Path) -> int:
     kw = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=args.fmus)
     if stop is not None:
         kw["stop_time"] = stop
+    if args.study == "pareto":
+        return _pareto_into(args, stop, out, kw)
     if args.study == "controllers":
         exp = _experiment(args.experiment, None)
         rows = studies.controllers_study(exp, out, **kw)
@@ -389,6 +398,44 @@ def _study_into(args, studies, stop, out: Path) -> int:
         print(f"{name}: {out / (name + '.md')} ({len(rows)} runs, {bad} failed)")
     if failed:
         print(f"error: {failed} of {runs} study runs failed (the tables say which and why)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _factor_option(option: str, text: str | None) -> tuple[str, float] | None:
+    """``--load``/``--encoder COMPONENT.NAME=FACTOR`` as (name, factor)."""
+    if text is None:
+        return None
+    name, sep, value = text.partition("=")
+    try:
+        factor = float(value)
+    except ValueError:
+        factor = math.nan
+    if not sep or "." not in name or not (math.isfinite(factor) and factor > 0):
+        raise UsageError(f"{option} {text!r}: give COMPONENT.NAME=FACTOR, a plant parameter and a number > 0")
+    return name, factor
+
+
+def _pareto_into(args, stop, out: Path, kw: dict) -> int:
+    """The pareto study's runs, table and figures, holding its folder's lock."""
+    from cosim import pareto
+
+    exp = _experiment(args.experiment, None)
+    lists = {o: [x.strip() for x in getattr(args, o).split(",") if x.strip()] if getattr(args, o) else None
+             for o in ("conditions", "controllers")}
+    try:
+        rows = pareto.pareto_study(exp, out, points=5 if args.points is None else args.points,
+                                   conditions=lists["conditions"] or pareto.CONDITIONS,
+                                   controllers=lists["controllers"] or tuple(pareto.KNOBS),
+                                   load=_factor_option("--load", args.load),
+                                   encoder=_factor_option("--encoder", args.encoder), **kw)
+    except pareto.ParetoError as exc:
+        raise UsageError(str(exc)) from None
+    bad = sum(r["status"] != "ok" for r in rows)
+    figures = ", ".join(sorted(p.name for p in out.glob("pareto-*.png")))
+    print(f"pareto: {out / 'pareto.md'} ({len(rows)} runs, {bad} failed); figures {figures}")
+    if bad == len(rows):
+        print(f"error: all {len(rows)} pareto runs failed (the table says why)", file=sys.stderr)
         return 1
     return 0
 
@@ -621,10 +668,20 @@ def _main(argv=None) -> int:
                    help="wall-time limit of each run: a run past it is a row with status timeout")
     p.add_argument("--out", default=None, help="output folder (default results/sweep-EXPERIMENT)")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = command("study", help="robustness studies: paper's law against the baselines")
-    p.add_argument("study", choices=("belt", "hold", "piezo", "all", "controllers"))
+    p = command("study", help="robustness studies, and the pareto study of error against effort: "
+                                 "paper's law against the baselines")
+    p.add_argument("study", choices=("belt", "hold", "piezo", "all", "controllers", "pareto"))
     p.add_argument("--experiment", default=None, metavar="EXPERIMENT",
-                   help="controllers study: the experiment (built-in, FILE.toml or FILE.ssp) every controller runs")
+                   help="controllers and pareto studies: the experiment (built-in, FILE.toml or FILE.ssp)")
+    p.add_argument("--points", type=int, default=None, help="pareto: knob values per controller (default 5)")
+    p.add_argument("--conditions", default=None, metavar="nominal,load5,coarse",
+                   help="pareto: plant conditions (default all three)")
+    p.add_argument("--controllers", default=None, metavar="paper,pid,bl-smc,frozen",
+                   help="pareto: controllers whose knob is scaled (default all four)")
+    p.add_argument("--load", default=None, metavar="COMPONENT.NAME=FACTOR",
+                   help="pareto: the load5 condition's parameter and factor (the belt's: BeltDrive.m_load=5)")
+    p.add_argument("--encoder", default=None, metavar="COMPONENT.NAME=FACTOR",
+                   help="pareto: the coarse condition's parameter and factor (the belt's: BeltDrive.encoder_cpr=0.1)")
     p.add_argument("--rig", action="append", choices=("belt", "piezo"),
                    help="hold study: this rig only (repeatable; default both)")
     p.add_argument("--stop-time", type=float, default=None,

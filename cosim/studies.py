@@ -199,14 +199,15 @@ def with_controller(experiment: Experiment, fmu: str, parameters: dict | None = 
 NOMINAL = ("GB", "GB_x", "GB_F", "C", "Ts")
 
 
-def _nominal(experiment: Experiment, component: str) -> dict:
-    """The :data:`NOMINAL` values of the experiment's controller: its parameters, else the FMU's defaults."""
+def _nominal(experiment: Experiment, component: str, names: Sequence[str] = NOMINAL) -> dict:
+    """The values of ``names`` (default :data:`NOMINAL`) the experiment's controller has: its parameters,
+    else the FMU's defaults; a name the FMU lacks is left out."""
     from cosim.build import FMU_SOURCES
 
     fmu = project_fmu(experiment.fmus[component])
     module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
     defaults = {v.name: v.start for v in getattr(module, fmu).variables}
-    values = {n: experiment.parameters.get(f"{component}.{n}", defaults[n]) for n in NOMINAL if n in defaults}
+    values = {n: experiment.parameters.get(f"{component}.{n}", defaults[n]) for n in names if n in defaults}
     for n, v in values.items():
         try:
             values[n] = float(v)                    # an override may be the text of a number
