@@ -353,10 +353,12 @@ def _cmd_study(args) -> int:
                          f"give a stop time > {studies.HOLD_START:g} s")
     if args.rig and args.study not in ("hold", "all"):
         raise UsageError(f"--rig is for the hold study: cosim study hold --rig {args.rig[0]}")
-    if (args.study in ("controllers", "pareto")) != (args.experiment is not None):
-        raise UsageError(f"cosim study {args.study if args.study == 'pareto' else 'controllers'} --experiment "
-                         "EXPERIMENT|FILE.toml|FILE.ssp: the controllers and pareto studies need --experiment, "
-                         "and only they take one")
+    if args.study in ("controllers", "pareto") and args.experiment is None:
+        raise UsageError(f"cosim study {args.study} --experiment EXPERIMENT|FILE.toml|FILE.ssp: the {args.study} "
+                         "study needs --experiment")
+    if args.study not in ("controllers", "pareto") and args.experiment is not None:
+        raise UsageError(f"--experiment is for the controllers and pareto studies: cosim study {args.study} "
+                         "takes none")
     pareto_only = [o for o in ("points", "conditions", "controllers", "load", "encoder")
                    if getattr(args, o) is not None]
     if pareto_only and args.study != "pareto":

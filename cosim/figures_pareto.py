@@ -10,6 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
 
 from cosim.figures import readable  # noqa: E402
 
@@ -48,6 +49,7 @@ def pareto_figure(rows: Sequence[dict], path: str | Path, *, unit: str = "m", ti
             ax.step([r[effort] for r in front], [k * r["e_rms"] for r in front], where="post", color="0.6",
                     lw=0.8, zorder=0)
         ax.set(xscale="log", yscale="log", xlabel=label, ylabel=f"e_rms [{shown}]")
+        ax.xaxis.set_minor_formatter(NullFormatter())      # a narrow decade would crowd its minor labels
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.suptitle(title + " (large ring: the nominal gain)")
