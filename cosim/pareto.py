@@ -127,7 +127,8 @@ def condition_overrides(exp: Experiment, conditions: Sequence[str], *, load: tup
 
     ``load`` and ``encoder`` are ``(COMPONENT.NAME, factor)``; without them a project plant of
     :data:`PLANT_CONDITIONS` gives its own. An Integer parameter (counts per revolution) is
-    rounded to the nearest whole number >= 1.
+    rounded to the nearest whole number >= 1. A parameter that is 0 (an exact sensor) is refused:
+    no factor changes it.
     """
     given = {"load5": load, "coarse": encoder}
     known = {}
@@ -155,6 +156,9 @@ def condition_overrides(exp: Experiment, conditions: Sequence[str], *, load: tup
         except SweepError as exc:
             raise ParetoError(f"condition {cond} ({option} {name}): {exc}") from None
         value = _start_value(exp, name, fmu_dir)
+        if value == 0:
+            raise ParetoError(f"condition {cond} ({option} {name}={factor:g}): {name} is 0 in experiment "
+                              f"{exp.name!r}, and a factor leaves it 0: set it to a value > 0 in the experiment")
         scaled = max(1, round(value * factor)) if isinstance(value, int) else float(value) * factor
         out[cond] = {name: scaled}
     return out

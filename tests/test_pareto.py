@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -60,6 +61,10 @@ def test_belt_conditions_and_refusals(fmus):
         {"nominal": {}, "load5": {"BeltDrive.m_load": 10.0}, "coarse": {"BeltDrive.encoder_cpr": 1638}}
     with pytest.raises(ParetoError, match="BeltDrive has no parameter or input 'mass'"):
         condition_overrides(belt, ("load5",), load=("BeltDrive.mass", 5.0))
+    # a parameter at 0 stays 0 under any factor: refused, not run as a copy of the nominal condition
+    empty = replace(belt, parameters={**belt.parameters, "BeltDrive.m_load": 0.0})
+    with pytest.raises(ParetoError, match="BeltDrive.m_load is 0 in experiment 'belt-sigmoid'"):
+        condition_overrides(empty, ("load5",))
     with pytest.raises(ParetoError, match="unknown condition 'wet'"):
         condition_overrides(belt, ("wet",))
     with pytest.raises(ParetoError, match="MIMO"):
