@@ -10,7 +10,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import NullFormatter  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from cosim.figures import readable  # noqa: E402
 
@@ -49,7 +50,11 @@ def pareto_figure(rows: Sequence[dict], path: str | Path, *, unit: str = "m", ti
             ax.step([r[effort] for r in front], [k * r["e_rms"] for r in front], where="post", color="0.6",
                     lw=0.8, zorder=0)
         ax.set(xscale="log", yscale="log", xlabel=label, ylabel=f"e_rms [{shown}]")
-        ax.xaxis.set_minor_formatter(NullFormatter())      # a narrow decade would crowd its minor labels
+        xs = [r[effort] for r in ok if math.isfinite(r[effort]) and r[effort] > 0]
+        if xs and np.log10(max(xs) / min(xs)) < 2:         # a narrow range: ticks at 1, 2, 5 of each decade
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())      # minor labels would crowd the axis
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.suptitle(title + " (large ring: the nominal gain)")
