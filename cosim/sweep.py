@@ -288,10 +288,12 @@ def _ship_key(blobs: dict[str, tuple[str, bytes]]) -> str:
 
 def shipped_name(fmu: str) -> str:
     """The file name an experiment's FMU value gets in a worker's folder: ``NAME.fmu`` for a project
-    FMU, the file's own name behind a hash of its path for an FMU given by path."""
-    if not fmu.endswith(".fmu"):
+    FMU, the file's own name behind a hash of its path for an FMU given by path or by its Python
+    source (``path/plant.py:Plant`` becomes ``HASH-Plant.fmu``: always a plain name inside the folder)."""
+    if not fmu.endswith(".fmu") and "/" not in fmu and os.sep not in fmu and ":" not in fmu:
         return f"{fmu}.fmu"
-    return f"{hashlib.sha256(fmu.encode()).hexdigest()[:12]}-{Path(fmu).name}"
+    tail = fmu.rsplit(":", 1)[1] + ".fmu" if not fmu.endswith(".fmu") and ":" in fmu else Path(fmu).name
+    return f"{hashlib.sha256(fmu.encode()).hexdigest()[:12]}-{Path(tail).name}"
 
 
 def _materialise(blobs: dict[str, tuple[str, bytes]]) -> Path:

@@ -125,6 +125,8 @@ def test_every_command_of_the_page_runs_in_an_empty_folder_outside_the_checkout(
     # the sweep kept its runs' folders and drew its figure
     swept = work / "results" / "sweep-voice-coil"
     assert (swept / "sweep-VoiceCoil.m.png").is_file() and (swept / "runs" / "0001" / "result.csv").is_file()
+    # the sweep's workers wrote their copy of the plant's FMU in their own folder, not beside plant.py
+    assert not [p.name for p in work.iterdir() if p.name.endswith(".fmu")], sorted(p.name for p in work.iterdir())
     # the closed loop ran where only fmpy is installed, with nothing of the project there, as in our master
     alone_rms = float(re.search(r"e_rms = ([0-9.eE+-]+) m", output_of("loop_alone.py")).group(1))
     assert abs(alone_rms - metrics["e_rms"]) <= 1e-3 * metrics["e_rms"], (alone_rms, metrics["e_rms"])

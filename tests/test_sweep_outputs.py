@@ -179,3 +179,16 @@ def test_geometric(values, expected):
 def test_figure_name_is_a_plain_file_name():
     assert figure_name("BeltDrive.m_load") == "sweep-BeltDrive.m_load.png"
     assert figure_name("A.x/y") == "sweep-A.x_y.png"
+
+
+@pytest.mark.parametrize("fmu", ["/home/me/plants/plant.py:VoiceCoil", "plant.py:VoiceCoil",
+                                 "/home/me/plants/Stage.fmu", "plants/Stage.fmu"])
+def test_a_worker_names_an_fmu_given_by_path_or_source_inside_its_own_folder(fmu, tmp_path):
+    """An FMU given by path or by its Python source is written into the worker's folder under a plain
+    file name (a source spec with a path used to become a path of its own, beside the user's source)."""
+    from cosim.sweep import shipped_name
+
+    name = shipped_name(fmu)
+    assert "/" not in name and ":" not in name and name.endswith(".fmu"), name
+    assert (tmp_path / name).parent == tmp_path
+    assert shipped_name("BeltDrive") == "BeltDrive.fmu"
