@@ -238,7 +238,7 @@ def _load_stepper():
     fn.strings_free.argtypes, fn.strings_free.restype = [ctypes.POINTER(_Strings)], None
     i64, ptr = ctypes.c_int64, ctypes.c_void_p
     fn.argtypes = [ptr, i64, ctypes.c_int, ptr, ctypes.c_double, ctypes.c_double, ctypes.POINTER(i64), i64, i64,
-                   i64, i64, ptr, i64, ptr, ptr, i64, ptr, ctypes.POINTER(_Failure)]
+                   i64, i64, ptr, i64, ptr, ptr, i64, ptr, ptr, i64, ptr, ctypes.POINTER(_Failure)]
     fn.restype = i64
     return fn
 
@@ -560,6 +560,11 @@ class Master:
         Variables to record (default: every output of every component).
     record_every : int
         Record every k-th step (and the start).
+    judged : sequence of names, optional
+        Recorded variables that are also kept at every step whatever ``record_every`` (the
+        columns a caller's metrics judge). With ``record_every`` > 1 the result's
+        ``full_rate`` holds them, one row per step (see :meth:`run`); with 1 the result
+        itself has every step.
     echo_log : bool
         Print the FMUs' warnings and errors to stderr as they come.
     inputs : cosim.coupling.InputSignals, optional
@@ -578,7 +583,7 @@ class Master:
                  *, parameters: Mapping[str, Any] | None = None, step: float = 1e-4,
                  algorithm: str = "gauss-seidel", order: Sequence[str] | None = None,
                  record: Sequence[str] | None = None, record_every: int = 1, echo_log: bool = False,
-                 inputs: InputSignals | None = None, loop: str | None = None):
+                 inputs: InputSignals | None = None, loop: str | None = None, judged: Sequence[str] | None = None):
         if not fmus:
             raise ConfigurationError("no FMUs given")
         if loop is None:
@@ -633,6 +638,13 @@ class Master:
             record = [f"{c.name}.{v.name}" for c in self.components.values()
                       for v in c.md.modelVariables if v.causality == "output"]
         self.record = [self._variable(qname, None) for qname in record]
+        recorded = set(self.recorded_names)
+        unrecorded = [q for q in (judged or ()) if q not in recorded]
+        if unrecorded:
+            raise ConfigurationError(f"judged column {unrecorded[0]!r} is not recorded: the judged columns are "
+                                     f"among the recorded ones ({', '.join(self.recorded_names)})")
+        #: the recorded variables kept at every step (``judged``), each once
+        self.judged = list(dict.fromkeys(judged or ()))
 
     def _signal_inputs(self, signals) -> list[tuple[str, Any]]:
         """The (component, variable) of each name of the input signals, checked."""
@@ -796,6 +808,12 @@ class Master:
         the result's status is "terminated by COMPONENT at t = T s: its last log message". A
         discard without fmi2Terminated stops the run with :class:`CoSimulationError`.
 
+        With ``judged`` columns and ``record_every`` > 1, ``result.full_rate`` is a :class:`Result`
+        of those columns at every step, ``t = t0 + k h`` for k = 0 .. the last completed step (and
+        the end time of a run an FMU ended), the same doubles a run recording every step records;
+        a :class:`CoSimulationError`'s partial result has it up to the last completed step, which
+        may lie past the last recorded row. Otherwise ``full_rate`` is None. Both loops fill it.
+
         With ``profile``, every FMI call and the recording are timed: ``result.profile``
         maps ``"Component.fmi2DoStep"`` (and SetReal, GetReal), ``"recording"`` and
         ``"loop"`` (the whole stepping loop) to seconds. Timing adds its own overhead,
@@ -836,6 +854,14 @@ class Master:
             keep_names = self.recorded_names
             # only the recorded columns are kept (the rest of the buffer feeds connections)
             keep = np.array([names.index(n) for n in keep_names], dtype=np.intp)
+            judged = np.array([names.index(n) for n in self.judged], dtype=np.intp)
+            full = ftimes = None                               # the judged columns at every step
+            if every > 1 and len(judged):
+                full = np.empty((n_steps + 1, len(judged)))
+                ftimes = np.arange(n_steps + 1, dtype=np.int64).astype(float)
+                ftimes *= h                                    # as the recorded times: the same doubles
+                ftimes += start_time
+                np.take(view, judged, out=full[0])
             whole = keep_names == names and not self.inputs
             signal_slots = np.arange(len(names), len(names) + len(self.inputs))
             data = np.empty((n_rows, len(keep_names)))
@@ -870,7 +896,7 @@ class Master:
                         for value in self._string_bytes:
                             if stepper.strings_add(table, value) < 0:
                                 raise MemoryError("no memory for the String values of the native loop")
-                    native = self._native_plan(plan, buffer, keep, data, signals, table)
+                    native = self._native_plan(plan, buffer, keep, data, signals, table, judged, full)
                     rows, row_seconds = 1, None                # rows in the next call, seconds per row
                     while done < n_rows:
                         rows = min(rows, n_rows - done)
@@ -904,6 +930,8 @@ class Master:
                                 view[signal_slots] = signals[k]
                             step(plan, start_time + k * h, h)
                             k += 1
+                            if full is not None:
+                                np.take(view, judged, out=full[k])
                         if profile:
                             r0 = clock()
                             np.take(view, keep, out=data[row])
@@ -931,6 +959,11 @@ class Master:
                     times[done] = end.time
                     np.take(view, keep, out=data[done])
                     done += 1
+                steps = k + 1                                  # rows of the judged columns
+                if full is not None and end.time > ftimes[k]:
+                    ftimes[steps] = end.time
+                    np.take(view, judged, out=full[steps])
+                    steps += 1
                 times, data = times[:done], data[:done]
                 tell()
                 if progress is not None:
@@ -938,18 +971,20 @@ class Master:
                         progress(end.time, stop_time)
                     except CoSimulationError:              # the run is complete: nothing left to stop
                         pass
-                return Result(times, keep_names, data, status=end.status, wall_time=_time.perf_counter() - wall0,
-                              types=self.recorded_types, strings=list(self.strings))
+                result = Result(times, keep_names, data, status=end.status, wall_time=_time.perf_counter() - wall0,
+                                types=self.recorded_types, strings=list(self.strings))
+                return self._with_full_rate(result, ftimes, full, steps)
             except CoSimulationError as exc:
                 tell()
-                exc.result = Result(times[:done], keep_names, data[:done],
-                                    status=f"failed at t = {exc.time:.6g} s: {exc}",
-                                    wall_time=_time.perf_counter() - wall0, types=self.recorded_types,
-                                    strings=list(self.strings))
+                exc.result = self._with_full_rate(
+                    Result(times[:done], keep_names, data[:done], status=f"failed at t = {exc.time:.6g} s: {exc}",
+                           wall_time=_time.perf_counter() - wall0, types=self.recorded_types,
+                           strings=list(self.strings)), ftimes, full, k + 1)
                 raise
             loop = clock() - loop0
-            result = Result(times, keep_names, data, status="ok", wall_time=_time.perf_counter() - wall0,
-                            types=self.recorded_types, strings=list(self.strings))
+            result = self._with_full_rate(Result(times, keep_names, data, status="ok",
+                                                 wall_time=_time.perf_counter() - wall0, types=self.recorded_types,
+                                                 strings=list(self.strings)), ftimes, full, n_steps + 1)
             if profile:
                 result.profile = {**timers, "recording": recording, "loop": loop, "steps": k}
             return result
@@ -957,6 +992,16 @@ class Master:
             self._free()
             if table is not None:
                 stepper.strings_free(table)
+
+    def _with_full_rate(self, result: Result, times, full, rows: int) -> Result:
+        """``result`` with ``full_rate``: the first ``rows`` rows of the judged columns ``full`` at the
+        step times ``times`` (nothing when ``full`` is None)."""
+        if full is not None:
+            types = dict(zip(self.recorded_names, self.recorded_types))
+            result.full_rate = Result(times[:rows], self.judged, full[:rows], status=result.status,
+                                      wall_time=result.wall_time, types=[types[n] for n in self.judged],
+                                      strings=result.strings)
+        return result
 
     def _native_rows(self, stepper, native, plan, start_time, h, k, n_steps, every, row0, row1):
         """Step from step count ``k`` through rows ``row0 .. row1 - 1`` in C (see cosim/stepper.c).
@@ -979,14 +1024,16 @@ class Master:
         return got, k, (plan[failure.component], call, t + h if call.startswith(("fmi2Get", "copying")) else t,
                         status)
 
-    def _native_plan(self, plan, buffer, keep, data, signals=None, strings=None) -> dict:
+    def _native_plan(self, plan, buffer, keep, data, signals=None, strings=None, judged=None, full=None) -> dict:
         """The native loop's arguments before and after the time ones, and the arrays they point to.
 
         ``head``: the plan (one :class:`_Plan` per component, in stepping order), its length, Jacobi
         or not, the output buffer; ``tail``: the recorded columns' buffer indices, their number and
         the result array (C order, a row per record), the input signals' values (a row per step,
-        or None) and their number; they fill the last slots of the buffer. ``strings`` is the run's
-        table of String values (a :class:`_Strings`) if String variables are in the loop.
+        or None) and their number; they fill the last slots of the buffer; then the judged columns'
+        buffer indices, their number and their array ``full`` (C order, a row per step; None: none
+        kept). ``strings`` is the run's table of String values (a :class:`_Strings`) if String
+        variables are in the loop.
         """
         structs = (_Plan * len(plan))()
         sources = []
@@ -1013,26 +1060,36 @@ class Master:
                 s.text, arrays = c.text.text_plan(strings)
                 sources += arrays
         columns = np.ascontiguousarray(keep, dtype=np.int64)
-        if not (data.flags.c_contiguous and data.flags.writeable and data.dtype == np.float64):
-            raise ValueError("the result array must be a writeable C-ordered float64 array")
+        judged = np.ascontiguousarray([] if full is None else judged, dtype=np.int64)
+        for array in (data, full):
+            if array is not None and not (array.flags.c_contiguous and array.flags.writeable
+                                          and array.dtype == np.float64):
+                raise ValueError("the result arrays must be writeable C-ordered float64 arrays")
         return {"head": (address(structs), len(plan), int(self.algorithm == "jacobi"), address(buffer)),
                 "tail": (columns.ctypes.data, len(columns), data.ctypes.data,
                          None if signals is None else signals.ctypes.data, 0 if signals is None else signals.shape[1],
-                         address(buffer) + 8 * (len(buffer) - (0 if signals is None else signals.shape[1]))),
-                "keep": (structs, sources, columns, buffer, data, signals)}
+                         address(buffer) + 8 * (len(buffer) - (0 if signals is None else signals.shape[1])),
+                         judged.ctypes.data, len(judged), None if full is None else full.ctypes.data),
+                "keep": (structs, sources, columns, buffer, data, signals, judged, full)}
 
     def _check_recording(self, n_rows: int, stop_time: float, n_steps: int = 0) -> None:
         """ConfigurationError if ``n_rows`` rows of the recorded columns (and the input signals' values
-        at ``n_steps`` steps) would not fit in the budget."""
+        at ``n_steps`` steps, and the judged columns at every step when not every step is recorded)
+        would not fit in the budget."""
         need = n_rows * (len(self.record) + 2) * 8          # the columns, time, and the time grid made
         need += n_steps * (len(self.inputs) + 1) * 8 if self.inputs else 0   # the signals and their times
+        full = (n_steps + 1) * (len(self.judged) + 1) * 8 if self.judged and self.record_every > 1 else 0
         budget, what = recording_budget()
-        if need > budget:
+        if need + full > budget:
             every = "every step" if self.record_every == 1 else f"every {self.record_every} steps"
+            judged = (f" and the {len(self.judged)} columns the metrics judge at every step ({n_steps + 1:,} rows)"
+                      if full else "")
+            hint = ("use a shorter --stop-time (the metrics' columns are kept at every step whatever "
+                    "--output-interval)" if full > budget else "use --output-interval or a shorter --stop-time")
             raise ConfigurationError(
                 f"recording {n_rows:,} rows of {len(self.record)} columns ({every} of {self.step:g} s up to "
-                f"t = {stop_time:g} s) needs {_bytes(need)}, more than {what} ({_bytes(budget)}): "
-                f"use --output-interval or a shorter --stop-time")
+                f"t = {stop_time:g} s){judged} needs {_bytes(need + full)}, more than {what} ({_bytes(budget)}): "
+                f"{hint}")
 
     def _instantiate(self, start_time, signals=None):
         """Instantiate and initialise every component, in FMI 2.0's order (as fmpy does).

@@ -47,6 +47,9 @@ class Result:
         end), or "failed at t = ...: reason" for a run that stopped part way.
     wall_time : float
         Wall-clock seconds of the run (instantiation included).
+    full_rate : Result or None
+        For a run that recorded fewer rows than steps: the columns its metrics judge at every
+        step (:class:`cosim.master.Master`'s ``judged``); None when the rows are every step.
     """
 
     def __init__(self, time, names: Iterable[str], data, status: str = "ok", wall_time: float = math.nan,
@@ -62,6 +65,7 @@ class Result:
         self.status = status
         self.wall_time = wall_time
         self.profile: dict[str, float] | None = None
+        self.full_rate: "Result | None" = None
         self._index = {n: i for i, n in enumerate(self.names)}
 
     def column(self, name: str) -> np.ndarray:

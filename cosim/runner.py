@@ -67,7 +67,9 @@ class Run:
     """A finished (or failed, or interrupted) experiment run.
 
     ``error`` is None for a run that reached its stop time; ``interrupted`` names the signal
-    (``"SIGINT"``) that stopped it part way; ``reasons`` says why a metric is NaN.
+    (``"SIGINT"``) that stopped it part way; ``reasons`` says why a metric is NaN. ``metrics`` are
+    judged at every step of the experiment, whatever ``record_every``: :attr:`judged` holds the
+    columns they read, at that rate.
     """
 
     experiment: Experiment
@@ -88,6 +90,15 @@ class Run:
     @property
     def status(self) -> str:
         return self.result.status
+
+    @property
+    def judged(self) -> Result:
+        """The columns the metrics judge (:func:`cosim.metrics.columns_needed`) at every step [s, SI
+        units], up to the last completed step of a run that stopped part way: ``result.full_rate``
+        of a run recorded less often, else those columns of ``result``."""
+        if self.result.full_rate is not None:
+            return self.result.full_rate
+        return self.result.select([n for n in columns_needed(self.experiment) if n in self.result])
 
     @property
     def ok(self) -> bool:
@@ -189,6 +200,11 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
            figures: bool = False) -> Run:
     """Co-simulate an experiment on given FMU files (``paths[fmu_name]``), no build step.
 
+    The metrics are judged at every step whatever ``record_every``: the master keeps the columns
+    they read (:func:`cosim.metrics.columns_needed`) at every step (``run.judged``), and these count
+    against the recording budget (:func:`cosim.master.recording_budget`: a run they would not fit in
+    is refused with ConfigurationError before it runs). Streams and ``result`` get the recorded rows.
+
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):
     a name (``"SIGINT"``) stops the run there with its partial result, status
     ``"interrupted at t = ... s by SIGINT"``, where t is the time of the last recorded row.
@@ -225,6 +241,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     master = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=parameters,
                     step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=record_every,
                     record=record, echo_log=fmi_logging, inputs=inputs)
+    master.judged = [n for n in columns_needed(exp) if n in master.recorded_names]   # kept at every step
     try:
         _check_judged_columns(exp, master)
     except ConfigurationError:
@@ -252,7 +269,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
         master.close()
         csv_file = _close_stream(stream, -1 if result is None else len(result))
     reasons: dict[str, str] = {}
-    metrics = compute_metrics(result, exp, reasons)
+    metrics = compute_metrics(result if result.full_rate is None else result.full_rate, exp, reasons)
     return Run(exp, result, metrics, error, reasons, interrupted, provenance=provenance(master, exp.source),
                columns=column_info(master, result.names),
                output_variables=list(output_variables) if output_variables is not None else None,
@@ -373,6 +390,7 @@ def _write_files(run: Run, out: Path, plot: bool, draw) -> dict[str, Path]:
         "wall_time_s": run.result.wall_time,
         "real_time_factor": run.result.real_time_factor,
         "metrics": json_safe(run.metrics, run.reasons),
+        "metrics_rate": {"step": run.experiment.step, "every": 1},   # judged at every step (Run.judged)
         "python": platform.python_version(),
         "provenance": run.provenance,
     }

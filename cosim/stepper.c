@@ -8,7 +8,9 @@
  * min(r * every, n_steps), and after reaching it the recorded columns keep[0 .. n_keep - 1] of the
  * shared output buffer are copied into data[r * n_keep ...]. Before the step from step count k, the
  * input signals' values signals[k * n_signals ...] are copied to signal_slots[0 .. n_signals - 1] (the
- * buffer's last slots, which the inputs they feed read). Time is t = start_time + k * h, as
+ * buffer's last slots, which the inputs they feed read). After each step, from step count k to k + 1, the
+ * judged columns judged[0 .. n_judged - 1] of the buffer are copied into full[(k + 1) * n_judged ...]
+ * (the columns kept at every step whatever every; none when n_judged is 0). Time is t = start_time + k * h, as
  * Python computes it. Gauss-Seidel steps each component in the plan's order (SetReal of its
  * inputs from the buffer, an input whose connection has a Linear transform as factor * value +
  * offset; DoStep; GetReal of its outputs into the buffer); Jacobi makes all SetReal calls, then
@@ -269,7 +271,8 @@ static int step(const cosim_component *plan, int64_t n, int jacobi, double *buf,
 int64_t cosim_run_rows(const cosim_component *plan, int64_t n, int jacobi, double *buf,
                        double start_time, double h, int64_t *k, int64_t n_steps, int64_t every,
                        int64_t row0, int64_t row1, const int64_t *keep, int64_t n_keep, double *data,
-                       const double *signals, int64_t n_signals, double *signal_slots, cosim_failure *failure) {
+                       const double *signals, int64_t n_signals, double *signal_slots, const int64_t *judged,
+                       int64_t n_judged, double *full, cosim_failure *failure) {
     int64_t kk = *k;
     for (int64_t row = row0; row < row1; row++) {
         int64_t end = row * every < n_steps ? row * every : n_steps;
@@ -279,6 +282,10 @@ int64_t cosim_run_rows(const cosim_component *plan, int64_t n, int jacobi, doubl
             if (step(plan, n, jacobi, buf, start_time + kh, h, failure)) {
                 *k = kk;
                 return row - row0;
+            }
+            if (n_judged) {
+                double *kept = full + (kk + 1) * n_judged;
+                for (int64_t j = 0; j < n_judged; j++) kept[j] = buf[judged[j]];
             }
         }
         double *out = data + row * n_keep;

@@ -40,17 +40,20 @@ def probe(*args, timeout=600):
 
 
 # --- row 3: the recording of a long run ----------------------------------------------------
-def test_a_120_s_belt_run_recorded_every_10_ms_needs_no_more_memory_than_a_1_s_one(fmus, tmp_path):
-    """1.2 million steps, a row every 100th: 12,001 rows. Measured: 124 MiB peak against 117 MiB for
-    the same run of 1 s (of which about 47 MiB are polars' library, loaded to write result.csv), where
-    a 60 s run recorded at every step (the only way before ``--output-interval``) peaked at 668 MB."""
+def test_a_120_s_belt_run_recorded_every_10_ms_needs_only_the_judged_columns_more_than_a_1_s_one(fmus, tmp_path):
+    """1.2 million steps, a row every 100th: 12,001 rows, and the 6 columns the metrics judge at every
+    step, with their times: 1,200,001 x 7 x 8 bytes = 64.1 MiB, and the metrics' temporaries over them.
+    Measured: 238 MiB peak against 119 MiB for the same run of 1 s (of which about 47 MiB are polars'
+    library, loaded to write result.csv), where a 60 s run recorded at every step (the only way before
+    ``--output-interval``) peaked at 668 MB."""
+    judged = 1_200_001 * 7 * 8 / 2**20
     short, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "1", "--output-interval", "0.01",
                      "--out", str(tmp_path / "short"))
     out, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "120", "--output-interval", "0.01",
                    "--out", str(tmp_path / "run"))
     assert short["rc"] == 0 and out["rc"] == 0
-    assert out["peak_rss_mib"] - short["peak_rss_mib"] < 25, (short, out)
-    assert out["peak_rss_mib"] < 200, out
+    assert out["peak_rss_mib"] - short["peak_rss_mib"] < 25 + 2 * judged, (short, out)
+    assert out["peak_rss_mib"] < 200 + 2 * judged, out
     with open(tmp_path / "run" / "result.csv") as f:
         times = [float(row[0]) for row in list(csv.reader(f))[1:]]
     assert len(times) == 12001 and times[-1] == 120.0

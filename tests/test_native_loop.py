@@ -78,7 +78,8 @@ def test_an_fmu_failing_part_way_gives_the_same_error_and_partial_result(fmus, f
     def make(loop):
         return Master({"Trajectory": fmus["Trajectory"], "Faulty": faulty}, [("Trajectory.y", "Faulty.u")],
                       parameters={"Trajectory.shape": "sine", "Trajectory.A": 1.0, "Trajectory.f": 5.0,
-                                  "Faulty.t_fail": 0.05}, algorithm=algorithm, record_every=every, loop=loop)
+                                  "Faulty.t_fail": 0.05}, algorithm=algorithm, record_every=every, loop=loop,
+                      judged=["Faulty.y", "Trajectory.y"])
 
     errors = []
     for loop in ("python", "native"):
@@ -95,6 +96,14 @@ def test_an_fmu_failing_part_way_gives_the_same_error_and_partial_result(fmus, f
     assert c.result.status == py.result.status and not c.result.ok
     assert_identical(py.result, c.result)
     assert len(c.result) == 500 // every + 1                       # the rows before the failing step
+    if every == 1:                                                 # the result itself has every step
+        assert py.result.full_rate is None and c.result.full_rate is None
+    else:                                                          # the judged columns up to step 500
+        assert_identical(py.result.full_rate, c.result.full_rate)
+        full = c.result.full_rate
+        assert len(full) == 501 and full.time[-1] == pytest.approx(0.05) and full.status == c.result.status
+        columns = [c.result.names.index(n) for n in full.names]
+        assert full.data[::every].tobytes() == c.result.data[:, columns].tobytes()
 
 
 def test_progress_is_called_and_can_stop_the_native_loop_with_the_rows_so_far(fmus, native, monkeypatch):
