@@ -1,18 +1,46 @@
 """The belt-drive experiments, closed loop through the master and the built FMUs.
 
-Two-sided bands of +-25 % around the measured values (the runs are deterministic; the band
-is for deliberate model or rounding changes), so a regression either way fails:
+The runs the reference results cover (belt-sigmoid and belt-pulse as they are,
+tests/reference/*.csv, the runs tests/test_references.py makes) are compared with them
+(``assert_results_close``) and their metrics held to their values (``assert_metric``) at the
+tolerances below; the runs no reference covers keep two-sided bands of +-25 % around the
+measured values:
 
 ==========================  ==========  ==========  =========  =========  =========
 run                         e_rms [um]  e_max [um]  e_ss [um]  u_rms [A]  u_tv [A]
 ==========================  ==========  ==========  =========  =========  =========
 belt-sigmoid, m_load 0 kg   24.5        69.0        3.88
-belt-sigmoid, m_load 2 kg   27.0        69.3        3.89       0.183      479
-belt-sigmoid, m_load 4 kg   30.8        76.2        3.89
 belt-sigmoid, m_load 10 kg  46.9        153.7       3.91
-belt-sigmoid, m_load 20 kg  79.3        282.2       3.95
 paper-raw, m_load 2 kg      27.7        69.6        4.34       0.509      11473
 ==========================  ==========  ==========  =========  =========  =========
+
+Tolerance. On one machine a run is bit-reproducible; across machines and numpy or libm versions
+the last bits of a few results may differ and grow through the loop. Measured, one ULP more on
+AdalineSmc.eta (or on GB): belt-pulse moves by at most 2e-15 of a column's largest value by its
+end (2 s), its metrics by at most 1.5e-12 relative; belt-sigmoid grows as smoothly (1e-12 of
+dy_true's largest value at 0.58 s, 1e-9 at 1.90 s) until the true position crosses an encoder
+edge a step earlier or later (t = 2.002 s): from there the controller reads another sequence of
+counts, and u differs by up to 0.10 A (of 0.41 A), w_0 by 0.098, y_true by 2.4e-7 m (0.06 of a
+count). eta x (1 + 1e-3) changes belt-pulse's u by 0.32 of its largest value and belt-sigmoid's
+by 0.104 A. So:
+
+- every reference column within ``SCALED_TOL`` = 1e-9 of its largest value, on belt-pulse and on
+  belt-sigmoid up to 1.4 s (about 1e-11 there for the ULP); after that belt-sigmoid's y_true
+  within 1e-6 m (a quarter of a count, 4 x what the ULP gave). eta x (1 + 1e-3) fails it by far:
+  :func:`test_the_tolerance_passes_one_ulp_and_catches_eta_changed_by_1e_3`;
+- each metric within 1e-9 relative (belt-pulse; belt-sigmoid's decided before the edge: e_max,
+  u_max, w_0_final) or, for belt-sigmoid's that the counts after the edge decide, within 10 x the
+  largest relative change the two ULP perturbations made (``SIGMOID_REL``, with that change and
+  eta x (1 + 1e-3)'s beside it). e_ss, u_min_value and the weights' ranges over the last 0.5 s
+  are set by those counts alone (eta x (1 + 1e-3) moves them less than one ULP does) and are not
+  pinned.
+
+After a change that is meant to change the results, rewrite the references
+(``pytest tests/test_references.py --cosim-update-references``) and the metric values here (the
+reference runs' ``run.metrics``), and say why in the commit.
+
+No reference run reaches the current limit (u peaks at 0.41 A, u_max = 6.6 A): a changed limit
+shows in none of them (a 1 % lower u_max leaves both bit for bit the same).
 
 The default law (500 Hz speed filter, leakage 1/s, anti-windup; cosim.experiments) and, one
 flag away, the law as printed (``paper-raw``: the raw backward-difference speed makes u chatter
@@ -31,9 +59,29 @@ import pytest
 
 from cosim.runner import run_experiment
 from cosim.studies import apply_controller
+from cosim.testing import assert_metric
+from tests.reference_runs import SCALED_TOL, assert_reproduces, reference, reference_run
 
 COUNT = 2 * math.pi * 0.0105 / 16384       # m of belt per encoder count
-BAND = 0.25                                # relative half-width of the bands
+BAND = 0.25                                # relative half-width of the bands of the runs no reference covers
+EDGE_FREE = 1.4                            # s: belt-sigmoid up to here is compared at SCALED_TOL
+#: belt-sigmoid's metrics and their relative tolerance; beside each: the largest relative change of
+#: one ULP more on eta or GB, and of eta x (1 + 1e-3)
+SIGMOID = {
+    "e_rms": (2.694637974179791e-05, 1.3e-5),    # ULP 1.2e-6, eta 8.0e-4
+    "e_max": (6.934668882167084e-05, 1e-9),      # ULP 3.5e-15, eta 1.5e-3
+    "u_rms": (0.18291026280333927, 9.4e-6),      # ULP 9.4e-7, eta 3.6e-5
+    "u_max": (0.40601534271429335, 1e-9),        # ULP 9.6e-16, eta 2.6e-4
+    "u_tv": (478.791042670144, 4.4e-4),          # ULP 4.4e-5, eta 2.4e-3
+    "w_e_final": (8.523234745663799e-05, 4.5e-3),  # ULP 4.5e-4, eta 3.7e-3
+    "w_de_final": (0.31091607465358034, 4e-4),   # ULP 3.9e-5, eta 5.0e-3
+    "w_0_final": (-0.005172791799507039, 1e-9),  # ULP 2.8e-13, eta 9.8e-3
+}
+#: belt-pulse's metrics (the pulse: 1 mm from 0.1 s to 1.1 s), held to SCALED_TOL relative
+PULSE = {"e_rms": 0.00025781671706494465, "u_max": 0.3086787431049001, "u_tv": 82.7403063276829,
+         "w_0_final": 0.03384330309664862, "overshoot": 0.05074914248041798, "settling_time_2pct": 0.7543000000000001,
+         "t_reach_sigma": 0.029599999999999987, "sliding_share": 0.9388911788953009,
+         "t_reach_sigma_measured": 0.0025000000000000022}
 
 
 def within(value, measured, band=BAND):
@@ -41,8 +89,8 @@ def within(value, measured, band=BAND):
 
 
 @pytest.fixture(scope="module")
-def sigmoid(fmus):
-    return run_experiment("belt-sigmoid")
+def sigmoid(cosim_run, fmus):
+    return reference_run(cosim_run, fmus, "belt-sigmoid")
 
 
 @pytest.fixture(scope="module")
@@ -53,29 +101,48 @@ def heavy(fmus):
 def test_sigmoid_tracks(sigmoid):
     m = sigmoid.metrics
     assert sigmoid.status == "ok"
-    assert within(m["e_rms"], 2.695e-5), m["e_rms"]
-    assert within(m["e_max"], 6.93e-5), m["e_max"]
-    assert within(m["e_ss"], 3.89e-6), m["e_ss"]
     assert m["e_rms"] <= 35e-6 and m["e_ss"] <= 8e-6 and m["u_tv"] <= 1500.0     # the issue's targets
     assert m["e_ss"] < 2 * COUNT
 
 
-def test_sigmoid_control_effort_and_final_weights(sigmoid):
-    """Values, not the +-u_max limits the controller's clip guarantees anyway.
+def test_sigmoid_reproduces_its_reference(sigmoid):
+    """Every column up to 1.4 s; the true position to a quarter count after (module docstring)."""
+    assert_reproduces(sigmoid, reference("belt-sigmoid", stop=EDGE_FREE))
+    assert_reproduces(sigmoid, reference("belt-sigmoid", start=EDGE_FREE), ["BeltDrive.y_true"], atol=1e-6)
 
-    Measured: u_rms 0.183 A, u_max 0.406 A (u_max = 6.6 A: never saturates), u total variation
-    479 A over 3 s (issue target: <= 1500 A), w_de 0.311 and w_e 8.5e-5 at the end."""
+
+@pytest.mark.parametrize("name", list(SIGMOID))
+def test_sigmoid_metrics_as_the_reference_run(sigmoid, name):
+    value, rel = SIGMOID[name]
+    assert_metric(sigmoid, name, approx=value, rel=rel)
+
+
+def test_sigmoid_control_effort_and_final_weights(sigmoid):
+    """u_max = 6.6 A is never reached (u peaks at 0.406 A); the metrics are those of the recorded u."""
     m = sigmoid.metrics
-    assert within(m["u_rms"], 0.183), m["u_rms"]
-    assert within(m["u_max"], 0.406), m["u_max"]
-    assert within(m["u_tv"], 479.0), m["u_tv"]
-    assert within(m["w_de_final"], 0.311), m["w_de_final"]
-    assert within(m["w_e_final"], 8.52e-5), m["w_e_final"]
     u = sigmoid.result["AdalineSmc.u"]
     assert np.max(np.abs(u)) == pytest.approx(m["u_max"])
     assert m["u_tv"] == pytest.approx(np.sum(np.abs(np.diff(u))), rel=1e-12)
     for w in ("w_e", "w_de", "w_0"):
         assert np.all(np.isfinite(sigmoid.result[f"AdalineSmc.{w}"]))
+
+
+@pytest.fixture(scope="module")
+def perturbed(fmus):
+    """belt-sigmoid up to 1.4 s with eta one ULP more, and 1e-3 more."""
+    eta = 1e-5
+    return {label: run_experiment("belt-sigmoid", {"AdalineSmc.eta": value}, stop_time=EDGE_FREE)
+            for label, value in (("ulp", math.nextafter(eta, 1.0)), ("1e-3", eta * (1 + 1e-3)))}
+
+
+def test_the_tolerance_passes_one_ulp_and_catches_eta_changed_by_1e_3(perturbed):
+    ref = reference("belt-sigmoid", stop=EDGE_FREE)
+    assert_reproduces(perturbed["ulp"], ref)
+    with pytest.raises(AssertionError, match=r"AdalineSmc.u: first out of tolerance at t = "):
+        assert_reproduces(perturbed["1e-3"], ref, ["AdalineSmc.u"])
+    with pytest.raises(AssertionError, match=r"BeltDrive.y_true: first out of tolerance at t = "):
+        assert_reproduces(perturbed["1e-3"], ref, ["BeltDrive.y_true"])
+    assert SCALED_TOL == 1e-9
 
 
 def test_the_law_as_printed_chatters_and_drifts(fmus, sigmoid):
@@ -94,20 +161,19 @@ def test_sigmoid_records_every_step(sigmoid):
     assert r.time[-1] == pytest.approx(3.0)
 
 
-def test_pulse_reaches_the_sliding_manifold(fmus):
-    """Measured on the true state: sigma crosses zero 29.6 ms after the step, 93 % of the pulse
+def test_pulse_reaches_the_sliding_manifold(cosim_run, fmus):
+    """Measured on the true state: sigma crosses zero 29.6 ms after the step, 93.9 % of the pulse
     after that within 20 % of sigma's initial value; the controller's own (quantised) sigma flips
     2.5 ms after the step (one encoder count), with the raw speed as with the filtered. 5.1 % overshoot (the
     paper shows none: the regularised friction's creep band below 1 mm/s lets the integral part
-    of the bias path overshoot a little; 0.27 % without friction), 2 % settling in 0.754 s."""
-    run = run_experiment("belt-pulse")
-    m = run.metrics
+    of the bias path overshoot a little; 0.27 % without friction), 2 % settling in 0.754 s.
+    The run reproduces its reference and these values (SCALED_TOL); the law as printed, which no
+    reference covers, keeps +-25 %."""
+    run = reference_run(cosim_run, fmus, "belt-pulse")
     assert run.status == "ok"
-    assert within(m["t_reach_sigma"], 29.6e-3), m["t_reach_sigma"]
-    assert within(m["t_reach_sigma_measured"], 2.5e-3), m["t_reach_sigma_measured"]
-    assert within(m["sliding_share"], 0.939), m["sliding_share"]
-    assert within(m["overshoot"], 0.0508), m["overshoot"]
-    assert within(m["settling_time_2pct"], 0.754), m["settling_time_2pct"]
+    assert_reproduces(run, reference("belt-pulse"))
+    for name, value in PULSE.items():
+        assert_metric(run, name, approx=value, rel=SCALED_TOL)
     raw = run_experiment(apply_controller("belt-pulse", "paper-raw")).metrics
     assert within(raw["t_reach_sigma_measured"], 2.5e-3), raw["t_reach_sigma_measured"]
     assert within(raw["t_reach_sigma"], 30.1e-3), raw["t_reach_sigma"]

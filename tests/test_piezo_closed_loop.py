@@ -17,8 +17,24 @@ sine a = 0      0.260       0.446       0.613      1.272
 sine d-20%      0.405       0.654       0.914      1.609
 ==============  ==========  ==========  =========  =========
 
-Every metric is held to a two-sided band of +-25 % around its measured value, so a regression
-either way fails; a chattering loop (the law as printed, SI inputs, gives x_rms 4 to 22 um, V1
+The nominal runs (the experiments as they are, which tests/reference/*.csv hold: the runs
+tests/test_references.py makes) are compared with their references (``assert_results_close``) and
+their metrics held to their values (``assert_metric``), both to ``SCALED_TOL`` = 1e-9: every column
+within 1e-9 of its largest value, every metric within 1e-9 relative. Why: on one machine the runs
+are bit-reproducible; across machines and numpy or libm versions a few ULP may differ and grow
+through the loop. Measured, one ULP more on MadalineSmc.eta_x moves no column by more than 3e-14 of
+its largest value by the end (2 s) and no metric by more than 4e-13 relative; eta_x x (1 + 1e-3)
+moves them by 2e-5 to 1.7e-4 of their largest values and the metrics by up to 9e-3
+(test_the_tolerance_passes_one_ulp_and_catches_eta_x_changed_by_1e_3 shows both). No reference
+run reaches a voltage limit (V1 0 to 69 V, V2 0 to 98 V of -30 to 150 V): a changed limit shows in
+none of them (1 % lower V_max leaves both bit for bit the same).
+
+After a change that is meant to change the results, rewrite the references
+(``pytest tests/test_references.py --cosim-update-references``) and the metric values here (the
+reference runs' ``run.metrics``), and say why in the commit.
+
+The variants, which no reference covers, keep a two-sided band of +-25 % around each measured value,
+so a regression either way fails; a chattering loop (the law as printed, SI inputs, gives x_rms 4 to 22 um, V1
 and V2 bang-bang between the limits) or a lost contact fails them by far. What the hysteresis
 does is asserted as ratios to the nominal run (a stack force without hysteresis makes every
 variant equal to the nominal run): on the sine, alpha x2 raises x_rms by 30 % and F_rms by 26 %,
@@ -27,25 +43,36 @@ alpha = 0 lowers them by 21 % and 17 %; on the sigmoid x_rms by +12 % / -9 %.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from cosim.experiments import PIEZO_HOLD
 from cosim.runner import run_experiment
+from cosim.testing import assert_metric
 from plant_models.piezo_pair import PiezoPairParameters
+from tests.reference_runs import SCALED_TOL, assert_reproduces, reference, reference_run
 
 UM = 1e-6
 BAND = 0.25
 MEASURED = {  # (experiment, variant): (x_rms, x_max [m], F_rms, F_max [N])
-    ("piezo-sigmoid", "nominal"): (0.0989 * UM, 0.327 * UM, 0.160, 0.499),
     ("piezo-sigmoid", "hysteresis x2"): (0.111 * UM, 0.360 * UM, 0.175, 0.530),
     ("piezo-sigmoid", "d -20 %"): (0.123 * UM, 0.393 * UM, 0.180, 0.571),
-    ("piezo-sine", "nominal"): (0.328 * UM, 0.540 * UM, 0.738, 1.386),
     ("piezo-sine", "hysteresis x2"): (0.425 * UM, 0.743 * UM, 0.927, 1.824),
     ("piezo-sine", "d -20 %"): (0.405 * UM, 0.654 * UM, 0.914, 1.609),
 }
-#: measured (V1_rms, V2_rms, V1_max_value, V2_max_value) [V] of the nominal runs; limits -30, 150 V
-VOLTAGES = {"piezo-sigmoid": (50.2, 63.7, 66.8, 82.9), "piezo-sine": (43.8, 67.9, 69.0, 97.6)}
+#: the nominal runs' metrics [m, N, V], as the reference runs give them (held to SCALED_TOL relative)
+NOMINAL = {
+    "piezo-sigmoid": {"x_rms": 9.893034095818278e-08, "x_max": 3.265197666550869e-07, "F_rms": 0.15966459061800006,
+                      "F_max": 0.49929405229031687, "V1_rms": 50.244848845584805, "V2_rms": 63.663524656719154,
+                      "V1_max_value": 66.74711619755327, "V2_max_value": 82.8717752738297,
+                      "V1_tv": 1263.8976509102367, "w_x_0_final": 64.1117020088224, "w_F_0_final": 48.831309294266354},
+    "piezo-sine": {"x_rms": 3.2760756440492e-07, "x_max": 5.396620756331189e-07, "F_rms": 0.7383023951970568,
+                   "F_max": 1.3861794492979058, "V1_rms": 43.761194389546496, "V2_rms": 67.8510264204813,
+                   "V1_max_value": 69.00812112940523, "V2_max_value": 97.63154526169461,
+                   "V1_tv": 1327.5821920285368, "w_x_0_final": 47.75537260578506, "w_F_0_final": 44.01233214071759},
+}
 _P = PiezoPairParameters()        # the PiezoPair FMU's defaults
 VARIANTS = {
     "hysteresis x2": {"PiezoPair.alpha": 2 * _P.alpha},
@@ -73,13 +100,13 @@ def _assert_finite(run):
 
 
 @pytest.fixture(scope="module")
-def sigmoid(fmus):
-    return run_experiment("piezo-sigmoid")
+def sigmoid(cosim_run, fmus):
+    return reference_run(cosim_run, fmus, "piezo-sigmoid")
 
 
 @pytest.fixture(scope="module")
-def sine(fmus):
-    return run_experiment("piezo-sine")
+def sine(cosim_run, fmus):
+    return reference_run(cosim_run, fmus, "piezo-sine")
 
 
 @pytest.fixture(params=["sigmoid", "sine"])
@@ -87,22 +114,49 @@ def nominal(request):
     return request.getfixturevalue(request.param)
 
 
-@pytest.fixture(scope="module", params=[(e, v) for e in EXPERIMENTS for v in VARIANTS], ids=lambda p: f"{p[0]}, {p[1]}")
-def variant(request, fmus):
+@pytest.fixture(scope="module")
+def variant_runs(fmus):
+    """(experiment, variant) -> its run, made when first asked for."""
+    class Runs(dict):
+        def __missing__(self, key):
+            self[key] = run_experiment(key[0], VARIANTS[key[1]])
+            return self[key]
+    return Runs()
+
+
+@pytest.fixture(params=[(e, v) for e in EXPERIMENTS for v in VARIANTS], ids=lambda p: f"{p[0]}, {p[1]}")
+def variant(request, variant_runs):
     exp, name = request.param
-    return name, run_experiment(exp, VARIANTS[name])
+    return name, variant_runs[exp, name]
 
 
-def test_tracks_position_and_force(nominal):
-    _assert_tracks(nominal, MEASURED[nominal.experiment.name, "nominal"])
+def test_reproduces_its_reference(nominal):
+    assert nominal.status == "ok", nominal.error
+    assert_reproduces(nominal, reference(nominal.experiment.name))
 
 
-def test_voltages_as_measured_and_nothing_nan(nominal):
-    """The voltages' values (the clip to [V_min, V_max] holds by construction: not tested here)."""
+def test_metrics_as_the_reference_run_and_nothing_nan(nominal):
+    """Tracking, the voltages' values (the clip to [V_min, V_max] holds by construction: not tested
+    here) and the bias weights at the end."""
     _assert_finite(nominal)
-    m = nominal.metrics
-    for name, value in zip(("V1_rms", "V2_rms", "V1_max_value", "V2_max_value"), VOLTAGES[nominal.experiment.name]):
-        _within(name, m[name], value)
+    for name, value in NOMINAL[nominal.experiment.name].items():
+        assert_metric(nominal, name, approx=value, rel=SCALED_TOL)
+
+
+@pytest.fixture(scope="module")
+def perturbed(fmus):
+    """piezo-sigmoid up to 0.5 s (0.2 s past the contact hold) with eta_x one ULP more, and 1e-3 more."""
+    eta = 5e4
+    return {label: run_experiment("piezo-sigmoid", {"MadalineSmc.eta_x": value}, stop_time=0.5)
+            for label, value in (("ulp", math.nextafter(eta, math.inf)), ("1e-3", eta * (1 + 1e-3)))}
+
+
+def test_the_tolerance_passes_one_ulp_and_catches_eta_x_changed_by_1e_3(perturbed):
+    ref = reference("piezo-sigmoid", stop=0.5)
+    assert_reproduces(perturbed["ulp"], ref)
+    for column in ("PiezoPair.x1_true", "MadalineSmc.V1"):
+        with pytest.raises(AssertionError, match=rf"{column}: first out of tolerance at t = "):
+            assert_reproduces(perturbed["1e-3"], ref, [column])
 
 
 def test_contact_is_made_and_settled_within_the_hold(nominal):
@@ -166,13 +220,14 @@ def test_variant_tracks_as_measured(variant):
 
 
 @pytest.fixture(scope="module")
-def hysteresis_runs(fmus):
-    """x_rms and F_rms of each experiment at alpha x1, x2 and 0."""
+def hysteresis_runs(sigmoid, sine, variant_runs):
+    """x_rms and F_rms of each experiment at alpha x1 (the nominal runs), x2 and 0."""
     out = {}
-    for exp in EXPERIMENTS:
-        for label, alpha in (("nominal", _P.alpha), ("x2", 2 * _P.alpha), ("off", 0.0)):
-            m = run_experiment(exp, {"PiezoPair.alpha": alpha}).metrics
-            out[exp, label] = (m["x_rms"], m["F_rms"])
+    for exp, nominal in (("piezo-sigmoid", sigmoid), ("piezo-sine", sine)):
+        runs = {"nominal": nominal, "x2": variant_runs[exp, "hysteresis x2"],
+                "off": run_experiment(exp, {"PiezoPair.alpha": 0.0})}
+        for label, run in runs.items():
+            out[exp, label] = (run.metrics["x_rms"], run.metrics["F_rms"])
     return out
 
 

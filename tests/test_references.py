@@ -5,6 +5,12 @@ Same FMUs, inputs and seeds give the same doubles, so on this kind of machine (x
 glibc) a run reproduces its reference bit for bit; the tolerance, rtol = 1e-9, only leaves room for
 the last digits of a different libm. A changed law, gain, step or plant moves the tracking by far
 more (the belt's encoder count alone is 3.9e-6 m against positions of 0.2 m: 2e-5 relative).
+belt-sigmoid is the exception: from t = 2.0 s, where its true position crosses an encoder edge,
+one ULP of difference anywhere grows to 0.1 A in u (tests/test_belt_closed_loop.py), so there
+rtol = 1e-9 holds on the same kind of machine only.
+
+tests/test_belt_closed_loop.py and tests/test_piezo_closed_loop.py compare the same runs (the
+plugin's cache makes each once per session) at 1e-9 of each column's largest value, and say why.
 
 Rewrite them, after a change that is meant to change the results, with
 ``pytest tests/test_references.py --cosim-update-references`` (and say why in the commit).
