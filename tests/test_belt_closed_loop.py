@@ -39,8 +39,9 @@ After a change that is meant to change the results, rewrite the references
 (``pytest tests/test_references.py --cosim-update-references``) and the metric values here (the
 reference runs' ``run.metrics``), and say why in the commit.
 
-No reference run reaches the current limit (u peaks at 0.41 A, u_max = 6.6 A): a changed limit
-shows in none of them (a 1 % lower u_max leaves both bit for bit the same).
+The built-in runs never reach the current limit (u peaks at 0.41 A, u_max = 6.6 A), so a changed
+limit shows in none of them; the reference belt-pulse-saturated (belt-pulse at u_max = 0.2 A, the
+pulse asking for 0.31 A) has the limit and the anti-windup in it, and a limit 1 % higher fails it.
 
 The default law (500 Hz speed filter, leakage 1/s, anti-windup; cosim.experiments) and, one
 flag away, the law as printed (``paper-raw``: the raw backward-difference speed makes u chatter
@@ -143,6 +144,18 @@ def test_the_tolerance_passes_one_ulp_and_catches_eta_changed_by_1e_3(perturbed)
     with pytest.raises(AssertionError, match=r"BeltDrive.y_true: first out of tolerance at t = "):
         assert_reproduces(perturbed["1e-3"], ref, ["BeltDrive.y_true"])
     assert SCALED_TOL == 1e-9
+
+
+def test_the_saturated_reference_catches_a_current_limit_changed_by_1_percent(fmus):
+    """belt-pulse at u_max = 0.2 A (the pulse asks for 0.31 A) reproduces its reference
+    (test_references.py); the same run with the limit 1 % higher, or one ULP higher, shows what the
+    tolerance tells apart: the ULP passes, the 1 % fails on u, from the first saturated step on."""
+    ref = reference("belt-pulse-saturated")
+    ulp = run_experiment("belt-pulse", {"AdalineSmc.u_max": math.nextafter(0.2, 1.0)})
+    assert_reproduces(ulp, ref)
+    wider = run_experiment("belt-pulse", {"AdalineSmc.u_max": 0.202})
+    with pytest.raises(AssertionError, match=r"AdalineSmc.u: first out of tolerance at t = "):
+        assert_reproduces(wider, ref, ["AdalineSmc.u"])
 
 
 def test_the_law_as_printed_chatters_and_drifts(fmus, sigmoid):

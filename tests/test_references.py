@@ -35,6 +35,20 @@ KEPT = {
                     "MadalineSmc.V2"], 2e-3),
 }
 
+#: reference name -> (experiment, overrides): runs the built-in experiments do not cover. In
+#: belt-pulse-saturated the pulse asks for 0.31 A and the current limit is 0.2 A, so the law's
+#: anti-windup and the limit itself are in the reference (none of the four above reaches a limit)
+VARIANTS = {"belt-pulse-saturated": ("belt-pulse", {"AdalineSmc.u_max": 0.2})}
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_a_saturated_run_reproduces_its_reference(fmus, cosim_run, cosim_reference, name):
+    experiment, overrides = VARIANTS[name]
+    columns, every = KEPT[experiment]
+    run = cosim_run(experiment, overrides, fmu_dir=next(iter(fmus.values())).parent)
+    assert abs(run.result["AdalineSmc.u"]).max() == overrides["AdalineSmc.u_max"]   # it does saturate
+    cosim_reference(run, REFERENCE / f"{name}.csv", columns=columns, rtol=1e-9, every=every)
+
 
 @pytest.mark.parametrize("experiment", list(KEPT))
 def test_a_built_in_experiment_reproduces_its_reference(fmus, cosim_run, cosim_reference, experiment):
