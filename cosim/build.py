@@ -33,7 +33,9 @@ cannot be read; an FMU in the folder that this project did not build (its
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -48,6 +50,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import cosim
+from cosim.caches import cache_dir
 from cosim.files import replaced
 from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source
 
@@ -250,14 +253,44 @@ def _reached(module: str, path: Path, roots, root: Path) -> list[str]:
     key = (module, str(path), st.st_mtime_ns, st.st_size, roots, str(root))
     if key not in _REACHED:
         out = []
-        for node, target in _imports(module, path.read_text(encoding="utf-8"), roots, root):
+        for target, names in _bundled_imports(module, path, roots, root):
             out.append(target)
-            for alias in node.names:                                       # from package import submodule
-                if _module_file(f"{target}.{alias.name}", roots, root) is not None and \
+            for name in names:                                             # from package import submodule
+                if _module_file(f"{target}.{name}", roots, root) is not None and \
                         _is_package(target, roots, root):
-                    out.append(f"{target}.{alias.name}")
+                    out.append(f"{target}.{name}")
         _REACHED[key] = out
     return _REACHED[key]
+
+
+_IMPORTS_MEMO: list[dict] = []          # the memo file's table, once read in this process
+_IMPORTS_MEMO_SIZE = 4096               # its most entries (the oldest are dropped)
+
+
+def _bundled_imports(module: str, path: Path, roots, root: Path) -> list[tuple[str, list[str]]]:
+    """``(module, imported names)`` of each ``from`` import of a bundled module in ``module``'s
+    source (:func:`_imports`), memoised across processes by the SHA-256 of the source, the module's
+    name and its roots in ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/imports.json`` (parsing every
+    module an FMU bundles costs about 0.1 s at each start)."""
+    data = path.read_bytes()
+    key = hashlib.sha256("\0".join([module, str(path.name == "__init__.py"), *roots, ""]).encode()
+                         + data).hexdigest()
+    if not _IMPORTS_MEMO:
+        try:
+            _IMPORTS_MEMO.append(dict(json.loads((cache_dir() / "imports.json").read_text())))
+        except (OSError, ValueError, TypeError):
+            _IMPORTS_MEMO.append({})
+    memo = _IMPORTS_MEMO[0]
+    if key not in memo:
+        memo[key] = [(target, [a.name for a in node.names])
+                     for node, target in _imports(module, data.decode("utf-8"), roots, root)]
+        while len(memo) > _IMPORTS_MEMO_SIZE:
+            del memo[next(iter(memo))]
+        with contextlib.suppress(OSError):
+            cache_dir().mkdir(parents=True, exist_ok=True)
+            with replaced(cache_dir() / "imports.json", "w") as f:
+                json.dump(memo, f)
+    return memo[key]
 
 
 def _relative_source(module: str, source: str, roots, is_package: bool, root: Path = ROOT) -> str:

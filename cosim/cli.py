@@ -69,7 +69,7 @@ def _cmd_build(args) -> int:
     from cosim.runner import Interrupted, StopSignals
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
-    with StopSignals() as signals, signals.deferred("stopping once the FMU being built is written"):
+    with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
         for name in FMU_SOURCES:
             b, k = build_all(args.out, [name])
             built += b
@@ -148,7 +148,8 @@ def _cmd_run(args) -> int:
     os.environ.setdefault("POLARS_MAX_THREADS", "1")
     stream = None
     try:
-        with output_lock(out), StopSignals() as signals, signals.deferred("stopping once the results are written"):
+        with output_lock(out), StopSignals(load_polars=_many_rows(start, stop, exp.step, record_every)) as signals, \
+                signals.deferred("stopping once the results are written"):
             stream = stream_file_for(out)              # result.csv, written while the run goes on
             run = run_experiment(exp, overrides, stop_time=args.stop_time, fmu_dir=args.fmus,
                                  progress=ProgressBar(), profile=args.profile, signals=signals,
@@ -191,6 +192,14 @@ def _cmd_run(args) -> int:
         print(f"error: run failed part way: {run.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _many_rows(start: float, stop: float, step: float, record_every: int) -> bool:
+    """Whether a run records enough rows for polars to write result.csv (cosim.result.SMALL_WRITE):
+    a short run's is written in Python, without importing polars (0.15 s, 40 MiB)."""
+    from cosim.result import SMALL_WRITE
+
+    return (stop - start) / step / record_every > SMALL_WRITE / 100     # rows of about 100 columns
 
 
 def _output_variables(text: str | None) -> list[str] | None:
@@ -419,19 +428,21 @@ def _check_workers(args) -> None:
 
 
 def _cmd_cache(args) -> int:
-    """``cosim cache info``: the SSP cache's folder, archives and size; ``cosim cache clear``: empty it."""
+    """``cosim cache info``: the SSP cache's and the FMU cache's folders, entries and sizes;
+    ``cosim cache clear``: empty them (what a running process uses is kept)."""
+    from cosim.caches import FMU_CACHE, SSP_CACHE
     from cosim.master import _bytes
-    from cosim.ssp import clear_ssp_cache, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit
 
-    if args.action == "clear":
-        removed, kept = clear_ssp_cache()
-        print(f"{ssp_cache_dir()}: removed {len(removed)} archives' FMUs"
-              + (f"; kept {len(kept)} in use by a running process" if kept else ""))
-        return 0
-    entries = ssp_cache_entries()
-    print(f"{ssp_cache_dir()}: {len(entries)} archives' FMUs, {_bytes(sum(e[1] for e in entries))} "
-          f"(at most {_bytes(ssp_cache_limit())}, $COSIM_SSP_CACHE_MB: the least recently used are removed "
-          "past it)")
+    for cache, what in ((SSP_CACHE, "archives' FMUs"), (FMU_CACHE, "extracted FMUs")):
+        if args.action == "clear":
+            removed, kept = cache.clear()
+            print(f"{cache.root}: removed {len(removed)} {what}"
+                  + (f"; kept {len(kept)} in use by a running process" if kept else ""))
+            continue
+        entries = cache.entries()
+        print(f"{cache.root}: {len(entries)} {what}, {_bytes(sum(e[1] for e in entries))} "
+              f"(at most {_bytes(cache.limit())}, ${cache.variable}: the least recently used are removed "
+              "past it)")
     return 0
 
 
@@ -642,7 +653,8 @@ def _main(argv=None) -> int:
     p = command("info", help="every parameter of an experiment or an FMU: default, unit, range, description")
     p.add_argument("target", help="an experiment (or FILE.toml), a project FMU's name, or a path to a .fmu file")
     p.add_argument("--fmus", default=None, help="folder of the FMUs (default fmus/; built when missing)")
-    p = command("cache", help="the SSP cache (the FMUs of the SSP archives run): its size, or empty it")
+    p = command("cache", help="the SSP and FMU caches (the FMUs of the SSP archives run, the FMUs extracted): "
+                                "their sizes, or empty them")
     p.add_argument("action", choices=("info", "clear"))
     command("host-env", help="print the environment a C host needs for these FMUs")
     p = command("build-fmu", help="build an FMU class of one's own (PATH.py:CLASS, an fmu_runtime.FmuShell)")

@@ -42,6 +42,7 @@ import ctypes
 import difflib
 import hashlib
 import itertools
+import json
 import logging
 import math
 import os
@@ -63,6 +64,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.fmi1 import FMICallException, printLogMessage
 
 from cosim.archives import check_archive
+from cosim.caches import cache_dir as _cache_dir
 from cosim.coupling import InputSignals, Linear, ValueMap
 from cosim.leftovers import owned_tempdir, remove_dead_tempdirs
 from cosim.result import Result
@@ -177,11 +179,6 @@ def _compiler() -> list[str] | None:
         return [found, *cc[1:]] if found else None
     found = shutil.which("gcc") or shutil.which("cc")
     return [found] if found else None
-
-
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "sliding-mode-neuro-fmi"
 
 
 def _compile_stepper(cc: list[str], folder: Path) -> Path:
@@ -1480,18 +1477,26 @@ def _skip_native_finalisers_at_exit() -> None:
 if sys.platform.startswith("linux"):
     _skip_native_finalisers_at_exit()
 
-_EXTRACTED: dict[tuple, tuple[str, Any]] = {}
-_EXTRACT_ROOT: list[str] = []
+_EXTRACTED: dict[tuple, tuple[str, Any]] = {}   # (path, mtime, size, inode) -> (unzip folder, model description)
+_EXTRACT_ROOT: list[str] = []                   # this process's own folder, where the FMU cache cannot be written
+_MANIFEST = ".cosim-extracted.json"             # in a cache folder: its files' sizes and times, its library's sha256
 
 
 def _open_fmu(name: str, path: Path):
-    """Model description and unzip folder of an FMU file, extracted once per process.
+    """Model description and unzip folder of an FMU file, extracted once and reused.
 
-    A pythonfmu FMU's library must stay loaded while Python objects it made are
-    alive (unloading it crashes the garbage collector later), so every instance of
-    the same file shares one unzip folder and one loaded library; a rebuilt file
-    (new size or time) is extracted anew. The folders, in ``cosim_fmus_PID_...`` in the temporary
-    folder, are removed at exit, and by the next process after a kill (:mod:`cosim.leftovers`).
+    The folder is the FMU cache's (:data:`cosim.caches.FMU_CACHE`,
+    ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmus/SHA256``, named by the SHA-256 of the FMU
+    file, kept to ``$COSIM_FMU_CACHE_MB``): a rebuilt FMU file is extracted anew, a copy of one
+    reuses its folder. An FMU is extracted into a temporary folder beside and renamed into
+    place, so processes extracting it at once each see a whole folder; a folder whose files
+    were changed since (sizes and times against its manifest) is extracted again. Where the
+    cache cannot be written, the FMU is extracted into ``cosim_fmus_PID_...`` in the temporary
+    folder, removed at exit, and by the next process after a kill (:mod:`cosim.leftovers`).
+
+    A pythonfmu FMU's library must stay loaded while Python objects it made are alive
+    (unloading it crashes the garbage collector later), so in one process every instance of
+    the same file shares one unzip folder and one loaded library.
 
     Refused with ConfigurationError: an archive with an entry outside its folder
     (:func:`cosim.archives.check_archive`, before extracting), and a pythonfmu FMU whose
@@ -1500,27 +1505,147 @@ def _open_fmu(name: str, path: Path):
     if not path.is_file():
         raise ConfigurationError(f"{name}: FMU file {str(path)!r} does not exist")
     st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, st.st_ino)
     if key not in _EXTRACTED:
-        check_archive(path, kind="FMU", label=f"{name}: ")   # no '..', absolute or link entries
-        if not _EXTRACT_ROOT:
-            remove_dead_tempdirs("cosim_fmus_")               # what killed processes left
-            _EXTRACT_ROOT.append(owned_tempdir("cosim_fmus_"))
-            atexit.register(shutil.rmtree, _EXTRACT_ROOT[0], True)
-        unzip = os.path.join(_EXTRACT_ROOT[0], f"{len(_EXTRACTED)}_{path.stem}")
-        try:
-            md = read_model_description(str(path))
-            unzip = extract(str(path), unzipdir=unzip)
-        except Exception as exc:
-            shutil.rmtree(unzip, ignore_errors=True)
-            raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
-        problem = "has no co-simulation interface" if md.coSimulation is None else _pythonfmu_problem(Path(unzip))
-        if problem:
-            shutil.rmtree(unzip, ignore_errors=True)
-            raise ConfigurationError(f"{name}: {str(path)!r} {problem}")
-        _share_library(Path(unzip), md.coSimulation.modelIdentifier)
+        from cosim.caches import FMU_CACHE
+        FMU_CACHE.limit()                                     # a bad $COSIM_FMU_CACHE_MB is refused at once
+        digest = _file_sha256(path)
+        cached = _cached_folder(digest)
+        if cached is not None:                  # validated when it was extracted: the same bytes
+            unzip, library = cached
+            md = _model_description(name, path, validate=False)
+            _share_library(_library(Path(unzip), md.coSimulation.modelIdentifier), library, own=False)
+        else:
+            check_archive(path, kind="FMU", label=f"{name}: ")   # no '..', absolute or link entries
+            md = _model_description(name, path)
+            unzip = _extract_into_cache(name, path, md, digest)
+            if unzip is None:
+                unzip = _extract_privately(name, path, md)
         _EXTRACTED[key] = (unzip, md)
     return _EXTRACTED[key]
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(2**20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _model_description(name: str, path: Path, validate: bool = True):
+    """fmpy's model description of an FMU file, with a co-simulation interface, or ConfigurationError.
+
+    ``validate``: check it against the FMI schema (fmpy's check, about 40 ms an FMU).
+    """
+    try:
+        md = read_model_description(str(path), validate=validate)
+    except Exception as exc:
+        raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
+    if md.coSimulation is None:
+        raise ConfigurationError(f"{name}: {str(path)!r} has no co-simulation interface")
+    return md
+
+
+def _files_of(folder: Path) -> dict[str, list[int]]:
+    """``{relative path: [size, mtime_ns]}`` of every file and link in ``folder``, but Python's
+    ``__pycache__`` folders (written there by the FMU's imports) and the manifest."""
+    out = {}
+    for parent, dirs, files in os.walk(folder):
+        dirs[:] = [d for d in dirs if d != "__pycache__"]
+        for f in files + [d for d in dirs if os.path.islink(os.path.join(parent, d))]:
+            full = os.path.join(parent, f)
+            rel = os.path.relpath(full, folder)
+            if rel != _MANIFEST:
+                st = os.lstat(full)
+                out[rel] = [st.st_size, st.st_mtime_ns]
+    return out
+
+
+def _cached_folder(digest: str) -> tuple[str, str | None] | None:
+    """The FMU cache's folder of an FMU file of this SHA-256, held, and its binary's SHA-256, if it
+    is there as extracted; else None. A folder whose files were changed since it was extracted is removed (unless
+    another process holds it)."""
+    from cosim.caches import FMU_CACHE, release
+
+    folder = FMU_CACHE.root / digest
+    try:
+        if not FMU_CACHE.hold(folder):
+            return None
+    except OSError:
+        return None
+    try:
+        manifest = json.loads((folder / _MANIFEST).read_text())
+        intact = manifest["files"] == _files_of(folder)
+    except (OSError, ValueError, KeyError, TypeError):
+        intact = False
+    if not intact:
+        _LOG.info("%s was changed since it was extracted: extracting its FMU again", folder)
+        release(folder)
+        FMU_CACHE.remove(folder)
+        return None
+    return str(folder), manifest.get("library")
+
+
+def _extract_into_cache(name: str, path: Path, md, digest: str) -> str | None:
+    """Extract an FMU file into the FMU cache (a temporary folder there, renamed into place) and
+    hold its folder; None if the cache cannot be written. ConfigurationError for an FMU that cannot
+    be extracted or run (the temporary folder is removed)."""
+    from cosim.caches import FMU_CACHE
+
+    root = FMU_CACHE.root
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix=f".extract-{os.getpid()}-", dir=root)
+    except OSError:
+        return None
+    try:
+        _extract(name, path, md, tmp)
+        library = _link_library(root, Path(tmp), md.coSimulation.modelIdentifier)
+        (Path(tmp) / _MANIFEST).write_text(json.dumps({"fmu": str(path), "library": library,
+                                                      "files": _files_of(Path(tmp))}))
+        try:
+            os.rename(tmp, root / digest)
+        except OSError:                       # another process put it there first
+            pass
+    except OSError:
+        return None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    cached = _cached_folder(digest)
+    FMU_CACHE.trim()
+    if cached is None:
+        return None
+    _share_library(_library(Path(cached[0]), md.coSimulation.modelIdentifier), library, own=False)
+    return cached[0]
+
+
+def _extract_privately(name: str, path: Path, md) -> str:
+    """Extract an FMU file into this process's own temporary folder (removed at exit)."""
+    if not _EXTRACT_ROOT:
+        remove_dead_tempdirs("cosim_fmus_")               # what killed processes left
+        _EXTRACT_ROOT.append(owned_tempdir("cosim_fmus_"))
+        atexit.register(shutil.rmtree, _EXTRACT_ROOT[0], True)
+    unzip = os.path.join(_EXTRACT_ROOT[0], f"{len(_EXTRACTED)}_{path.stem}")
+    try:
+        _extract(name, path, md, unzip)
+    except BaseException:
+        shutil.rmtree(unzip, ignore_errors=True)
+        raise
+    lib = _library(Path(unzip), md.coSimulation.modelIdentifier)
+    _share_library(lib, _file_sha256(lib) if lib.is_file() else None, own=True)
+    return unzip
+
+
+def _extract(name: str, path: Path, md, unzip: str) -> None:
+    """Unzip an FMU file into ``unzip`` and check that pythonfmu's export library can run it."""
+    try:
+        extract(str(path), unzipdir=unzip)
+    except Exception as exc:
+        raise ConfigurationError(f"{name}: {str(path)!r} is not a readable FMU: {exc}") from exc
+    problem = _pythonfmu_problem(Path(unzip))
+    if problem:
+        raise ConfigurationError(f"{name}: {str(path)!r} {problem}")
 
 
 def _is_pythonfmu(unzip: Path) -> bool:
@@ -1556,10 +1681,36 @@ def _pythonfmu_problem(unzip: Path) -> str | None:
     return None
 
 
-_LIBRARIES: dict[str, Path] = {}
+_LIBRARIES: dict[str, Path] = {}              # sha256 of an FMU binary -> the first file of it this process uses
 
 
-def _share_library(unzip: Path, model_identifier: str) -> None:
+def _library(unzip: Path, model_identifier: str) -> Path:
+    return unzip / "binaries" / "linux64" / f"{model_identifier}.so"
+
+
+def _link_library(root: Path, unzip: Path, model_identifier: str) -> str | None:
+    """Make an FMU binary being extracted into the cache a hard link to ``root/.libraries/SHA256.so``
+    (made from it if it is not there), so that byte-identical binaries of every FMU in the cache are
+    one file, the one a process loads (see :func:`_share_library`); the binary's SHA-256, or None."""
+    lib = _library(unzip, model_identifier)
+    if not lib.is_file():
+        return None
+    digest = _file_sha256(lib)
+    store = root / ".libraries" / f"{digest}.so"
+    store.parent.mkdir(exist_ok=True)
+    try:
+        os.link(lib, store)
+    except FileExistsError:
+        aside = lib.with_name(f".{lib.name}.link")
+        try:
+            os.link(store, aside)
+            os.replace(aside, lib)
+        except FileNotFoundError:             # removed by a trim meanwhile: keep the copy
+            pass
+    return digest
+
+
+def _share_library(lib: Path, digest: str | None, own: bool) -> None:
     """Make byte-identical FMU binaries one file, so the process loads one library.
 
     Our FMUs' ``binaries/linux64/ID.so`` is the shim (``fmu_runtime/status_shim.c``), the
@@ -1568,14 +1719,15 @@ def _share_library(unzip: Path, model_identifier: str) -> None:
     without a C compiler, ``ID.so`` is the export library itself: loaded once per FMU
     file, each copy runs pythonfmu's exit-time finaliser, which reads memory the C++
     runtime has already freed; with several copies that corrupts the heap at exit.
-    dlopen of a hard link to an already loaded file returns the loaded library.
+    dlopen of a hard link to an already loaded file returns the loaded library. In the FMU
+    cache the binaries are one file already (:func:`_link_library`) and are only noted here;
+    in a folder of this process's own (``own``) the binary ``lib`` is replaced by a hard link to
+    the first one of the same SHA-256 ``digest``.
     """
-    lib = unzip / "binaries" / "linux64" / f"{model_identifier}.so"
-    if not lib.is_file():
+    if digest is None:
         return
-    digest = hashlib.sha256(lib.read_bytes()).hexdigest()
     first = _LIBRARIES.setdefault(digest, lib)
-    if first != lib:
+    if own and first != lib:
         try:
             lib.unlink()
             os.link(first, lib)

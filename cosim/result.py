@@ -6,6 +6,8 @@ import csv
 import json
 import math
 import queue
+import signal
+import sys
 import threading
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -23,6 +25,9 @@ _FROM_DATATYPE = {"double": "Real", "integer": "Integer", "boolean": "Boolean", 
 
 #: doubles formatted at a time when a result is written (32 MiB of them)
 _BLOCK_DOUBLES = 1 << 22
+#: at most this many values in a block are formatted in Python unless polars is loaded already
+#: (the same bytes; importing polars costs about 0.15 s and 40 MiB)
+SMALL_WRITE = 100_000
 
 
 class Result:
@@ -122,8 +127,8 @@ class Result:
         recorded values bit for bit. An Integer or Enumeration is written as a whole number
         (``3``), a Boolean as ``true`` or ``false``, a String as its text, in double quotes
         when it holds a comma, a quote (written twice) or a line break (RFC 4180), an empty
-        String as ``""``. Formatted by polars, in blocks of rows, so the memory taken stays
-        about that of one block.
+        String as ``""``. Formatted in blocks of rows (by polars for large ones), so the memory
+        taken stays about that of one block.
         """
         path = Path(path)
         names = ["time"] + self.names
@@ -215,7 +220,7 @@ def _looks_like(column) -> str:
 
 def _series(name: str, values: np.ndarray, type_: str, strings: Sequence[str]):
     """A polars column of a result's values (doubles, see :class:`Result`) written as ``type_``."""
-    import polars as pl
+    pl = _polars()
 
     if type_ == "Real":
         return pl.Series(name, np.ascontiguousarray(values))
@@ -227,17 +232,81 @@ def _series(name: str, values: np.ndarray, type_: str, strings: Sequence[str]):
 def _write_rows(f, names: Sequence[str], time, data, columns, r0: int, r1: int, header: bool,
                 types: Sequence[str] | None = None, strings: Sequence[str] = ()) -> None:
     """Rows ``r0 .. r1 - 1`` of ``time`` and ``data[:, columns]`` as CSV into the binary file ``f``
-    (the header ``names`` first if ``header``), formatted by polars in blocks of rows; with no
-    rows, the header alone. ``types[i]`` is the type of ``data[:, i]`` (default all Real)."""
-    import polars as pl
-
+    (the header ``names`` first if ``header``), in blocks of rows; with no rows, the header alone.
+    ``types[i]`` is the type of ``data[:, i]`` (default all Real). Formatted by polars if it is
+    loaded, or for a block of more than :data:`SMALL_WRITE` values in the main thread; else in
+    Python (:func:`_python_rows`, the same bytes)."""
     block = max(1, _BLOCK_DOUBLES // len(names))             # rows per block
     for start in range(r0, max(r0 + 1, r1), block):
         stop = min(start + block, r1)
+        first = header and start == r0
+        if "polars" not in sys.modules and ((stop - start) * len(names) <= SMALL_WRITE
+                                            or threading.current_thread() is not threading.main_thread()):
+            f.write(_python_rows(names, time, data, columns, start, stop, first, types, strings))
+            continue
+        pl = _polars()
         frame = pl.DataFrame([pl.Series(names[0], time[start:stop])]
                              + [_series(n, data[start:stop, j], "Real" if types is None else types[j], strings)
                                 for n, j in zip(names[1:], columns)])
-        frame.write_csv(f, include_header=header and start == r0, line_terminator="\n")
+        frame.write_csv(f, include_header=first, line_terminator="\n")
+
+
+def _polars():
+    """polars, imported; in the main thread, Python's signal handlers are put back in front of the
+    SIGINT hook polars installs when first imported (it aborts its writing with KeyboardInterrupt)."""
+    if "polars" in sys.modules or threading.current_thread() is not threading.main_thread():
+        import polars
+        return polars
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    import polars
+    for sig, handler in handlers.items():
+        if handler is not None:
+            signal.signal(sig, handler)
+    return polars
+
+
+def _real_text(x: float) -> str:
+    """A double as polars writes it: ``repr``'s shortest digits, positional from 1e-5 to below 1e16,
+    else ``1e-7`` / ``1e+20``; ``NaN``, ``inf``, ``-inf``."""
+    if x != x:
+        return "NaN"
+    text = repr(x)
+    mantissa, e, exponent = text.partition("e")
+    if not e:
+        return text
+    n = int(exponent)
+    if n == -5:                                   # repr: 1e-05, polars: 0.00001
+        sign, digits = ("-", mantissa[1:]) if mantissa.startswith("-") else ("", mantissa)
+        return f"{sign}0.0000{digits.replace('.', '')}"
+    return f"{mantissa}e{'+' if n > 0 else '-'}{abs(n)}"
+
+
+def _quoted(text: str) -> str:
+    """A CSV field as polars writes it: in double quotes (a quote written twice) when it is empty or
+    holds a comma, a quote or a line break."""
+    if text == "" or any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def _python_rows(names, time, data, columns, r0: int, r1: int, header: bool, types, strings) -> bytes:
+    """Rows ``r0 .. r1 - 1`` as :func:`_write_rows` writes them, formatted in Python."""
+    cells = [[_real_text(t) for t in time[r0:r1].tolist()]]
+    for j in columns:
+        values = data[r0:r1, j]
+        type_ = "Real" if types is None else types[j]
+        if type_ == "Real":
+            cells.append([_real_text(v) for v in values.tolist()])
+        elif type_ in ("Integer", "Enumeration"):
+            cells.append([str(v) for v in values.astype(np.int64).tolist()])
+        elif type_ == "Boolean":
+            cells.append(["true" if v != 0 else "false" for v in values.tolist()])
+        else:
+            cells.append([_quoted(strings[int(c)]) for c in values.tolist()])
+    lines = [",".join(row) + "\n" for row in zip(*cells)]
+    if header:
+        lines.insert(0, ",".join(_quoted(n) for n in names) + "\n")
+    return "".join(lines).encode()
 
 
 class CsvStream:

@@ -706,13 +706,15 @@ class StopSignals:
     ends the process at once, as without these handlers. The first signal prints ``note``
     of the innermost :meth:`deferred`. The previous handlers are
     restored on leaving; a signal that was ignored (SIG_IGN) stays ignored. In a thread
-    other than the main one nothing is installed.
+    other than the main one nothing is installed. ``load_polars``: import polars first (which
+    writes large result files), so that its SIGINT hook is behind these handlers.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, load_polars: bool = True):
         self.signum: int | None = None
+        self.load_polars = load_polars
         self._notes: list[str] = []
         self._previous: dict[int, Any] = {}
 
@@ -720,9 +722,11 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
             # polars (which writes result.csv) puts a SIGINT handler of its own in front of Python's
             # when first imported, and then aborts its writing with KeyboardInterrupt: imported
-            # here, before ours, it never sees the signal
-            with contextlib.suppress(ImportError):
-                import polars  # noqa: F401
+            # here, before ours, it never sees the signal (a short run's result.csv is written
+            # without it: load_polars False)
+            if self.load_polars:
+                with contextlib.suppress(ImportError):
+                    import polars  # noqa: F401
             for sig in self.SIGNALS:
                 previous = signal.getsignal(sig)
                 if previous is signal.SIG_IGN:

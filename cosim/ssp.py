@@ -28,13 +28,11 @@ chooses (libcosim: Jacobi); the experiment's Gauss-Seidel order is not part of S
 from __future__ import annotations
 
 import errno
-import fcntl
 import hashlib
 import json
 import math
 import os
 import re
-import shutil
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -44,6 +42,7 @@ from lxml import etree
 
 from cosim.archives import check_archive
 from cosim.build import DEFAULT_OUT
+from cosim.caches import SSP_CACHE
 from cosim.coupling import Linear, ValueMap
 from cosim.experiments import Experiment
 from cosim.hosts import HostError, System, _libcosim, _step_ns, load_system, record_libcosim, value_text
@@ -840,34 +839,21 @@ def load_ssp(path: Path | str, *, step: float | None = None, extract_to: Path | 
     return replace(exp, connections=tuple(connections))
 
 
-# --- the SSP cache: the FMUs of the archives that load_ssp read ------------------------------
+# --- the SSP cache: the FMUs of the archives that load_ssp read (cosim.caches) ----------------
 #: the most bytes the SSP cache keeps (``$COSIM_SSP_CACHE_MB`` MiB if set): past it, the archives
 #: used least recently are removed
-SSP_CACHE_LIMIT = 256 * 2**20
+SSP_CACHE_LIMIT = SSP_CACHE.default
 
 
 def ssp_cache_limit() -> int:
     """The SSP cache's bound [bytes]: ``$COSIM_SSP_CACHE_MB`` MiB, else :data:`SSP_CACHE_LIMIT`."""
-    text = os.environ.get("COSIM_SSP_CACHE_MB", "").strip()
-    if not text:
-        return SSP_CACHE_LIMIT
-    try:
-        mib = float(text)
-    except ValueError:
-        mib = -1.0
-    if not (mib >= 0 and mib < 2**40):
-        raise ConfigurationError(f"COSIM_SSP_CACHE_MB={text!r}: give the SSP cache's size in MiB, a number >= 0")
-    return int(mib * 2**20)
-
-_CACHE_HELD: dict[str, int] = {}         # cache folder -> descriptor of its shared lock, for this process
+    return SSP_CACHE.limit()
 
 
 def ssp_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/ssp`` (``~/.cache`` without it): a folder per archive
     content (16 hex digits of its SHA-256) holding its FMUs as :func:`load_ssp` extracted them."""
-    from cosim.master import _cache_dir
-
-    return _cache_dir() / "ssp"
+    return SSP_CACHE.root
 
 
 def _cache_entry(archive: Path) -> Path:
@@ -878,81 +864,21 @@ def _cache_entry(archive: Path) -> Path:
         for chunk in iter(lambda: f.read(2**20), b""):
             digest.update(chunk)
     folder = ssp_cache_dir() / digest.hexdigest()[:16]
-    while str(folder) not in _CACHE_HELD:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
-        fcntl.flock(fd, fcntl.LOCK_SH)
-        try:
-            same = os.stat(folder).st_ino == os.fstat(fd).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:                                  # not removed while the lock was awaited
-            _CACHE_HELD[str(folder)] = fd
-        else:
-            os.close(fd)
-    os.utime(folder)
+    SSP_CACHE.hold(folder, make=True)
     return folder
 
 
 def ssp_cache_entries() -> list[tuple[Path, int, float]]:
     """The cache's folders as ``(folder, bytes, last use [s since the epoch])``, least recently used first."""
-    root = ssp_cache_dir()
-    if not root.is_dir():
-        return []
-    out = []
-    for folder in root.iterdir():
-        if folder.is_dir() and not folder.is_symlink() and not folder.name.startswith("."):
-            size = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file() and not f.is_symlink())
-            out.append((folder, size, folder.stat().st_mtime))
-    return sorted(out, key=lambda e: e[2])
-
-
-def _remove_entry(folder: Path) -> bool:
-    """Remove a cache folder unless a process holds it (one using it now, this one included)."""
-    if str(folder) in _CACHE_HELD:
-        return False
-    try:
-        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC | os.O_NOFOLLOW)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        aside = folder.with_name(f".removed-{os.getpid()}-{folder.name}")
-        os.rename(folder, aside)                  # a process waiting for the folder finds it gone
-        shutil.rmtree(aside, ignore_errors=True)
-        return True
-    except OSError:                               # held by a process using it
-        return False
-    finally:
-        os.close(fd)
+    return SSP_CACHE.entries()
 
 
 def trim_ssp_cache(limit: int | None = None) -> list[Path]:
     """Remove the least recently used cache folders until the cache holds at most ``limit`` bytes
     (default :func:`ssp_cache_limit`); folders in use are kept. Returns the folders removed."""
-    from cosim.leftovers import pid_alive
-
-    limit = ssp_cache_limit() if limit is None else limit
-    root = ssp_cache_dir()
-    for aside in root.glob(".removed-*") if root.is_dir() else ():   # a removal a kill cut short
-        pid = aside.name.split("-")[1]
-        if pid.isdigit() and not pid_alive(int(pid)):
-            shutil.rmtree(aside, ignore_errors=True)
-    entries = ssp_cache_entries()
-    total = sum(size for _, size, _ in entries)
-    removed = []
-    for folder, size, _ in entries:
-        if total <= limit:
-            break
-        if _remove_entry(folder):
-            total -= size
-            removed.append(folder)
-    return removed
+    return SSP_CACHE.trim(limit)
 
 
 def clear_ssp_cache() -> tuple[list[Path], list[Path]]:
     """Remove every cache folder not in use: ``(removed, kept because in use)``."""
-    removed, kept = [], []
-    for folder, _, _ in ssp_cache_entries():
-        (removed if _remove_entry(folder) else kept).append(folder)
-    return removed, kept
+    return SSP_CACHE.clear()

@@ -1,7 +1,7 @@
 """What a killed process leaves is removed by the next one; the SSP cache is bounded and can be cleared.
 
-* ``cosim run`` killed with SIGKILL leaves its ``cosim_fmus_PID_*`` extraction folder in the
-  temporary folder; the next run removes it (the process is gone, its lock on the folder free),
+* ``cosim run`` killed with SIGKILL, where the FMU cache cannot be written, leaves its
+  ``cosim_fmus_PID_*`` extraction folder in the temporary folder; the next run removes it (the process is gone, its lock on the folder free),
   and never the folder of a process that lives.
 * ``.DIR.partial-PID-*``, ``.DIR.old-PID-*`` and ``.DIR.result-PID.csv`` beside an output folder,
   left by a killed process, are removed by the next run into the folder.
@@ -57,7 +57,9 @@ def killed(proc: subprocess.Popen) -> None:
 
 def test_the_next_run_removes_the_extraction_folder_of_a_killed_run(fmus, tmp_path):
     tmpdir, err = tmp_path / "tmp", tmp_path / "killed.err"
-    environ = env(tmpdir)
+    (tmp_path / "cache" / "sliding-mode-neuro-fmi").mkdir(parents=True)
+    (tmp_path / "cache" / "sliding-mode-neuro-fmi" / "fmus").write_text("")   # no FMU cache: extracted per run
+    environ = env(tmpdir, XDG_CACHE_HOME=str(tmp_path / "cache"))
     with err.open("w") as f:
         proc = subprocess.Popen(COSIM + ["run", "belt-sigmoid", "--stop-time", "30", "--out", str(tmp_path / "a")],
                                 cwd=ROOT, stdout=subprocess.DEVNULL, stderr=f, env=environ,

@@ -1,0 +1,172 @@
+"""What ``cosim run`` does at its start: the modules it imports and the FMU cache.
+
+* A short ``cosim run`` imports neither matplotlib (only ``--plot``), nor Dask (sweeps and
+  studies), nor polars (a short run's result.csv is formatted in Python: the same bytes),
+  nor scipy or pandas.
+* FMUs are extracted once into ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmus/SHA256`` and the
+  folder is reused by the next process; a changed FMU file gets a folder of its own, an
+  extracted copy whose files were changed is extracted again; processes extracting one FMU at
+  once all run from one whole folder; the cache is bounded (``$COSIM_FMU_CACHE_MB``) and
+  ``cosim cache clear`` empties it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import random
+import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.build import ROOT
+
+PROBE = """
+import sys, time
+from pathlib import Path
+from cosim.master import Master, _open_fmu
+go = Path(sys.argv[2]) if len(sys.argv) > 2 else None
+while go is not None and not go.exists():
+    time.sleep(0.005)
+print(_open_fmu("T", Path(sys.argv[1]))[0])
+print(Master({"T": sys.argv[1]}).run(0.001).status)
+"""
+
+
+def env(tmp_path: Path, **more) -> dict:
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    return {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "TMPDIR": str(tmp_path / "tmp"), **more}
+
+
+def probe(fmu: Path, environ: dict) -> Path:
+    """The extraction folder a new process opens ``fmu`` from (it runs the FMU for 1 ms)."""
+    done = subprocess.run([sys.executable, "-c", PROBE, str(fmu)], cwd=ROOT, capture_output=True, text=True,
+                          env=environ, timeout=300)
+    assert done.returncode == 0, done.stderr
+    folder, status = done.stdout.split()
+    assert status == "ok"
+    return Path(folder)
+
+
+def variant(src: Path, dst: Path, text: str) -> Path:
+    """A copy of an FMU with one more file (other content, so another cache folder)."""
+    with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as b:
+        for info in a.infolist():
+            b.writestr(info, a.read(info))
+        b.writestr("documentation/variant.txt", text)
+    return dst
+
+
+def fmu_cache(tmp_path: Path) -> Path:
+    return tmp_path / "cache" / "sliding-mode-neuro-fmi" / "fmus"
+
+
+def entries(tmp_path: Path) -> list[str]:
+    root = fmu_cache(tmp_path)
+    return sorted(p.name for p in root.iterdir() if not p.name.startswith(".")) if root.is_dir() else []
+
+
+def test_a_short_run_imports_neither_plotting_nor_dask_nor_polars(fmus, tmp_path):
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "cosim.cli", "run", "belt-sigmoid",
+                           "--stop-time", "0.001", "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True,
+                          text=True, env=env(tmp_path), timeout=300)
+    assert done.returncode == 0, done.stderr
+    imported = {line.rsplit("|", 1)[1].strip() for line in done.stderr.splitlines()
+                if line.startswith("import time:") and "|" in line}
+    assert {"numpy", "fmpy", "cosim.master"} <= imported            # the probe sees the imports
+    heavy = {m for m in imported if m.split(".")[0] in ("matplotlib", "dask", "distributed", "polars", "scipy",
+                                                           "pandas")}
+    assert heavy == set()
+    assert (tmp_path / "out" / "result.csv").read_text().startswith("time,")
+
+
+def test_result_csv_formatted_in_python_has_the_bytes_polars_writes():
+    import polars as pl
+
+    from cosim.result import _python_rows, _series
+
+    rng = random.Random(7)
+    reals = [struct.unpack("d", struct.pack("Q", rng.getrandbits(64)))[0] for _ in range(5000)]
+    reals += [0.0, -0.0, 1e-5, -1.5e-5, 1e-4, 1e-7, 1e15, 1e16, 123.25, float("nan"), float("inf"),
+              -float("inf"), 5e-324, 1.7976931348623157e308]
+    n = len(reals)
+    strings = ["", "a", "a,b", 'say "x"', "two\nlines", "cr\r", " padded ", "é"]
+    data = np.column_stack([reals, np.arange(n) % 9 - 4, np.arange(n) % 2, np.arange(n) % len(strings)])
+    types, names = ["Real", "Integer", "Boolean", "String"], ["time", "A.x", "A.n", "A.on", "A.label, text"]
+    time = np.arange(n) * 1e-4
+    ours = _python_rows(names, time, data, [0, 1, 2, 3], 0, n, True, types, strings)
+    theirs = io.BytesIO()
+    pl.DataFrame([pl.Series("time", time)] + [_series(c, data[:, j], types[j], strings)
+                                              for c, j in zip(names[1:], range(4))]
+                 ).write_csv(theirs, include_header=True, line_terminator="\n")
+    assert ours == theirs.getvalue()
+
+
+def test_a_second_process_reuses_the_extracted_fmu_and_a_changed_one_is_extracted_again(fmus, tmp_path):
+    fmu = tmp_path / "T.fmu"
+    fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes())
+    environ = env(tmp_path)
+    first = probe(fmu, environ)
+    assert first.parent == fmu_cache(tmp_path) and first.name == hashlib.sha256(fmu.read_bytes()).hexdigest()
+    description = first / "modelDescription.xml"
+    inode = description.stat().st_ino
+    assert probe(fmu, environ) == first and description.stat().st_ino == inode      # not extracted again
+    assert not list((tmp_path / "tmp").iterdir())                   # nothing extracted per process
+    # a user edits the extracted copy: the next process extracts the FMU again
+    description.write_bytes(description.read_bytes() + b"\n")
+    assert probe(fmu, environ) == first
+    assert description.stat().st_ino != inode and description.read_bytes() == \
+        zipfile.ZipFile(fmu).read("modelDescription.xml")
+    # a rebuilt FMU file (other content) is extracted into a folder of its own
+    variant(Path(fmus["Trajectory"]), fmu, "rebuilt")
+    assert probe(fmu, environ).name == hashlib.sha256(fmu.read_bytes()).hexdigest() != first.name
+
+
+def test_processes_extracting_one_fmu_at_once_all_run_from_one_folder(fmus, tmp_path):
+    fmu = tmp_path / "T.fmu"
+    fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes())
+    go = tmp_path / "go"
+    procs = [subprocess.Popen([sys.executable, "-c", PROBE, str(fmu), str(go)], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env(tmp_path)) for _ in range(3)]
+    go.write_text("")                                               # all of them start extracting now
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0], [e for _, e in outs]
+    folders = {out.split()[0] for out, _ in outs}
+    assert len(folders) == 1 and all(out.split()[1] == "ok" for out, _ in outs)
+    assert sorted(p.name for p in fmu_cache(tmp_path).iterdir()) == [".libraries", Path(folders.pop()).name]
+
+
+def test_the_fmu_cache_is_bounded_and_cache_clear_empties_it(fmus, tmp_path):
+    copies = [variant(Path(fmus["Trajectory"]), tmp_path / f"T{i}.fmu", f"variant {i}") for i in range(3)]
+    digest = [hashlib.sha256(c.read_bytes()).hexdigest() for c in copies]
+    probe(copies[0], env(tmp_path))
+    size = sum(f.stat().st_size for f in (fmu_cache(tmp_path) / digest[0]).rglob("*") if f.is_file())
+    cut_short = fmu_cache(tmp_path) / ".extract-999999999-x"       # a killed process's half-extracted folder
+    (cut_short / "resources").mkdir(parents=True)
+    limit = env(tmp_path, COSIM_FMU_CACHE_MB=str(2.5 * size / 2**20))
+    for i in (1, 0, 2):                                             # copy 1 is then the least recently used
+        probe(copies[i], limit)
+    assert entries(tmp_path) == sorted([digest[0], digest[2]]) and not cut_short.exists()
+    cosim = [sys.executable, "-m", "cosim.cli", "cache"]
+    info = subprocess.run(cosim + ["info"], cwd=ROOT, capture_output=True, text=True, env=limit)
+    assert info.returncode == 0 and f"{fmu_cache(tmp_path)}: 2 extracted FMUs" in info.stdout, info.stdout
+    assert "$COSIM_FMU_CACHE_MB" in info.stdout
+    clear = subprocess.run(cosim + ["clear"], cwd=ROOT, capture_output=True, text=True, env=limit)
+    assert clear.returncode == 0 and f"{fmu_cache(tmp_path)}: removed 2 extracted FMUs" in clear.stdout
+    assert entries(tmp_path) == [] and not list((fmu_cache(tmp_path) / ".libraries").iterdir())
+
+
+@pytest.mark.parametrize("value", ["lots", "-1"])
+def test_a_bad_fmu_cache_bound_is_one_line(fmus, tmp_path, value):
+    done = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "belt-pulse", "--stop-time", "0.001",
+                           "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True,
+                          env=env(tmp_path, COSIM_FMU_CACHE_MB=value), timeout=300)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"COSIM_FMU_CACHE_MB={value!r}: give the FMU cache's size in MiB" in lines[0], lines
