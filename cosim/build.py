@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import functools
 import hashlib
+import importlib.util
 import json
 import os
 import re
@@ -52,7 +54,6 @@ from xml.etree import ElementTree as ET
 import cosim
 from cosim.caches import cache_dir
 from cosim.files import replaced
-from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source
 
 ROOT = Path(__file__).resolve().parent.parent
 #: fmus/ of the source checkout (an installed copy builds into ./fmus)
@@ -146,9 +147,13 @@ FMU_SOURCES = {
 
 
 # --- what an FMU carries ----------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
 def _pythonfmu_dir() -> Path:
-    import pythonfmu.fmi2slave
-    return Path(pythonfmu.fmi2slave.__file__).resolve().parent
+    """pythonfmu's package folder, found without importing it (its builder imports much)."""
+    spec = importlib.util.find_spec("pythonfmu")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError("No module named 'pythonfmu'", name="pythonfmu")
+    return Path(spec.submodule_search_locations[0]).resolve()
 
 
 def _module_file(module: str, roots: tuple[str, ...], root: Path = ROOT) -> Path | None:
@@ -328,6 +333,12 @@ def _export_library() -> Path:
     return _pythonfmu_dir() / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
 
 
+def _entry_file() -> Path:
+    """``fmu_runtime/pythonfmu_entry.py``, found without importing fmu_runtime (which imports pythonfmu)."""
+    spec = importlib.util.find_spec("fmu_runtime")
+    return Path(spec.submodule_search_locations[0]) / "pythonfmu_entry.py"
+
+
 def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     """SHA-256 (hex) of what makes the FMU: its modules, the shim, the export library, this builder.
 
@@ -348,7 +359,7 @@ def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     add("export library", _export_library().read_bytes())
     add("shim", SHIM_SOURCE.read_bytes() if shim else b"none")
     add("builder", Path(__file__).read_bytes())
-    add("entry", Path(entry_source.__code__.co_filename).read_bytes())
+    add("entry", _entry_file().read_bytes())
     return h.hexdigest()
 
 
@@ -485,6 +496,8 @@ def _stage(source: FmuSource, stamp: str, resources: Path) -> str:
         if not init.exists():
             init.write_text("")
     (base / "__init__.py").write_text(_bundle_init(source, stamp))
+    from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source   # (imports pythonfmu)
+
     entry = entry_module_name(package)
     (resources / f"{entry}.py").write_text(entry_source(package, source.module, source.name))
     (resources / "slavemodule.txt").write_text(entry)

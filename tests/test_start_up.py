@@ -170,3 +170,34 @@ def test_a_bad_fmu_cache_bound_is_one_line(fmus, tmp_path, value):
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and f"COSIM_FMU_CACHE_MB={value!r}: give the FMU cache's size in MiB" in lines[0], lines
+
+
+def test_the_staleness_check_reads_a_modules_imports_once_per_content(tmp_path, monkeypatch):
+    import cosim.build as build
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    source = (ROOT / "examples" / "own-system" / "stage_fmu.py").read_text()
+    (tmp_path / "user").mkdir()
+    module = tmp_path / "user" / "stage_fmu.py"
+    module.write_text(source)
+    spec = build.source_from_spec(f"{module}:Stage")
+    monkeypatch.setattr(build, "_REACHED", {})
+    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
+    first = build.closure(spec)
+    assert (tmp_path / "cache" / "sliding-mode-neuro-fmi" / "imports.json").is_file()
+
+    def parse_not_allowed(*args, **kwargs):
+        raise AssertionError("a module was parsed again")
+
+    # a new process: nothing memoised in memory, the file says what each module imports
+    monkeypatch.setattr(build, "_REACHED", {})
+    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
+    with monkeypatch.context() as m:
+        m.setattr(build, "_imports", parse_not_allowed)
+        assert build.closure(spec) == first
+    # the module's content changes (one more bundled import): it is read again
+    (tmp_path / "user" / "helper.py").write_text("GAIN = 2.0\n")
+    module.write_text("from helper import GAIN  # noqa: F401\n" + source)
+    monkeypatch.setattr(build, "_REACHED", {})
+    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
+    assert set(build.closure(build.source_from_spec(f"{module}:Stage"))) == set(first) | {"helper"}
