@@ -326,6 +326,67 @@ def run_cli(name, stop_time):
         return time.perf_counter() - t0
 
 
+_PEAK_WRAPPER = """import atexit, os, runpy, sys
+def peak():
+    with open('/proc/self/status') as f:
+        kib = next(int(line.split()[1]) for line in f if line.startswith('VmHWM:'))
+    with open(os.environ['BENCH_PEAK_FILE'], 'w') as f:
+        f.write(str(kib))
+atexit.register(peak)
+sys.argv = ['cosim', *sys.argv[1:]]
+if os.environ.get('BENCH_POLARS_FIRST'):
+    os.environ.setdefault('POLARS_MAX_THREADS', '1')     # as cosim run sets it before importing polars
+    import polars
+runpy.run_module('cosim.cli', run_name='__main__', alter_sys=True)
+"""
+
+
+def _start_process(args, environ):
+    """(wall seconds, peak RSS [MiB]) of one process ``python -m cosim.cli ARGS`` run to its end.
+
+    The peak is the process's own (``VmHWM`` at exit): a child's ``ru_maxrss`` also counts the
+    memory of the parent it was forked from."""
+    with tempfile.TemporaryDirectory(prefix="bench_peak_") as tmp:
+        peak = Path(tmp) / "peak"
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", _PEAK_WRAPPER, *args], cwd=ROOT, capture_output=True,
+                              env={**environ, "BENCH_PEAK_FILE": str(peak)})
+        wall = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise RuntimeError(f"cosim {' '.join(args)} failed: {done.stderr.decode().strip()}")
+        return wall, int(peak.read_text()) / 1024
+
+
+def start_up(runs=5, name="belt-sigmoid", stop_time=0.001):
+    """(s): ``cosim run NAME --stop-time 0.001`` as whole processes, interleaved: ``cosim --version``;
+    the run with an empty FMU cache (every FMU extracted), with the cache warm, and warm with polars
+    imported first (what a start cost before: a run of more than 1000 rows still imports it).
+    Returns ``{row: [(wall [s], peak RSS [MiB]), ...]}``. The children write bytecode as a user's
+    Python does (PYTHONDONTWRITEBYTECODE unset)."""
+    from cosim.caches import cache_dir
+
+    environ = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    stepper = sorted(cache_dir().glob("stepper-*.so"))           # compiled once: not part of a start
+    with tempfile.TemporaryDirectory(prefix="bench_start_") as tmp:
+        run = ["run", name, "--stop-time", repr(stop_time), "--out", str(Path(tmp) / "out")]
+        warm = {**environ, "XDG_CACHE_HOME": str(Path(tmp) / "warm")}
+        rows = {"cosim --version": (["--version"], warm), "run, FMU cache cold": (run, None),
+                "run, FMU cache warm": (run, warm),
+                "run, warm, polars imported too": (run, {**warm, "BENCH_POLARS_FIRST": "1"})}
+        _start_process(run, warm)                                  # fills the warm cache (and bytecode)
+        out: dict[str, list] = {row: [] for row in rows}
+        for i in range(runs):
+            for row, (args, environ_i) in rows.items():
+                if environ_i is None:                              # a new empty FMU cache
+                    cold = Path(tmp) / f"cold{i}" / "sliding-mode-neuro-fmi"
+                    cold.mkdir(parents=True)
+                    for lib in stepper:
+                        (cold / lib.name).write_bytes(lib.read_bytes())
+                    environ_i = {**environ, "XDG_CACHE_HOME": str(cold.parent)}
+                out[row].append(_start_process(args, environ_i))
+    return out
+
+
 def recording_share(name, runs=7):
     """(r): of an in-process ``cosim run NAME`` over the full stop time (the run recording every step,
     result.csv written while it runs as ``cosim run`` does, then metrics.json written and the files
@@ -397,7 +458,7 @@ def run_omsimulator(python, name, stop_time):
         return float(done.stdout.strip().splitlines()[-1])
 
 
-SECTIONS = ("chost", "pervar", "fmpy", "cli", "write", "oms", "breakdown", "instantiation", "memory")
+SECTIONS = ("chost", "pervar", "fmpy", "cli", "write", "oms", "breakdown", "instantiation", "memory", "startup")
 CLI_SHORT = {"belt-sigmoid": 0.3, "piezo-sine": 0.4}     # the short `cosim run` of the end-to-end rows
 
 
@@ -588,6 +649,13 @@ def main(argv=None):
         same, new = instantiation()
         print(f"\ninstantiation: belt loop (3 FMUs) made, initialised, stepped once and freed, median of 200: "
               f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
+    if "startup" not in args.skip:
+        print(f"\nstart-up (s): `cosim run belt-sigmoid --stop-time 0.001` as a process, "
+              f"{max(args.cli_repeat, 3)} interleaved rounds: wall time and peak RSS, median [min, max]")
+        for row, xs in start_up(runs=max(args.cli_repeat, 3)).items():
+            walls, rss = [x[0] for x in xs], [x[1] for x in xs]
+            print(f"  {row:<32} {statistics.median(walls):6.3f} s [{min(walls):.3f}, {max(walls):.3f}]   "
+                  f"{statistics.median(rss):5.1f} MiB [{min(rss):.1f}, {max(rss):.1f}]")
     if "memory" not in args.skip:
         short, long = memory_probe()
         print(f"\nmemory: 3 s belt run recorded every step: peak RSS {short['peak_rss_mib']:.1f} MiB; "
