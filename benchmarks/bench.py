@@ -458,7 +458,8 @@ def run_omsimulator(python, name, stop_time):
         return float(done.stdout.strip().splitlines()[-1])
 
 
-SECTIONS = ("chost", "pervar", "fmpy", "cli", "write", "oms", "breakdown", "instantiation", "memory", "startup")
+SECTIONS = ("chost", "pervar", "fmpy", "cli", "write", "oms", "breakdown", "instantiation", "memory", "startup",
+            "tables")
 CLI_SHORT = {"belt-sigmoid": 0.3, "piezo-sine": 0.4}     # the short `cosim run` of the end-to-end rows
 
 
@@ -640,7 +641,7 @@ def main(argv=None):
         args.skip.append("memory")
     oms_python = omsimulator_python(args.omsimulator) if "oms" not in args.skip else None
     t_start = time.perf_counter()
-    for name in args.experiments:
+    for name in args.experiments if "tables" not in args.skip else ():   # --skip tables: no experiment table
         if name not in EXPERIMENTS:
             print(f"{name}: not an experiment here (known: {', '.join(EXPERIMENTS)}), skipped")
             continue

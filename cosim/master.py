@@ -1564,8 +1564,8 @@ def _files_of(folder: Path) -> dict[str, list[int]]:
 
 def _cached_folder(digest: str) -> tuple[str, str | None] | None:
     """The FMU cache's folder of an FMU file of this SHA-256, held, and its binary's SHA-256, if it
-    is there as extracted; else None. A folder whose files were changed since it was extracted is removed (unless
-    another process holds it)."""
+    is there as extracted; else None. A folder whose files were changed since it was extracted is
+    removed (unless another process holds it)."""
     from cosim.caches import FMU_CACHE, release
 
     folder = FMU_CACHE.root / digest
