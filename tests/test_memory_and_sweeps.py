@@ -40,11 +40,13 @@ def probe(*args, timeout=600):
 
 
 # --- row 3: the recording of a long run ----------------------------------------------------
-def test_a_120_s_belt_run_recorded_every_10_ms_needs_no_more_memory_than_a_1_s_one(fmus, tmp_path):
+def test_a_120_s_belt_run_recorded_every_10_ms_needs_no_more_memory_than_a_12_s_one(fmus, tmp_path):
     """1.2 million steps, a row every 100th: 12,001 rows. Measured: 124 MiB peak against 117 MiB for
-    the same run of 1 s (of which about 47 MiB are polars' library, loaded to write result.csv), where
-    a 60 s run recorded at every step (the only way before ``--output-interval``) peaked at 668 MB."""
-    short, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "1", "--output-interval", "0.01",
+    a 1 s run that loads polars too (about 47 MiB of it, to write result.csv), where
+    a 60 s run recorded at every step (the only way before ``--output-interval``) peaked at 668 MB.
+    The run it is compared with records 1,201 rows: polars writes both (a run of at most 1000 rows
+    is written without it, 60 MiB less)."""
+    short, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "12", "--output-interval", "0.01",
                      "--out", str(tmp_path / "short"))
     out, _ = probe("cli", "run", "belt-sigmoid", "--stop-time", "120", "--output-interval", "0.01",
                    "--out", str(tmp_path / "run"))
