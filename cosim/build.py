@@ -33,7 +33,11 @@ cannot be read; an FMU in the folder that this project did not build (its
 from __future__ import annotations
 
 import ast
+import contextlib
+import functools
 import hashlib
+import importlib.util
+import json
 import os
 import re
 import shutil
@@ -48,8 +52,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import cosim
+from cosim.caches import cache_dir
 from cosim.files import replaced
-from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source
 
 ROOT = Path(__file__).resolve().parent.parent
 #: fmus/ of the source checkout (an installed copy builds into ./fmus)
@@ -143,9 +147,13 @@ FMU_SOURCES = {
 
 
 # --- what an FMU carries ----------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
 def _pythonfmu_dir() -> Path:
-    import pythonfmu.fmi2slave
-    return Path(pythonfmu.fmi2slave.__file__).resolve().parent
+    """pythonfmu's package folder, found without importing it (its builder imports much)."""
+    spec = importlib.util.find_spec("pythonfmu")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError("No module named 'pythonfmu'", name="pythonfmu")
+    return Path(spec.submodule_search_locations[0]).resolve()
 
 
 def _module_file(module: str, roots: tuple[str, ...], root: Path = ROOT) -> Path | None:
@@ -250,14 +258,44 @@ def _reached(module: str, path: Path, roots, root: Path) -> list[str]:
     key = (module, str(path), st.st_mtime_ns, st.st_size, roots, str(root))
     if key not in _REACHED:
         out = []
-        for node, target in _imports(module, path.read_text(encoding="utf-8"), roots, root):
+        for target, names in _bundled_imports(module, path, roots, root):
             out.append(target)
-            for alias in node.names:                                       # from package import submodule
-                if _module_file(f"{target}.{alias.name}", roots, root) is not None and \
+            for name in names:                                             # from package import submodule
+                if _module_file(f"{target}.{name}", roots, root) is not None and \
                         _is_package(target, roots, root):
-                    out.append(f"{target}.{alias.name}")
+                    out.append(f"{target}.{name}")
         _REACHED[key] = out
     return _REACHED[key]
+
+
+_IMPORTS_MEMO: list[dict] = []          # the memo file's table, once read in this process
+_IMPORTS_MEMO_SIZE = 4096               # its most entries (the oldest are dropped)
+
+
+def _bundled_imports(module: str, path: Path, roots, root: Path) -> list[tuple[str, list[str]]]:
+    """``(module, imported names)`` of each ``from`` import of a bundled module in ``module``'s
+    source (:func:`_imports`), memoised across processes by the SHA-256 of the source, the module's
+    name and its roots in ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/imports.json`` (parsing every
+    module an FMU bundles costs about 0.1 s at each start)."""
+    data = path.read_bytes()
+    key = hashlib.sha256("\0".join([module, str(path.name == "__init__.py"), *roots, ""]).encode()
+                         + data).hexdigest()
+    if not _IMPORTS_MEMO:
+        try:
+            _IMPORTS_MEMO.append(dict(json.loads((cache_dir() / "imports.json").read_text())))
+        except (OSError, ValueError, TypeError):
+            _IMPORTS_MEMO.append({})
+    memo = _IMPORTS_MEMO[0]
+    if key not in memo:
+        memo[key] = [(target, [a.name for a in node.names])
+                     for node, target in _imports(module, data.decode("utf-8"), roots, root)]
+        while len(memo) > _IMPORTS_MEMO_SIZE:
+            del memo[next(iter(memo))]
+        with contextlib.suppress(OSError):
+            cache_dir().mkdir(parents=True, exist_ok=True)
+            with replaced(cache_dir() / "imports.json", "w") as f:
+                json.dump(memo, f)
+    return memo[key]
 
 
 def _relative_source(module: str, source: str, roots, is_package: bool, root: Path = ROOT) -> str:
@@ -295,6 +333,12 @@ def _export_library() -> Path:
     return _pythonfmu_dir() / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
 
 
+def _entry_file() -> Path:
+    """``fmu_runtime/pythonfmu_entry.py``, found without importing fmu_runtime (which imports pythonfmu)."""
+    spec = importlib.util.find_spec("fmu_runtime")
+    return Path(spec.submodule_search_locations[0]) / "pythonfmu_entry.py"
+
+
 def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     """SHA-256 (hex) of what makes the FMU: its modules, the shim, the export library, this builder.
 
@@ -315,7 +359,7 @@ def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     add("export library", _export_library().read_bytes())
     add("shim", SHIM_SOURCE.read_bytes() if shim else b"none")
     add("builder", Path(__file__).read_bytes())
-    add("entry", Path(entry_source.__code__.co_filename).read_bytes())
+    add("entry", _entry_file().read_bytes())
     return h.hexdigest()
 
 
@@ -452,6 +496,8 @@ def _stage(source: FmuSource, stamp: str, resources: Path) -> str:
         if not init.exists():
             init.write_text("")
     (base / "__init__.py").write_text(_bundle_init(source, stamp))
+    from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source   # (imports pythonfmu)
+
     entry = entry_module_name(package)
     (resources / f"{entry}.py").write_text(entry_source(package, source.module, source.name))
     (resources / "slavemodule.txt").write_text(entry)
