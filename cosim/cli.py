@@ -713,6 +713,18 @@ def _reader_gone(stream) -> bool:
         return False
 
 
+#: top-level module of an optional dependency -> the project's extra that installs it (pyproject.toml)
+EXTRAS = {"dask": "sweep", "distributed": "sweep", "optuna": "tune", "tomli_w": "tune",
+          "libcosimpy": "interop", "fmu_manipulation_toolbox": "interop"}
+
+
+def _missing_extra(exc: BaseException) -> str | None:
+    """The extra to install when ``exc`` is the import of an optional dependency that is not installed."""
+    if not isinstance(exc, ModuleNotFoundError) or not exc.name:
+        return None
+    return EXTRAS.get(exc.name.split(".")[0])
+
+
 def main(argv=None) -> int:
     try:
         code = _main(argv)
@@ -897,6 +909,11 @@ def _main(argv=None) -> int:
             traceback.print_exc()
         if isinstance(exc, OSError) and (exc.errno == errno.ENOSPC or "(os error 28)" in str(exc)):
             print(f"cosim: error: {_disk_full(args)}", file=sys.stderr)
+            return 2
+        extra = _missing_extra(exc)
+        if extra is not None:
+            print(f"cosim: error: {args.command} needs {exc.name}, which is not installed: install the "
+                  f"project's {extra!r} extra (pip install \"sliding-mode-neuro-fmi[{extra}]\")", file=sys.stderr)
             return 2
         if isinstance(exc, (UsageError, ConfigurationError, ExperimentFileError, KeyError, OSError)):
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
