@@ -3,7 +3,7 @@
 What goes into an FMU is in ``fmu_runtime`` (the shell, the entry module, the status shim),
 ``controller_fmu`` and ``plant_models``; ``cosim build`` bundles it per FMU.
 
-The public Python API (docs/python-api.md), importable from here::
+The public Python API (docs/reference/python-api.md), importable from here::
 
     import cosim
     run = cosim.run_experiment("belt-sigmoid", {"BeltDrive.m_load": 4.0}, stop_time=1.0)

@@ -527,7 +527,7 @@ def _bundled_class(source: FmuSource, resources: Path, package: str):
         for m in added:
             sys.modules.pop(m, None)
         raise RuntimeError(f"{source.name} in {source.script} is not an FMU class: derive it from "
-                           "fmu_runtime.FmuShell (docs/your-own-plant.md)")
+                           "fmu_runtime.FmuShell (docs/tutorials/your-own-plant.md)")
     return cls, added
 
 

@@ -158,7 +158,7 @@ _TYPE_NAMES = {str: "a string", list: "an array", dict: "a table", (int, float):
 
 
 class ExperimentFileError(ValueError):
-    """An experiment file that cannot be read or does not follow the schema (docs/experiment-files.md)."""
+    """An experiment file that cannot be read or does not follow the schema (docs/reference/experiment-files.md)."""
 
 
 def shown(value, limit: int = 200) -> str:
@@ -228,7 +228,7 @@ def _flat_parameters(where: str, table: dict) -> dict[str, Any]:
 
 def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", base: Path | None = None,
                          source: str = "built-in", default_name: str = "experiment") -> Experiment:
-    """An :class:`Experiment` from the experiment-file schema (docs/experiment-files.md).
+    """An :class:`Experiment` from the experiment-file schema (docs/reference/experiment-files.md).
 
     ``base`` is the folder relative FMU paths are taken from; ``where`` names the file in errors.
     """
@@ -302,7 +302,7 @@ def experiment_from_dict(data: dict[str, Any], *, where: str = "experiment", bas
 
 
 def load_experiment(path: str | Path, *, source: str | None = None) -> Experiment:
-    """The experiment of a TOML file (schema: docs/experiment-files.md); ExperimentFileError if it is not one."""
+    """The experiment of a TOML file (schema: docs/reference/experiment-files.md); ExperimentFileError if it is not one."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8-sig")     # a byte-order mark in front is UTF-8 too
@@ -316,7 +316,7 @@ def load_experiment(path: str | Path, *, source: str | None = None) -> Experimen
         raise ExperimentFileError(f"{str(path)!r}: not valid TOML ({exc})") from None
     except RecursionError:
         raise ExperimentFileError(f"{str(path)!r}: arrays or tables nested too deeply to read: the schema "
-                                  "nests at most three levels (docs/experiment-files.md)") from None
+                                  "nests at most three levels (docs/reference/experiment-files.md)") from None
     return experiment_from_dict(data, where=str(path), base=path.parent.resolve(),
                                 source=source or str(path.resolve()), default_name=path.stem)
 

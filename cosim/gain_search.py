@@ -378,7 +378,7 @@ def write_results(result: SearchResult, out: str | os.PathLike, objective: str, 
 
 
 def experiment_file_text(experiment: Experiment, comment: str = "") -> str:
-    """The experiment as an experiment file (docs/experiment-files.md), loadable by ``cosim run``."""
+    """The experiment as an experiment file (docs/reference/experiment-files.md), loadable by ``cosim run``."""
     import tomli_w
 
     if any(len(c) > 2 for c in experiment.connections):

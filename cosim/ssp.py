@@ -1,6 +1,6 @@
 """SSP 1.0 export of an experiment: FMUs, system structure, parameter values; and any SSP 1.0
 archive read as an experiment for our master (:func:`load_ssp`; what it supports:
-docs/experiment-files.md, section SSP archives).
+docs/reference/experiment-files.md, section SSP archives).
 
 ``cosim export-ssp EXPERIMENT FILE.ssp [--set ...]`` writes one archive:
 
@@ -389,7 +389,7 @@ _TRANSFORMS = ("LinearTransformation", "BooleanMappingTransformation", "IntegerM
 
 def _unsupported(where: str, what: str) -> ConfigurationError:
     return ConfigurationError(f"{where} uses {what}, which cosim run does not support (supported: "
-                              "docs/experiment-files.md, section SSP archives)")
+                              "docs/reference/experiment-files.md, section SSP archives)")
 
 
 def _unit_table(where: str, root, prefix: str) -> dict[str, tuple]:

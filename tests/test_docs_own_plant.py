@@ -1,4 +1,4 @@
-"""docs/your-own-plant.md, run as its reader runs it: every ```sh block of the page, in order, in an
+"""docs/tutorials/your-own-plant.md, run as its reader runs it: every ```sh block of the page, in order, in an
 empty folder outside the checkout, with the project installed non-editable in a venv of its own
 (with its sweep and tune extras and pytest, as the page's install line has them), that venv's bin first on PATH.
 
@@ -27,7 +27,7 @@ import pytest
 from cosim.build import ROOT
 from tests.clean_venvs import clean_env, extra_requirements, installed_project
 
-PAGE = ROOT / "docs" / "your-own-plant.md"
+PAGE = ROOT / "docs" / "tutorials" / "your-own-plant.md"
 FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```[ \t]*$", re.M | re.S)
 FILE_LINE = re.compile(r"#\s*file:\s*(\S+)\s*$")
 RUN, SHOWN = "sh", "text"

@@ -1,4 +1,4 @@
-"""The drift identity of the e-weight w_de (docs/findings.md), checked on co-simulated runs.
+"""The drift identity of the e-weight w_de (docs/explanation/findings.md), checked on co-simulated runs.
 
 With sigma_dot by backward difference and no leakage, the update w_de += eta GB s de with
 de = sigma - C e and s = sigma_dot + D sigma sums exactly to

@@ -1,4 +1,4 @@
-"""Experiments as TOML files (docs/experiment-files.md): the built-in ones, a user's own around a
+"""Experiments as TOML files (docs/reference/experiment-files.md): the built-in ones, a user's own around a
 plant FMU given by path, and every refusal naming the file, the key and what is accepted."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """``cosim tune`` (cosim.gain_search): a seeded search over a controller's gains.
 
-On the C plant (tests/c_plant, the carriage of docs/your-own-plant.md) with the law's gains from
+On the C plant (tests/c_plant, the carriage of docs/tutorials/your-own-plant.md) with the law's gains from
 its GB, a short sigmoid (0.1 m, mid-point 0.25 s, 0.5 s): the search finds gains with a lower
 e_rms than those, within a limit on u's total variation; the same seed and budget give the same
 trial table serially and on two Dask workers; failed and over-the-limit trials are infeasible;
@@ -23,7 +23,7 @@ from cosim.runner import run_experiment
 from tests.fmu_helpers import build_c_plant
 from tests.test_own_plant import belt_loop_for, carriage_experiment
 
-#: cosim identify of the carriage (docs/your-own-plant.md, section 2) [m/(A s^2)]
+#: cosim identify of the carriage (docs/tutorials/your-own-plant.md, section 2) [m/(A s^2)]
 GB_IDENTIFIED = 9.92246
 
 #: the short sigmoid the carriage tracks here [m, 1/s, s]
@@ -32,7 +32,7 @@ SHORT_SIGMOID = {"Trajectory.A": 0.1, "Trajectory.a": 20.0, "Trajectory.t0": 0.2
 
 @pytest.fixture(scope="module")
 def carriage_file(tmp_path_factory):
-    """The carriage experiment with the law's gains from the identified GB (docs/your-own-plant.md,
+    """The carriage experiment with the law's gains from the identified GB (docs/tutorials/your-own-plant.md,
     section 3) as an experiment file, its FMU compiled beside it."""
     folder = tmp_path_factory.mktemp("tune")
     fmu = build_c_plant(folder)
