@@ -8,7 +8,7 @@ stamp=$venv/.installed-$(sha256sum pyproject.toml | cut -c1-16)
 if [ ! -f "$stamp" ]; then
   python3 -m venv "$venv" >&2
   "$venv/bin/python" -m pip install --quiet --upgrade pip >&2
-  "$venv/bin/python" -m pip install --quiet -e ".[test,interop,sweep,mutation,tune]" >&2
+  "$venv/bin/python" -m pip install --quiet -e ".[test,interop,sweep,mutation,tune,docs]" >&2
   rm -f "$venv"/.installed-*
   touch "$stamp"
 fi
