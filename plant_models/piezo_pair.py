@@ -374,8 +374,8 @@ class PiezoPair:
     def _measure(self) -> None:
         if self._noise:
             gauss = self._rng.gauss
-            self._x1m = self._x1 + self._sx * gauss()
-            self._Fm = self._F + self._fd * self._t + self._sF * gauss()
+            self._x1m = self._x1 + self._sx * gauss(0.0, 1.0)
+            self._Fm = self._F + self._fd * self._t + self._sF * gauss(0.0, 1.0)
         else:
             self._x1m = self._x1
             self._Fm = self._F

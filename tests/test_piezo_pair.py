@@ -623,3 +623,23 @@ def test_a_release_faster_than_the_cell_relaxes_leaves_no_pull():
     plant.set_state(_state_with(plant, x0, -1.0, x0, -1.0))
     assert plant.F == 0.0 and not plant.in_contact
     _assert_unforced_steps_follow(plant, ref)
+
+
+def test_the_sensor_noise_draws_run_where_random_gauss_needs_its_arguments():
+    """Python 3.10's ``random.Random.gauss(mu, sigma)`` has no defaults: the plant (and so PiezoPair.fmu
+    in a 3.10 host) passes them, and draws the same numbers as gauss() with its 3.11 defaults."""
+    import random
+
+    class Gauss310(random.Random):
+        def gauss(self, mu, sigma):                  # the 3.10 signature
+            return super().gauss(mu, sigma)
+
+    plant, other = PiezoPair(), PiezoPair()
+    plant._rng = Gauss310()
+    plant.reset()                                    # seeds it, and takes the first measurement with it
+    other.reset()
+    for _ in range(20):
+        plant.step(10.0, 10.0, 1e-4)
+        other.step(10.0, 10.0, 1e-4)
+    assert plant.x1_meas == other.x1_meas and plant.F_meas == other.F_meas
+    assert plant.x1_meas != plant.x1                 # the noise is on
