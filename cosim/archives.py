@@ -79,7 +79,7 @@ def check_archive(path: str | os.PathLike, *, kind: str = "archive", label: str 
         :data:`MAX_RATIO` times their compressed size, :data:`MAX_TOTAL_SIZE` bytes in all,
         archives nested at most :data:`MAX_DEPTH` deep.
     """
-    from cosim.master import ConfigurationError
+    from cosim.errors import ConfigurationError
 
     where = f"{label}{str(path)!r}"
     try:

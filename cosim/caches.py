@@ -54,7 +54,7 @@ class Cache:
         except ValueError:
             mib = -1.0
         if not (mib >= 0 and mib < 2**40):
-            from cosim.master import ConfigurationError
+            from cosim.errors import ConfigurationError
             raise ConfigurationError(f"{self.variable}={text!r}: give {self.what}'s size in MiB, a number >= 0")
         return int(mib * 2**20)
 

@@ -24,9 +24,11 @@ if sys.version_info >= (3, 11):
 else:                                                    # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from cosim.errors import ExperimentFileError, shown
+
 __all__ = ["Channel", "StepSpec", "Experiment", "EXPERIMENTS", "PIEZO_HOLD", "BUILT_IN_DIR", "ExperimentFileError",
            "experiment_from_dict", "load_experiment", "get_experiment", "name_problem", "component_name_problem",
-           "experiment_from_fmu", "fmpy_auto_step"]
+           "experiment_from_fmu", "fmpy_auto_step", "load_ssp"]
 
 #: an experiment's name is a plain file name: it names the output folder (results/NAME, sweep-NAME)
 #: and the figures (NAME-tracking.png); ``+`` joins a swapped controller's name (belt-sigmoid+pid)
@@ -155,16 +157,6 @@ _CHANNEL_KEYS = ("label", "reference", "output", "unit")
 _STEP_KEYS = {"t_on": (int, float), "t_off": (int, float), "amplitude": (int, float), "sigma": str,
               "rate_reference": str, "rate_output": str, "C": (int, float), "C_parameter": str}
 _TYPE_NAMES = {str: "a string", list: "an array", dict: "a table", (int, float): "a number"}
-
-
-class ExperimentFileError(ValueError):
-    """An experiment file that cannot be read or does not follow the schema (docs/experiment-files.md)."""
-
-
-def shown(value, limit: int = 200) -> str:
-    """``repr(value)``, cut to about ``limit`` characters (a 400-digit number, a 10,000-character name)."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit - 20]}...{text[-10:]} ({len(text)} characters)"
 
 
 def _finite(value) -> bool:
@@ -401,6 +393,31 @@ def experiment_from_fmu(path: str | Path, *, start_time: float | None = None, st
         source=str(path.resolve()), start_time=start)
 
 
+def load_ssp(path: str | Path, *, step: float | None = None, extract_to: str | Path | None = None) -> Experiment:
+    """Any SSP 1.0 archive as an :class:`Experiment` for our master.
+
+    Reads the system's components (their FMUs, extracted from the archive), connections (from
+    the output to the input, with the conversion between the connectors' units and any
+    ssc:LinearTransformation or mapping transformation as the connection's transform), parameter
+    bindings (SSV files and inline ParameterValues, on components or on the system with
+    ``Component.variable`` names; values converted from their unit to the variable's; a later
+    binding wins over an earlier one, the system's over a component's), the DefaultExperiment's
+    start and stop time, and the step: ``step`` if given, else an OSP ``FixedStepAlgorithm`` or
+    OpenModelica ``FixedStepMaster`` annotation. The stepping order is the components' order in
+    the SSD. The experiment annotation of :func:`cosim.ssp.export_ssp` adds what SSP cannot say (order,
+    algorithm, channels, figures, ...), never components, connections, parameters, times or the
+    step. The FMUs are extracted into ``extract_to`` (default: a folder per archive content in the
+    SSP cache, :func:`cosim.ssp.ssp_cache_dir`, kept to :func:`cosim.ssp.ssp_cache_limit` bytes). ConfigurationError names what the archive lacks, and what in it
+    cosim run does not support.
+    """
+    from cosim.ssp_reader import read_ssp
+
+    path = Path(path)
+    data, connections = read_ssp(path, step=step, extract_to=extract_to)
+    exp = experiment_from_dict(data, where=str(path), source=str(path.resolve()), default_name=path.stem)
+    return replace(exp, connections=tuple(connections))
+
+
 def get_experiment(name: str | Path, *, step: float | None = None, start_time: float | None = None,
                    stop_time: float | None = None) -> Experiment:
     """A built-in experiment by name, or the experiment of a TOML file, an SSP archive or a lone FMU
@@ -415,7 +432,6 @@ def get_experiment(name: str | Path, *, step: float | None = None, start_time: f
         if not Path(name).is_file():
             raise KeyError(f"experiment file {text!r} does not exist")
         if text.endswith(".ssp"):
-            from cosim.ssp import load_ssp
             return load_ssp(name, step=step)
         exp = load_experiment(name)
         return exp if step is None else replace(exp, step=float(step))

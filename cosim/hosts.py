@@ -135,7 +135,7 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
     return System(exp, paths, models, parameters, connections, outputs)
 
 
-def _step_ns(step: float) -> int:
+def step_ns(step: float) -> int:
     """The step [s] as whole nanoseconds; ConfigurationError if it is none."""
     h = round(step * NS)
     if h < 1 or abs(h / NS - step) > 1e-12 * step:
@@ -144,7 +144,8 @@ def _step_ns(step: float) -> int:
 
 
 # --- libcosim ------------------------------------------------------------------------
-def _libcosim():
+def libcosim_classes():
+    """libcosimpy's execution, local slave, observer and variable type classes; HostError without the extra."""
     try:
         from libcosimpy import CosimExecution, CosimLogging, CosimObserver, CosimSlave
         from libcosimpy.CosimEnums import CosimVariableType
@@ -180,7 +181,7 @@ def record_libcosim(execution, slaves: Mapping[str, int], names: Sequence[str], 
     start_time : float
         Start time [s] of the execution.
     """
-    _, _, Observer, VarType = _libcosim()
+    _, _, Observer, VarType = libcosim_classes()
     observer = Observer.create_time_series(buffer_size=n_steps + 2)
     execution.add_observer(observer)
     refs = []
@@ -249,8 +250,8 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
     """
     system = load_system(experiment, overrides, stop_time=stop_time, fmu_dir=fmu_dir)
     exp = system.experiment
-    Execution, LocalSlave, _, _ = _libcosim()
-    h_ns = _step_ns(exp.step)
+    Execution, LocalSlave, _, _ = libcosim_classes()
+    h_ns = step_ns(exp.step)
     execution = Execution.from_step_size(h_ns)
     slaves, keep = {}, []
     for comp, path in system.paths.items():

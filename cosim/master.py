@@ -66,6 +66,7 @@ from fmpy.fmi1 import FMICallException, printLogMessage
 from cosim.archives import check_archive
 from cosim.caches import cache_dir as _cache_dir
 from cosim.coupling import InputSignals, Linear, ValueMap
+from cosim.errors import ConfigurationError, shown
 from cosim.leftovers import owned_tempdir, remove_dead_tempdirs
 from cosim.result import Result
 from plant_models.trajectory import SHAPES
@@ -78,10 +79,6 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 LOOPS = ("auto", "native", "python")
 _LOG = logging.getLogger(__name__)
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-
-
-class ConfigurationError(ValueError):
-    """A system that cannot run: unknown names, bad values, bad time grid. Raised before the run."""
 
 
 class CoSimulationError(RuntimeError):
@@ -1844,7 +1841,6 @@ def _convert(qname: str, var, value, model: str | None = None):
     if converted is None:
         accepted = {"Real": "a finite number", "Integer": f"a whole number from {INT32[0]} to {INT32[1]}",
                     "Boolean": "true or false", "String": "a string"}.get(t, t)
-        from cosim.experiments import shown
         raise ConfigurationError(f"{qname} = {shown(value)}: {qname} is {t}, give {accepted}")
     return _in_range(qname, var, converted) if t in ("Real", "Integer") else converted
 

@@ -173,7 +173,7 @@ def test_a_transformation_on_the_wrong_type_is_refused(belt, tmp_path, capsys, i
 
 
 def test_mapping_transformations_give_a_value_map_that_keeps_unmapped_values():
-    from cosim.ssp import _mapping
+    from cosim.ssp_reader import _mapping
 
     el = etree.fromstring(f'<ssc:IntegerMappingTransformation {SSC_NS}><ssc:MapEntry source="1" target="10"/>'
                           '<ssc:MapEntry source="2" target="20"/></ssc:IntegerMappingTransformation>')
@@ -587,6 +587,6 @@ KELVIN = (0, 0, 0, 0, 1, 0, 0, 0)                   # exponents of kg m s A K mo
 ])
 def test_a_conversion_goes_through_the_si_value_of_both_units(source, target, value, expected):
     """SI value = factor * value + offset for each unit (SSP 1.0 / FMI 2.0 BaseUnit)."""
-    from cosim.ssp import _conversion
+    from cosim.ssp_reader import _conversion
 
     assert _conversion("here", source, target)(value) == pytest.approx(expected, rel=1e-12, abs=1e-12)
