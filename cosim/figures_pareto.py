@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
-from cosim.figures import readable  # noqa: E402
+from cosim.figure_parts import readable  # noqa: E402
 
 __all__ = ["pareto_figure"]
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.figures import DISPLAY_CUTOFF_HZ, _save, add_subtitle, base_name, display_lowpass, paper_title, plt
+from cosim.figure_parts import DISPLAY_CUTOFF_HZ, add_subtitle, base_name, display_lowpass, paper_title, plt, save_figure
 
 __all__ = ["piezo_figures"]
 
@@ -120,7 +120,7 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
         titles=(title("Position tracking of PD-1", "x_tracking"), title("Tracking error of PD-1", "x_error"),
                 title("Control input for PD-1", "V1")), command=V1c, applied=V1)
     add_subtitle(fig, exp)
-    files["position"] = _save(fig, out / f"{name}-position.png")
+    files["position"] = save_figure(fig, out / f"{name}-position.png")
 
     # force (PD-2; figs. 18-20 of the sigmoid run)
     fig = _channel_figure(
@@ -131,7 +131,7 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
                 title("Control input for PD-2", "V2")),
         command=V2c, applied=V2)
     add_subtitle(fig, exp)
-    files["force"] = _save(fig, out / f"{name}-force.png")
+    files["force"] = save_figure(fig, out / f"{name}-force.png")
 
     # PD-2 (fig. 21 of the sigmoid run)
     fig, ax = plt.subplots(figsize=(8.5, 3.8))
@@ -140,7 +140,7 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     ax.set(xlabel="time [s]", ylabel="position [µm]", title=title("Position of PD-2", "x2"))
     ax.legend(loc="best", fontsize=9)
     add_subtitle(fig, exp)
-    files["pd2"] = _save(fig, out / f"{name}-pd2.png")
+    files["pd2"] = save_figure(fig, out / f"{name}-pd2.png")
 
     # bias weights (the e-weights are recorded too; frozen at 0 in the piezo experiments)
     fig, axes = plt.subplots(2, 1, figsize=(8.5, 5.5), sharex=True)
@@ -153,7 +153,7 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
     axes[0].set_title("Bias weights" + (" (e-weights frozen at 0)" if frozen else ""))
     axes[-1].set(xlabel="time [s]")
     add_subtitle(fig, exp)
-    files["weights"] = _save(fig, out / f"{name}-weights.png")
+    files["weights"] = save_figure(fig, out / f"{name}-weights.png")
 
     if exp.parameters.get("PositionRef.shape") == "sine":
         sine = base_name(name) == "piezo-sine"     # figs. 22-23 are that experiment's
@@ -179,5 +179,5 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
                else "Force tracking")
         ax.legend(loc="upper left", fontsize=9)
         add_subtitle(fig, exp)
-        files["sine"] = _save(fig, out / f"{name}-figs22-23.png")
+        files["sine"] = save_figure(fig, out / f"{name}-figs22-23.png")
     return files

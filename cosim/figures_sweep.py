@@ -22,7 +22,7 @@ import numpy as np
 
 from matplotlib import ticker
 
-from cosim.figures import add_subtitle, plt, readable
+from cosim.figure_parts import add_subtitle, plt, readable
 
 __all__ = ["sweep_figures", "sweep_figure", "headline_metrics", "variable_units", "geometric", "figure_name"]
 

@@ -43,7 +43,7 @@ from typing import Sequence
 import numpy as np
 
 from cosim.experiments import Experiment, get_experiment
-from cosim.studies import CONTROLLER_FMUS, _nominal, apply_controller, controller_component, project_fmu
+from cosim.controllers import CONTROLLER_FMUS, apply_controller, controller_component, nominal_values, project_fmu
 from cosim.sweep import SweepError, Task, check_names, run_tasks, write_table
 
 __all__ = ["KNOBS", "SPANS", "CONDITIONS", "PLANT_CONDITIONS", "ParetoError", "scales", "knob_point",
@@ -80,12 +80,12 @@ def knob_point(base: Experiment, choice: str, scale: float) -> tuple[Experiment,
     """
     if choice not in KNOBS:
         raise ParetoError(f"unknown controller {choice!r} for a pareto study: choose from {', '.join(KNOBS)}")
-    plant = _nominal(base, controller_component(base)[0], ("GB", "Ts"))     # what the law knows of the plant
+    plant = nominal_values(base, controller_component(base)[0], ("GB", "Ts"))     # what the law knows of the plant
     GB, Ts = plant["GB"], plant["Ts"]
     exp = apply_controller(base, choice)
     comp, _ = controller_component(exp)
     if choice in ("paper", "frozen"):
-        eta = _nominal(exp, comp, ("eta",))["eta"] * scale
+        eta = nominal_values(exp, comp, ("eta",))["eta"] * scale
         params, value, Kd = {"eta": eta}, eta * GB ** 2 / Ts, eta * GB / Ts
     elif choice == "pid":
         from controller_fmu.baselines import triple_pole_pid
@@ -193,7 +193,7 @@ def pareto_tasks(experiment: str | Experiment, *, controllers: Sequence[str] = t
                 u_col = exp.controls[0][1]
                 tasks.append(Task((c, choice, i), exp, dict(cond[c]), stop_time, columns=(u_col,)))
                 fields.append({"condition": c, "controller": choice, **info,
-                               "u_max": _nominal(exp, controller_component(exp)[0], ("u_max",)).get("u_max")})
+                               "u_max": nominal_values(exp, controller_component(exp)[0], ("u_max",)).get("u_max")})
     return tasks, fields
 
 

@@ -152,7 +152,7 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
     from cosim.runner import run_experiment, write_outputs
 
     drawn = {}
-    save = cosim.figures._save
+    save = cosim.figures.save_figure
 
     def keep_titles(fig, path):
         drawn[path.name] = (fig._suptitle.get_text() if fig._suptitle else "",
@@ -161,8 +161,8 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
                              for t in ax.get_legend().get_texts()])
         return save(fig, path)
 
-    monkeypatch.setattr(cosim.figures, "_save", keep_titles)
-    monkeypatch.setattr(cosim.figures_piezo, "_save", keep_titles)
+    monkeypatch.setattr(cosim.figures, "save_figure", keep_titles)
+    monkeypatch.setattr(cosim.figures_piezo, "save_figure", keep_titles)
     run = run_experiment(experiment, {"BeltDrive.encoder_cpr": 4096} if experiment == "belt-pulse" else None,
                          stop_time=stop)
     assert run.status == "ok", run.error
