@@ -609,7 +609,7 @@ def task_pool(fmus: Iterable[str], *, workers: int = 2, scheduler: str | None = 
             except TimeoutError:
                 raise SchedulerError(f"the Dask scheduler at {scheduler} has no workers (none within "
                                      f"{connect_timeout:g} s)") from None
-        client.register_plugin(ShipFmus(blobs), name=plugin)   # on every worker, restarted ones too
+        client.register_plugin(ShipFmus(blobs, _materialise), name=plugin)   # on every worker, restarted ones too
         yield lambda tasks, deliver: _gather(client, tasks, _ship_key(blobs), token, deliver)
     finally:
         try:
@@ -635,7 +635,7 @@ def _gather(client, tasks: Sequence[Task], shipped: str, token: str, deliver) ->
     if topic:
         client.subscribe_topic(topic, lambda event: started.setdefault(
             event[1]["index"], (time.monotonic(), event[1]["worker"])))
-    pending = {client.submit(execute_shipped, i, task, shipped, topic, pure=False): i
+    pending = {client.submit(execute_shipped, i, task, shipped, topic, execute_task, pure=False): i
                for i, task in enumerate(tasks)}
     no_workers_since = None
     try:
