@@ -3,5 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 py=$(scripts/setup.sh | tail -n 1)
-"$py" -m cosim.cli build
+echo "building the FMUs" >&2
+"$py" -m cosim.cli build >/dev/null
 exec "$py" -m pytest -q -p no:cacheprovider "$@"
