@@ -1,6 +1,6 @@
 """FMU ``BoundaryLayerSmcMimo``: the classic boundary-layer SMC for the piezo pair, MadalineSmc's interface.
 
-The piezo stacks are quasi-static at 10 kHz (``docs/mimo-tuning.md``): the nominal
+The piezo stacks are quasi-static at 10 kHz (``docs/how-to/mimo-tuning.md``): the nominal
 plant is ``[x, F] = GB [V1, V2] + d`` with MadalineSmc's nominal 2 x 2 GB, relative
 degree 0 in V. The classic design therefore applies to the command rate
 (:class:`controller_fmu.baselines.RateSmcLaw`): ``sigma = e = [x_ref - x, F_ref - F]``,

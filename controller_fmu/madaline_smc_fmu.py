@@ -27,7 +27,7 @@ class MadalineSmc(SampledControllerShell):
     description = "MADALINE sliding-mode neuro-controller, position and force (Yildiz, Sabanovic, Abidi 2007)"
     variables = (
         parameter("m", 2, "1", "controlled channels: 2 = position and force, 1 = position only", min=1, max=2),
-        parameter("C", 1e4, "1/s", "position sliding line sigma_x = e_x_dot + C e_x (tuned: docs/mimo-tuning.md)",
+        parameter("C", 1e4, "1/s", "position sliding line sigma_x = e_x_dot + C e_x (tuned: docs/how-to/mimo-tuning.md)",
                   min=0.0, min_open=True),
         parameter("D", 400.0, "1/s", "reaching law sigma_dot + D sigma = 0 (both channels)",
                   min=0.0, min_open=True),

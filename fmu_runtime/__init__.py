@@ -5,7 +5,7 @@ C status shim in front of that library (``status_shim.c``, compiled into ``binar
 Nothing here imports the host side (``cosim``); ``cosim build`` copies these modules into each FMU
 under a package name of that FMU build's own.
 
-An FMU class of one's own (docs/your-own-plant.md) derives from :class:`FmuShell` and lists its
+An FMU class of one's own (docs/tutorials/your-own-plant.md) derives from :class:`FmuShell` and lists its
 variables with :func:`parameter` (``tunable=True``: settable between steps), :func:`input_`,
 :func:`output` and :func:`local` (units, descriptions, ranges); its ``step`` raises
 :class:`StepRefused` to refuse a step (fmi2Discard), and any other exception there is fmi2Error.
