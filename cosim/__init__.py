@@ -20,16 +20,16 @@ DISTRIBUTION = "sliding-mode-neuro-fmi"
 
 #: public name -> module that defines it (imported on first use)
 _API = {
-    "run_experiment": "cosim.runner", "Run": "cosim.runner", "RunFailed": "cosim.runner",
-    "write_outputs": "cosim.runner",
-    "Result": "cosim.result",
-    "Experiment": "cosim.experiments", "Channel": "cosim.experiments", "load_experiment": "cosim.experiments",
-    "get_experiment": "cosim.experiments", "EXPERIMENTS": "cosim.experiments",
-    "ExperimentFileError": "cosim.experiments",
-    "Master": "cosim.master", "CoSimulationError": "cosim.master", "ConfigurationError": "cosim.master",
-    "run_sweep": "cosim.sweep:sweep",           # (cosim.sweep is the module)
+    "run_experiment": "cosim.runs.runner", "Run": "cosim.runs.runner", "RunFailed": "cosim.runs.runner",
+    "write_outputs": "cosim.runs.runner",
+    "Result": "cosim.master.result",
+    "Experiment": "cosim.systems.experiments", "Channel": "cosim.systems.experiments", "load_experiment": "cosim.systems.experiments",
+    "get_experiment": "cosim.systems.experiments", "EXPERIMENTS": "cosim.systems.experiments",
+    "ExperimentFileError": "cosim.systems.experiments",
+    "Master": "cosim.master.loop", "CoSimulationError": "cosim.master.loop", "ConfigurationError": "cosim.master.loop",
+    "run_sweep": "cosim.sweeps.sweep:sweep",           # (cosim.sweeps.sweep is the module)
     "compare_results": "cosim.testing", "assert_results_close": "cosim.testing", "assert_metric": "cosim.testing",
-    "build_all": "cosim.build",
+    "build_all": "cosim.fmus.build",
 }
 
 __all__ = ["__version__", *_API]

@@ -12,9 +12,9 @@ in turn (``resources/*.fmu`` of an SSP archive, the FMUs of a container FMU) are
 the same way, to any depth up to :data:`MAX_DEPTH`, each streamed through a temporary
 file (never read whole into memory).
 
-Used by our master (:func:`cosim.master._open_fmu`), the libcosim runs and the SSP
-export and import (:mod:`cosim.hosts`, :mod:`cosim.ssp`), the container builder and
-:func:`cosim.hosts.make_standalone`.
+Used by our master (:func:`cosim.master.loop._open_fmu`), the libcosim runs and the SSP
+export and import (:mod:`cosim.hosts.libcosim`, :mod:`cosim.hosts.ssp`), the container builder and
+:func:`cosim.hosts.libcosim.make_standalone`.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def check_archive(path: str | os.PathLike, *, kind: str = "archive", label: str 
 
     Raises
     ------
-    cosim.master.ConfigurationError
+    cosim.master.loop.ConfigurationError
         One line naming the archive, the entry (and the archives it is in) and what is
         accepted: entries inside the folder (:func:`unsafe_entry`), at most
         :data:`MAX_RATIO` times their compressed size, :data:`MAX_TOTAL_SIZE` bytes in all,

@@ -158,7 +158,7 @@ class Cache:
         return removed, kept
 
 
-#: the FMUs of the SSP archives :func:`cosim.ssp.load_ssp` read, one folder per archive
+#: the FMUs of the SSP archives :func:`cosim.hosts.ssp.load_ssp` read, one folder per archive
 SSP_CACHE = Cache("ssp", "COSIM_SSP_CACHE_MB", 256 * 2**20, "the SSP cache")
 #: every FMU file our master opens, extracted, one folder per FMU file content
 FMU_CACHE = Cache("fmus", "COSIM_FMU_CACHE_MB", 256 * 2**20, "the FMU cache")

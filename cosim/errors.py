@@ -2,8 +2,8 @@
 
 Below every other module of the package (it imports none of them), so the master, the
 experiment files, the archive checks and the caches share one :class:`ConfigurationError`.
-The types are also importable where they were first defined (``cosim.master.ConfigurationError``,
-``cosim.experiments.ExperimentFileError``).
+The types are also importable where they were first defined (``cosim.master.loop.ConfigurationError``,
+``cosim.systems.experiments.ExperimentFileError``).
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def build_c_plant(out: Path, name: str = "Carriage") -> Path:
 
 def build_linear_stage(out: Path) -> Path:
     """The tests' own Python plant (tests/linear_stage_fmu.py, GB = Kf/m = 10 m/(A s^2)) as ``out/LinearStage.fmu``."""
-    from cosim.build import FmuSource, build_fmu
+    from cosim.fmus.build import FmuSource, build_fmu
 
     return build_fmu(FmuSource("LinearStage", "tests/linear_stage_fmu.py"), out)
 
@@ -126,7 +126,7 @@ def fake_master(algorithm: str, fail=(), step_times: bool = False):
     import ctypes
     from types import SimpleNamespace
 
-    from cosim.master import Master, _Logger
+    from cosim.master.loop import Master, _Logger
 
     get_set = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
                                ctypes.POINTER(ctypes.c_double))

@@ -30,7 +30,7 @@ name and category the logger got with each message of ``log``, ``components`` th
 each instance made, ``states`` the FMU state pointers as the host holds them at the end (null
 after fmi2FreeFMUstate), ``sizes`` what ``serializedSize`` returned, ``blobs`` the serialised
 states, ``values`` what each successful get call returned. Run in a subprocess, a crash
-of the FMU fails the calling test instead of the test suite. The process ends as cosim.master
+of the FMU fails the calling test instead of the test suite. The process ends as cosim.master.loop
 makes it end: pythonfmu 0.7's exit-time finaliser reads memory the C++ runtime freed before it
 and, depending on the heap's layout, aborts a process whose work is done.
 """
@@ -42,7 +42,7 @@ import json
 import sys
 import tempfile
 
-import cosim.master  # noqa: F401  (ends the process with _exit after Python's finalisation: see below)
+import cosim.master.loop  # noqa: F401  (ends the process with _exit after Python's finalisation: see below)
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,

@@ -4,7 +4,7 @@
 
 solved exactly over each step (u held). Its input gain is GB = Kf / m [m/(A s^2)]; from rest with u
 held at U, ``y(t) = GB U (t^2/2 - tau_i t + tau_i^2 (1 - exp(-t/tau_i)))``: a parabola delayed by the
-lag, plus a transient that dies out with tau_i. The tests of :func:`cosim.tuning.estimate_gb` use it to
+lag, plus a transient that dies out with tau_i. The tests of :func:`cosim.systems.tuning.estimate_gb` use it to
 show what its skip window is for.
 """
 

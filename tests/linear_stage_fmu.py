@@ -1,6 +1,6 @@
 """A plant FMU of the tests' own, in Python: a linear stage, m y'' = Kf u - b y' (exact over each step).
 
-Not one of the project's plants: the tests build it (``cosim.build.build_fmu(FmuSource("LinearStage",
+Not one of the project's plants: the tests build it (``cosim.fmus.build.build_fmu(FmuSource("LinearStage",
 "tests/linear_stage_fmu.py"), folder)``) to run the controller in front of a plant a user brings.
 Its input gain is GB = Kf / m [m/(A s^2)].
 """

@@ -25,9 +25,9 @@ import json
 import os
 import sys
 
-from cosim.build import ensure_built
-from cosim.experiments import get_experiment
-from cosim.master import Master
+from cosim.fmus.build import ensure_built
+from cosim.systems.experiments import get_experiment
+from cosim.master.loop import Master
 from tests.fmu_helpers import loop_copies
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.result import Result
+from cosim.master.result import Result
 from cosim.testing import assert_results_close
 
 REFERENCE = Path(__file__).with_name("reference")

@@ -26,8 +26,8 @@ import pytest
 
 from cosim import archives
 from cosim.archives import check_archive
-from cosim.build import ROOT
-from cosim.master import ConfigurationError
+from cosim.fmus.build import ROOT
+from cosim.master.loop import ConfigurationError
 
 MiB = 2**20
 
@@ -88,7 +88,7 @@ def zeros_gib() -> tuple[bytes, int]:
 @pytest.fixture(scope="module")
 def exported(fmus, tmp_path_factory) -> list[tuple[str, bytes]]:
     """The entries of ``cosim export-ssp belt-sigmoid``."""
-    from cosim.ssp import export_ssp
+    from cosim.hosts.ssp import export_ssp
 
     ssp = export_ssp("belt-sigmoid", tmp_path_factory.mktemp("ssp") / "rig.ssp",
                      fmu_dir=Path(fmus["BeltDrive"]).parent)

@@ -31,8 +31,8 @@ from types import SimpleNamespace
 import pytest
 
 from cosim.archives import check_archive
-from cosim.build import ROOT
-from cosim.master import ConfigurationError, Master, _convert, no_such_variable
+from cosim.fmus.build import ROOT
+from cosim.master.loop import ConfigurationError, Master, _convert, no_such_variable
 
 BELT = ("AdalineSmc", "BeltDrive", "Trajectory")
 
@@ -145,7 +145,7 @@ def test_our_master_refuses_the_fmu_before_extracting_it(fmus, tmp_path, kind):
 
 def test_libcosim_is_never_handed_an_fmu_with_an_entry_outside(fmus, tmp_path):
     pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
-    from cosim.hosts import run_libcosim
+    from cosim.hosts.libcosim import run_libcosim
 
     folder = belt_folder(fmus, tmp_path / "fmus")
     name = escape_name()
@@ -157,7 +157,7 @@ def test_libcosim_is_never_handed_an_fmu_with_an_entry_outside(fmus, tmp_path):
 
 def test_libcosim_is_never_handed_an_ssp_archive_with_an_entry_outside(fmus, tmp_path):
     pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
-    from cosim.ssp import export_ssp, run_ssp_libcosim
+    from cosim.hosts.ssp import export_ssp, run_ssp_libcosim
 
     good = export_ssp("belt-sigmoid", tmp_path / "good.ssp", stop_time=0.001)
     name = escape_name()
@@ -174,7 +174,7 @@ def test_libcosim_is_never_handed_an_ssp_archive_with_an_entry_outside(fmus, tmp
 
 
 def test_the_container_builder_and_fmpys_runner_refuse_it_too(fmus, tmp_path):
-    from cosim.hosts import run_container
+    from cosim.hosts.libcosim import run_container
 
     folder = belt_folder(fmus, tmp_path / "fmus")
     name = escape_name()
@@ -182,7 +182,7 @@ def test_the_container_builder_and_fmpys_runner_refuse_it_too(fmus, tmp_path):
     with pytest.raises(ConfigurationError, match="which is a symbolic link"):
         run_container(bad, 0.001, 1e-4)
     pytest.importorskip("fmu_manipulation_toolbox", reason="fmu-manipulation-toolbox is in the 'interop' extra")
-    from cosim.hosts import build_container
+    from cosim.hosts.libcosim import build_container
 
     with pytest.raises(ConfigurationError, match=re.escape(f"BeltDrive: {str(bad)!r} has the entry")):
         build_container("belt-sigmoid", tmp_path / "Belt.fmu", fmu_dir=folder)
@@ -260,7 +260,7 @@ def broken_entry(src: Path, dst: Path, text: str) -> Path:
 
 @pytest.mark.parametrize("text, message", BROKEN_ENTRY)
 def test_master_refuses_a_pythonfmu_fmu_whose_module_is_not_there(fmus, tmp_path, text, message):
-    import cosim.master as master
+    import cosim.master.loop as master
 
     bad = broken_entry(fmus["Trajectory"], tmp_path / "Trajectory.fmu", text)
     before = set(Path(master._EXTRACT_ROOT[0]).iterdir()) if master._EXTRACT_ROOT else set()
@@ -308,7 +308,7 @@ def test_cli_refuses_a_foreign_fmu_without_slavemodule(fmus, tmp_path):
 
 # --- Row 12: host-env lines survive eval --------------------------------------------------------
 def test_host_env_lines_survive_eval_with_quotes_and_spaces(monkeypatch):
-    import cosim.hosts as hosts
+    import cosim.hosts.libcosim as hosts
 
     values = {"LD_PRELOAD": "/opt/it's here/lib python.so", "PYTHONHOME": "/a 'b' \"c\" $HOME `id` \\ ;x"}
     monkeypatch.setattr(hosts, "host_env", lambda: dict(values))
@@ -324,7 +324,7 @@ def test_cli_host_env_lines_are_shell_words():
     proc = cosim("host-env")
     if proc.returncode != 0:
         pytest.skip(f"this Python has no shared libpython: {proc.stderr.strip()}")
-    from cosim.hosts import host_env
+    from cosim.hosts.libcosim import host_env
     env = dict(shlex.split(line)[1].split("=", 1) for line in proc.stdout.splitlines())
     assert env == host_env()
 
@@ -411,7 +411,7 @@ def _fake_study(statuses):
     (["failed", "failed"], 1, "error: 2 of 2 study runs failed"),
 ])
 def test_study_exits_1_when_any_run_failed(monkeypatch, tmp_path, capsys, statuses, code, message):
-    import cosim.studies as studies
+    import cosim.studies.swaps as studies
     from cosim.cli import main
 
     monkeypatch.setattr(studies, "belt_study", _fake_study(statuses))

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import ROOT
-from cosim.experiments import ExperimentFileError, experiment_from_dict, get_experiment
+from cosim.fmus.build import ROOT
+from cosim.systems.experiments import ExperimentFileError, experiment_from_dict, get_experiment
 
 BIG = "9" * 400
 

@@ -17,8 +17,8 @@ import pytest
 
 from controller_fmu.baselines import BoundaryLayerSmcLaw, PidLaw, RateSmcLaw, sat, triple_pole_pid
 from controller_fmu.smc import SlidingModeNeuroController, VelocityEstimator
-from cosim.runner import run_experiment
-from cosim.studies import apply_controller
+from cosim.runs.runner import run_experiment
+from cosim.studies.swaps import apply_controller
 from tests.fmu_helpers import drive
 
 COUNT = 2 * math.pi * 0.0105 / 16384

@@ -43,7 +43,7 @@ The built-in runs never reach the current limit (u peaks at 0.41 A, u_max = 6.6 
 limit shows in none of them; the reference belt-pulse-saturated (belt-pulse at u_max = 0.2 A, the
 pulse asking for 0.31 A) has the limit and the anti-windup in it, and a limit 1 % higher fails it.
 
-The default law (500 Hz speed filter, leakage 1/s, anti-windup; cosim.experiments) and, one
+The default law (500 Hz speed filter, leakage 1/s, anti-windup; cosim.systems.experiments) and, one
 flag away, the law as printed (``paper-raw``: the raw backward-difference speed makes u chatter
 in a +-2.2 A band). e_ss is about one encoder count (4.03 um): the paper claims the loop reaches
 the encoder's resolution. The load dependence is asserted as ratios to the nominal run: 10 kg /
@@ -58,8 +58,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.runner import run_experiment
-from cosim.studies import apply_controller
+from cosim.runs.runner import run_experiment
+from cosim.studies.swaps import apply_controller
 from cosim.testing import assert_metric
 from tests.reference_runs import SCALED_TOL, assert_reproduces, reference, reference_run
 

@@ -22,7 +22,7 @@ from urllib.parse import quote
 import pytest
 from fmpy import extract, read_model_description
 
-from cosim.build import ROOT, FmuSource, build_fmu
+from cosim.fmus.build import ROOT, FmuSource, build_fmu
 from tests.test_c_host_loop import _bare_env
 from tests.test_c_host_pervar import compile_host
 

@@ -2,7 +2,7 @@
 
 The C process has only PATH, HOME and what ``cosim host-env`` prints (LD_PRELOAD of libpython,
 PYTHONHOME): no PYTHONPATH, no virtualenv. The FMUs carry their Python code and need only the
-standard library. loop_host makes the calls cosim.master.Master makes, in the same order, with
+standard library. loop_host makes the calls cosim.master.loop.Master makes, in the same order, with
 time from the integer step count, so its result must equal our master's bit for bit.
 """
 
@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 
-from cosim.experiments import get_experiment
-from cosim.hosts import host_env
-from cosim.master import CoSimulationError, Master
+from cosim.systems.experiments import get_experiment
+from cosim.hosts.libcosim import host_env
+from cosim.master.loop import CoSimulationError, Master
 
 HERE = Path(__file__).resolve().parent
 NULL_SEEN = re.compile(r"NULL (category|instance name|message) from")   # loop_host's report of a bad log call

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cosim.experiments import get_experiment
+from cosim.systems.experiments import get_experiment
 from tests.test_c_host_loop import _bare_env, our_master, write_system
 
 HERE = Path(__file__).resolve().parent

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.experiments import get_experiment
+from cosim.systems.experiments import get_experiment
 from tests.test_c_host_loop import _bare_env, write_system
 
 HERE = Path(__file__).resolve().parent

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from cosim.build import ROOT
+from cosim.fmus.build import ROOT
 
 SKIPPING = '''
 import pytest

@@ -11,11 +11,11 @@ import sys
 
 import pytest
 
-from cosim.build import ROOT, FmuSource, ensure_built, is_stale
+from cosim.fmus.build import ROOT, FmuSource, ensure_built, is_stale
 from cosim.cli import main
-from cosim.experiments import EXPERIMENTS, get_experiment
-from cosim.metrics import compute_metrics
-from cosim.result import Result
+from cosim.systems.experiments import EXPERIMENTS, get_experiment
+from cosim.analysis.metrics import compute_metrics
+from cosim.master.result import Result
 
 
 def cosim(*args, cwd=ROOT):
@@ -70,7 +70,7 @@ def test_run_writes_results_metrics_and_figures(fmus, tmp_path):
     summary = json.loads((tmp_path / "metrics.json").read_text())
     assert summary["status"] == "ok"
     assert (tmp_path / "result.csv").read_text().startswith("time,")
-    # the metrics written are cosim.metrics' of the written result, every one of them
+    # the metrics written are cosim.analysis.metrics' of the written result, every one of them
     result = Result.from_csv(tmp_path / "result.csv")
     assert len(result) == 3001 and result.time[-1] == pytest.approx(0.3)
     expected = compute_metrics(result, get_experiment("belt-pulse"))
@@ -137,7 +137,7 @@ def test_run_without_profile_prints_no_breakdown(fmus, tmp_path):
 def test_a_stale_fmu_is_rebuilt_after_a_source_edit(tmp_path):
     """Copies of the FMU packages in a temporary root, as test_portability does: built, then a
     constant edited in the plant: the FMU is stale, and ensure_built gives one with a new GUID."""
-    from cosim.build import PROJECT_PACKAGES
+    from cosim.fmus.build import PROJECT_PACKAGES
     for package in PROJECT_PACKAGES:
         shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
     source = FmuSource("Trajectory", "plant_models/trajectory_fmu.py", root=tmp_path)

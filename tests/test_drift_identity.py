@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.runner import run_experiment
-from cosim.studies import apply_controller
+from cosim.runs.runner import run_experiment
+from cosim.studies.swaps import apply_controller
 
 
 def _terms(run):

@@ -1,6 +1,6 @@
 """estimate_gb against plants whose input gain GB is known exactly, to the accuracy the method has.
 
-The method (cosim.tuning): hold u at U and at U/2, fit a cubic to y over [skip, duration] of each
+The method (cosim.systems.tuning): hold u at U and at U/2, fit a cubic to y over [skip, duration] of each
 run, a = 2 c2, GB = (a(U) - a(U/2)) / (U/2). Its error on each plant follows from y(t):
 
 - double integrator, y = GB U t^2/2: a quadratic, which the cubic fits exactly: rounding only.
@@ -25,8 +25,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.build import FmuSource, build_fmu
-from cosim.tuning import estimate_gb
+from cosim.fmus.build import FmuSource, build_fmu
+from cosim.systems.tuning import estimate_gb
 from tests.fmu_helpers import build_c_plant, build_linear_stage
 
 DURATION, STEP = 0.05, 1e-4                # estimate_gb's defaults [s]

@@ -10,12 +10,12 @@ import textwrap
 import numpy as np
 import pytest
 
-from cosim.build import FMU_SOURCES
+from cosim.fmus.build import FMU_SOURCES
 from cosim.cli import main
-from cosim.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, get_experiment, load_experiment
-from cosim.result import Result
-from cosim.runner import run_experiment
-from cosim.sweep import sweep
+from cosim.systems.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, get_experiment, load_experiment
+from cosim.master.result import Result
+from cosim.runs.runner import run_experiment
+from cosim.sweeps.sweep import sweep
 from tests.fmu_helpers import build_linear_stage
 
 #: a user's experiment: the controller in front of "LinearStage", a plant FMU of the tests' own

@@ -1,4 +1,4 @@
-"""The pieces of cosim.figures / cosim.figures_piezo (logic, not pixels) and that the figures are written."""
+"""The pieces of cosim.analysis.figures / cosim.analysis.figures_piezo (logic, not pixels) and that the figures are written."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.experiments import EXPERIMENTS, StepSpec
-from cosim.figures import (base_name, display_lowpass, encoder_count, overrides, overrides_text, paper_title,
+from cosim.systems.experiments import EXPERIMENTS, StepSpec
+from cosim.analysis.figures import (base_name, display_lowpass, encoder_count, overrides, overrides_text, paper_title,
                            step_window, subtitle)
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -42,7 +42,7 @@ def test_a_long_list_of_overrides_is_cut_short():
 
 
 def test_a_controller_swap_is_compared_with_the_experiment_before_the_plus():
-    from cosim.studies import apply_controller
+    from cosim.studies.swaps import apply_controller
 
     assert base_name("belt-sigmoid+pid") == "belt-sigmoid" and base_name("piezo-sine") == "piezo-sine"
     # the PID's own parameters, and the shared ones carried over unchanged (Ts, u_max), are no overrides
@@ -147,12 +147,12 @@ def test_the_display_lowpass_holds_over_nans():
 ])
 def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment, stop, kinds, allowed):
     """What `cosim run EXPERIMENT --plot` writes; the titles and subtitles of what it drew are kept."""
-    import cosim.figures
-    import cosim.figures_piezo
-    from cosim.runner import run_experiment, write_outputs
+    import cosim.analysis.figures
+    import cosim.analysis.figures_piezo
+    from cosim.runs.runner import run_experiment, write_outputs
 
     drawn = {}
-    save = cosim.figures.save_figure
+    save = cosim.analysis.figures.save_figure
 
     def keep_titles(fig, path):
         drawn[path.name] = (fig._suptitle.get_text() if fig._suptitle else "",
@@ -161,8 +161,8 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
                              for t in ax.get_legend().get_texts()])
         return save(fig, path)
 
-    monkeypatch.setattr(cosim.figures, "save_figure", keep_titles)
-    monkeypatch.setattr(cosim.figures_piezo, "save_figure", keep_titles)
+    monkeypatch.setattr(cosim.analysis.figures, "save_figure", keep_titles)
+    monkeypatch.setattr(cosim.analysis.figures_piezo, "save_figure", keep_titles)
     run = run_experiment(experiment, {"BeltDrive.encoder_cpr": 4096} if experiment == "belt-pulse" else None,
                          stop_time=stop)
     assert run.status == "ok", run.error
@@ -194,7 +194,7 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
 def test_generic_figures_show_si_values_with_a_readable_prefix():
     """Errors of a few µm are drawn in µm, a 0.2 m stroke in mm; units that are no plain symbol stay."""
     import numpy as np
-    from cosim.figures import readable
+    from cosim.analysis.figures import readable
     assert readable(np.array([3e-6, -2e-6]), "m") == (1e6, "µm")
     assert readable(np.array([0.2, 0.0]), "m") == (1e3, "mm")
     assert readable(np.array([0.004]), "m/s") == (1e3, "mm/s")

@@ -2,7 +2,7 @@
 
 Each scenario runs in a fresh process (tests/fmu_probe.py): a crash fails its test, not the suite.
 pythonfmu 0.7 ignores the status Python returns from initialisation; the status shim that
-cosim/build.py puts in front of its export library (fmu_runtime/status_shim.c) turns an initialisation
+cosim/fmus/build.py puts in front of its export library (fmu_runtime/status_shim.c) turns an initialisation
 that logged an error into fmi2Error, and the instance into FMI state error: every doStep after it
 is refused with fmi2Error and a message that repeats why. A doStep that returns fmi2Discard leaves
 the instance in state stepFailed: the host sets an FMU state saved before (fmi2SetFMUstate) to go on.
@@ -19,7 +19,7 @@ import sys
 import pytest
 from fmpy import read_model_description
 
-from cosim.build import FMU_SOURCES, ROOT
+from cosim.fmus.build import FMU_SOURCES, ROOT
 
 
 def probe(path, scenario):

@@ -11,12 +11,12 @@ from dataclasses import replace
 
 import pytest
 
-import cosim.master as master
+import cosim.master.loop as master
 from cosim.cli import main
-from cosim.experiments import get_experiment
-from cosim.master import ConfigurationError, Master
-from cosim.metrics import columns_needed, compute_metrics
-from cosim.runner import run_on
+from cosim.systems.experiments import get_experiment
+from cosim.master.loop import ConfigurationError, Master
+from cosim.analysis.metrics import columns_needed, compute_metrics
+from cosim.runs.runner import run_on
 from tests.test_native_loop import assert_identical
 
 LOOPS = ("python", "native")
@@ -136,7 +136,7 @@ def test_an_interrupted_run_is_judged_at_every_step_up_to_where_it_stopped(fmus,
 
 def _first(result, n):
     """The first ``n`` rows of a Result."""
-    from cosim.result import Result
+    from cosim.master.result import Result
     return Result(result.time[:n], result.names, result.data[:n], types=result.types)
 
 

@@ -1,4 +1,4 @@
-"""``cosim tune`` (cosim.gain_search): a seeded search over a controller's gains.
+"""``cosim tune`` (cosim.studies.gain_search): a seeded search over a controller's gains.
 
 On the C plant (tests/c_plant, the carriage of docs/tutorials/your-own-plant.md) with the law's gains from
 its GB, a short sigmoid (0.1 m, mid-point 0.25 s, 0.5 s): the search finds gains with a lower
@@ -16,10 +16,10 @@ from dataclasses import replace
 import pytest
 
 from cosim.cli import main
-from cosim.experiments import load_experiment
-from cosim.gain_search import Range, experiment_file_text, gain_search, parse_limit
-from cosim.metrics import metric_names
-from cosim.runner import run_experiment
+from cosim.systems.experiments import load_experiment
+from cosim.studies.gain_search import Range, experiment_file_text, gain_search, parse_limit
+from cosim.analysis.metrics import metric_names
+from cosim.runs.runner import run_experiment
 from tests.fmu_helpers import build_c_plant
 from tests.test_own_plant import belt_loop_for, carriage_experiment
 
@@ -144,10 +144,10 @@ def test_bad_input_is_refused_before_running(args, message, tmp_path, capsys):
 
 
 def test_default_space_per_controller():
-    from cosim.experiments import get_experiment
-    from cosim.gain_search import search_space
-    from cosim.studies import apply_controller
-    from cosim.tuning import baseline_gains
+    from cosim.systems.experiments import get_experiment
+    from cosim.studies.gain_search import search_space
+    from cosim.studies.swaps import apply_controller
+    from cosim.systems.tuning import baseline_gains
 
     law, start = search_space(get_experiment("belt-sigmoid"), "AdalineSmc", "AdalineSmc")
     expected = [("eta", 1e-6, 1e-4), ("C", 2.5, 40.0), ("D", 50.0, 800.0)]

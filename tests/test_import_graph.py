@@ -1,4 +1,4 @@
-"""The import graph of the project's packages: no circle, and the master below what runs it.
+"""The import graph of the project's packages: no circle, and imports that point down cosim's rooms.
 
 Every import counts, function-local ones too (read from the source with :mod:`ast`, so a lazy
 import inside a function is a dependency like any other).
@@ -11,10 +11,24 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("cosim", "fmu_runtime", "controller_fmu", "plant_models")
-#: the master and what it stands on; none of these may reach the layers that use the master
-MASTER = "cosim.master"
-ABOVE_MASTER = ("cosim.experiments", "cosim.ssp", "cosim.hosts", "cosim.runner", "cosim.figures", "cosim.studies",
-                "cosim.sweep", "cosim.cli", "cosim.metrics", "cosim.tuning")
+#: cosim's rooms, lowest first: a module may import its own room and the rooms below it, never one
+#: above (the shared small modules at the top of the package are the floor; ``cosim`` itself, the
+#: public API, imports its names lazily by name and is above everything)
+LAYERS = (
+    ("cosim.errors", "cosim.files", "cosim.caches", "cosim.leftovers", "cosim.archives"),
+    ("cosim.fmus",),
+    ("cosim.master",),
+    ("cosim.systems",),
+    ("cosim.hosts",),
+    ("cosim.analysis",),
+    ("cosim.runs",),
+    ("cosim.sweeps",),
+    ("cosim.studies",),
+    ("cosim.testing",),
+    ("cosim.cli",),
+)
+#: what goes into an FMU: never the host side
+FMU_SIDE = ("fmu_runtime", "controller_fmu", "plant_models")
 
 
 def _module(path: Path, root: Path) -> str:
@@ -85,11 +99,43 @@ def test_the_packages_have_no_import_circle():
     assert cycle is None, "import circle: " + " -> ".join(cycle)
 
 
-def test_the_master_imports_nothing_of_the_layers_above_it():
-    graph = import_graph()
-    above = sorted(m for m in reachable(graph, MASTER)
-                   if any(m == a or m.startswith(a + "_") or m.startswith(a + ".") for a in ABOVE_MASTER))
-    assert not above, f"{MASTER} imports (directly or through others) {', '.join(above)}"
+def layer(module: str) -> int | None:
+    """The index in :data:`LAYERS` of the room ``module`` is in (None: not a room of cosim's)."""
+    for i, rooms in enumerate(LAYERS):
+        if any(module == r or module.startswith(r + ".") for r in rooms):
+            return i
+    return None
+
+
+def downward_violations(graph: dict[str, set[str]]) -> list[str]:
+    """``a -> b`` for every import of a room above ``a``'s own, or of the host side by the FMU side."""
+    found = []
+    for mod, targets in sorted(graph.items()):
+        here = layer(mod)
+        for t in sorted(targets):
+            there = layer(t)
+            if here is not None and there is not None and there > here:
+                found.append(f"{mod} -> {t}")
+            if mod.split(".")[0] in FMU_SIDE and t.split(".")[0] == "cosim":
+                found.append(f"{mod} -> {t}")
+    return found
+
+
+def test_every_module_of_cosim_is_in_a_room():
+    outside = sorted(m for m in import_graph() if m.startswith("cosim.") and layer(m) is None)
+    assert not outside, f"modules in no room of LAYERS: {', '.join(outside)}"
+
+
+def test_imports_point_down_the_rooms():
+    wrong = downward_violations(import_graph())
+    assert not wrong, "imports of a room above: " + "; ".join(wrong)
+
+
+def test_an_import_from_a_room_above_is_found():
+    graph = {"cosim.master.loop": {"cosim.systems.experiments"}, "cosim.systems.experiments": {"cosim.master.loop"},
+             "plant_models.x": {"cosim.errors"}, "cosim.cli.commands": {"cosim.master.loop"}}
+    assert downward_violations(graph) == ["cosim.master.loop -> cosim.systems.experiments",
+                                          "plant_models.x -> cosim.errors"]
 
 
 def test_a_circle_through_a_function_local_import_is_found(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 from fmpy.model_description import Item, ModelVariable, SimpleType
 from fmpy.simulation import Input
 
-from cosim.inputs import InputFileError, interpolate, read_input_file
+from cosim.systems.inputs import InputFileError, interpolate, read_input_file
 
 
 def _var(name, type="Real", causality="input", variability=None, items=None, lo=None, hi=None):

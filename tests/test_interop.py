@@ -24,10 +24,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from cosim.build import FMU_SOURCES, ROOT, ensure_built
-from cosim.experiments import EXPERIMENTS, get_experiment
-from cosim.hosts import build_container, host_env, load_system, max_abs_diff, run_container, run_libcosim
-from cosim.runner import run_experiment
+from cosim.fmus.build import FMU_SOURCES, ROOT, ensure_built
+from cosim.systems.experiments import EXPERIMENTS, get_experiment
+from cosim.hosts.libcosim import build_container, host_env, load_system, max_abs_diff, run_container, run_libcosim
+from cosim.runs.runner import run_experiment
 
 STOP = 0.3
 EXP = "belt-sigmoid"
@@ -176,7 +176,7 @@ def test_container_fmu_matches_our_master_exactly(ours, tmp_path, algorithm):
 
 
 def _master(exp, stop):
-    from cosim.master import Master
+    from cosim.master.loop import Master
     paths = ensure_built(sorted(set(exp.fmus.values())))
     m = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                step=exp.step, algorithm=exp.algorithm, order=exp.order)
@@ -210,7 +210,7 @@ def test_every_experiment_runs_alike_in_libcosim_and_in_a_container(name, tmp_pa
 def test_ssp_export_reads_in_fmpy_and_runs_in_libcosim(tmp_path):
     from fmpy.ssp.ssd import read_ssd
 
-    from cosim.ssp import NAMESPACES, export_ssp, run_ssp_libcosim
+    from cosim.hosts.ssp import NAMESPACES, export_ssp, run_ssp_libcosim
 
     path = export_ssp(EXP, tmp_path / "belt.ssp", {"BeltDrive.m_load": "4"}, stop_time=STOP)
     ssd = read_ssd(str(path))                       # validates against the SSP 1.0 schema
@@ -334,13 +334,13 @@ def test_cli_export_ssp(tmp_path):
 
 
 def test_load_system_names_the_bad_parameter():
-    from cosim.master import ConfigurationError
+    from cosim.master.loop import ConfigurationError
     with pytest.raises(ConfigurationError, match="valid names are"):
         load_system(EXP, {"AdalineSmc.nope": 1.0}, stop_time=STOP)
 
 
 def test_standalone_fmu_starts_in_a_c_host_with_no_environment(c_host, tmp_path):
-    from cosim.hosts import make_standalone
+    from cosim.hosts.libcosim import make_standalone
 
     original = ensure_built(["BeltDrive"])["BeltDrive"]
     path = make_standalone(original, tmp_path / "BeltDrive.fmu")

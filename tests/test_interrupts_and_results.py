@@ -18,10 +18,10 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import ROOT
-from cosim.experiments import get_experiment
-from cosim.result import Result
-from cosim.runner import Run, write_outputs
+from cosim.fmus.build import ROOT
+from cosim.systems.experiments import get_experiment
+from cosim.master.result import Result
+from cosim.runs.runner import Run, write_outputs
 
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
@@ -155,22 +155,22 @@ def test_a_signal_during_the_build_stops_once_the_fmu_is_written_and_leaves_no_t
 
 def test_cosim_build_stops_once_the_fmu_being_built_is_written_and_leaves_no_temp_folder(tmp_path):
     _, _, folder, _ = sigterm_during_the_build(tmp_path, "build")
-    from cosim.build import is_stale
+    from cosim.fmus.build import is_stale
     built = sorted(folder.iterdir())
     assert 0 < len(built) < 9 and not any(is_stale(p.stem, folder) for p in built)   # stopped early, whole
 
 
 def test_a_signal_while_the_results_are_written_waits_for_them(fmus, tmp_path, monkeypatch, capsys):
-    import cosim.runner
+    import cosim.runs.runner
     from cosim.cli import main
 
-    write = cosim.runner.write_outputs
+    write = cosim.runs.runner.write_outputs
 
     def signalled_write(*args, **kwargs):
         os.kill(os.getpid(), signal.SIGTERM)                   # handled at once: only marked
         return write(*args, **kwargs)
 
-    monkeypatch.setattr(cosim.runner, "write_outputs", signalled_write)
+    monkeypatch.setattr(cosim.runs.runner, "write_outputs", signalled_write)
     previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)     # as a shell starts a command, not as inherited
     try:
         before = signal.getsignal(signal.SIGTERM)
@@ -184,7 +184,7 @@ def test_a_signal_while_the_results_are_written_waits_for_them(fmus, tmp_path, m
 
 
 def test_stop_signals_restore_the_previous_handlers_and_keep_an_ignored_signal_ignored():
-    from cosim.runner import Interrupted, StopSignals
+    from cosim.runs.runner import Interrupted, StopSignals
 
     # SIGINT as Python sets it up in a shell's foreground; a job started with `&` inherits it ignored
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import ROOT
+from cosim.fmus.build import ROOT
 
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
@@ -115,7 +115,7 @@ time.sleep(600)
 @pytest.fixture(scope="module")
 def archives(fmus, tmp_path_factory):
     """Three SSP archives of different content (so three cache folders)."""
-    from cosim.ssp import export_ssp
+    from cosim.hosts.ssp import export_ssp
 
     folder = tmp_path_factory.mktemp("ssp")
     fmu_dir = Path(fmus["BeltDrive"]).parent

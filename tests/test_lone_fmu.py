@@ -11,8 +11,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 from cosim.cli import main
-from cosim.experiments import ExperimentFileError, experiment_from_fmu, get_experiment
-from cosim.result import Result
+from cosim.systems.experiments import ExperimentFileError, experiment_from_fmu, get_experiment
+from cosim.master.result import Result
 
 
 def _edited(src: Path, dst: Path, edit) -> Path:
@@ -245,7 +245,7 @@ def test_an_input_file_feeds_an_unconnected_input_of_a_system(tmp_path, capsys):
     assert code == 0, err
     result = Result.from_csv(tmp_path / "o" / "result.csv")
     np.testing.assert_allclose(result["A.y"][1:], 2 * result.time[:-1], rtol=1e-12, atol=1e-15)
-    from cosim.ssp import export_ssp
+    from cosim.hosts.ssp import export_ssp
     ssp = export_ssp(toml, tmp_path / "pair.ssp")
     code, out, err = _run(capsys, ssp, "--input", csv, "--out", tmp_path / "s")
     assert code == 0, err

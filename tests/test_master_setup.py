@@ -14,7 +14,7 @@ import zipfile
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from cosim.master import INIT_ATOL, INIT_RTOL, ConfigurationError, Master, initial_dependencies, \
+from cosim.master.loop import INIT_ATOL, INIT_RTOL, ConfigurationError, Master, initial_dependencies, \
     start_value_refusal
 from tests.c_fmus import build_c_fmu
 from tests.test_bad_input import cosim, one_line_error, rewrite
@@ -157,7 +157,7 @@ def test_the_first_row_follows_connected_values_through_a_chain_in_dependency_or
 
 
 def test_a_transform_on_a_connection_applies_at_initialisation_too(c_fmus):
-    from cosim.coupling import Linear
+    from cosim.master.coupling import Linear
 
     fmus = {"T": c_fmus["TypesPassThrough"], "A": c_fmus["Feedthrough"]}
     m = Master(fmus, [("T.x_exact", "A.u", Linear(1000.0, 5.0))], parameters={"T.x_exact": 2.0}, step=0.1,
@@ -217,8 +217,8 @@ def test_input_signals_hold_their_start_values_in_initialisation_mode(c_fmus):
 
 def test_a_value_a_strict_value_map_does_not_hold_at_initialisation_stops_the_run_at_t0(c_fmus):
     """S.i1 is 0 at t = 0 and 1 after the first step, which is all B gets while stepping (Gauss-Seidel)."""
-    from cosim.coupling import ValueMap
-    from cosim.master import CoSimulationError
+    from cosim.master.coupling import ValueMap
+    from cosim.master.loop import CoSimulationError
 
     fmus = {"S": c_fmus["IntegerSource"], "B": c_fmus["TypesPassThrough"]}
     m = Master(fmus, [("S.i1", "B.bool_in", ValueMap(((1, True),), unmapped="error"))], step=0.5)
@@ -254,7 +254,7 @@ def test_identify_on_an_fmu_without_units_says_so(tmp_path):
     first = proc.stdout.splitlines()[0]
     assert re.fullmatch(r"GB = [0-9.]+ \(the FMU declares no units for y and u\)", first), first
     assert "?" not in proc.stdout
-    from cosim.tuning import estimate_gb
+    from cosim.systems.tuning import estimate_gb
 
     current = rewrite(plant, tmp_path / "NoCurrentUnit.fmu",
                       replace={"modelDescription.xml": model_xml(plant).replace(b'unit="A"', b"")})

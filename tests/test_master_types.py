@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import cosim.master as master
-from cosim.coupling import Linear, ValueMap
-from cosim.experiments import get_experiment
-from cosim.master import ConfigurationError, Master
+import cosim.master.loop as master
+from cosim.master.coupling import Linear, ValueMap
+from cosim.systems.experiments import get_experiment
+from cosim.master.loop import ConfigurationError, Master
 from tests.test_native_loop import assert_identical, both  # noqa: F401  (the two loops compared bit for bit)
 
 
@@ -55,7 +55,7 @@ def test_an_identity_transform_changes_nothing_bit_for_bit(fmus, native):
 
 
 @pytest.mark.parametrize("transform, wanted", [
-    ("x2", "is not a cosim.coupling.Linear"),
+    ("x2", "is not a cosim.master.coupling.Linear"),
     (Linear(float("nan"), 0.0), "needs a finite factor and offset"),
     (Linear(1.0, float("inf")), "needs a finite factor and offset"),
 ])
@@ -290,7 +290,7 @@ def test_input_signal_values_not_of_the_inputs_type_are_refused(c_fmus, name, va
 # --- typed results and result.csv -----------------------------------------------------------------
 
 def typed_result():
-    from cosim.result import Result
+    from cosim.master.result import Result
 
     strings = ["", "a,b", 'q"x', "line\nbreak", " sp ", "12"]
     data = np.array([[0.5, 3, 2, 1, 0], [-0.0, -7, 1, 0, 1], [float("nan"), 2**31 - 1, 3, 1, 2],
@@ -327,8 +327,8 @@ def test_to_csv_writes_integers_booleans_and_quoted_strings_that_any_csv_reader_
 def test_from_csv_reads_every_column_back_with_its_type(tmp_path, how):
     import json
 
-    from cosim.provenance import csv_metadata
-    from cosim.result import Result
+    from cosim.runs.provenance import csv_metadata
+    from cosim.master.result import Result
 
     r = typed_result()
     path = r.to_csv(tmp_path / "result.csv")
@@ -349,7 +349,7 @@ def test_from_csv_reads_every_column_back_with_its_type(tmp_path, how):
 
 
 def test_the_csv_metadata_gives_each_columns_datatype(c_fmus):
-    from cosim.provenance import column_info, csv_metadata
+    from cosim.runs.provenance import column_info, csv_metadata
 
     m = pass_through(c_fmus, "python")
     meta = csv_metadata("result.csv", column_info(m, m.recorded_names), m.recorded_names)
@@ -363,9 +363,9 @@ def test_the_csv_metadata_gives_each_columns_datatype(c_fmus):
 @pytest.mark.parametrize("loop", ["python", "native"])
 def test_the_csv_streamed_during_a_run_of_every_type_is_the_file_to_csv_writes(c_fmus, native, tmp_path, monkeypatch,
                                                                               loop):
-    from cosim.result import CsvStream
+    from cosim.master.result import CsvStream
 
-    monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)               # a row at a time
+    monkeypatch.setattr("cosim.master.loop._TELL_EVERY", 0.0)               # a row at a time
     m = pass_through(c_fmus, loop, signals=Typed())
     stream = CsvStream(tmp_path / "s.csv", ["time", *m.recorded_names], types=m.recorded_types, strings=m.strings)
     r = m.run(2.0, on_rows=stream.rows)

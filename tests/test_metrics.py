@@ -1,12 +1,12 @@
-"""cosim.metrics against closed-form answers on synthetic signals.
+"""cosim.analysis.metrics against closed-form answers on synthetic signals.
 
 Every metric is checked on a signal whose value is known without running the metric's own
 formula: a sine over whole periods (RMS A/sqrt 2, peak A), a staircase (RMS, peak, extremes,
 total variation are sums of its levels and jumps), a ramp (final value, range over the last
 0.5 s), a first-order step response (2 % settling at tau ln 50), an underdamped second-order
 response sampled at its peak (overshoot exp(-zeta pi / sqrt(1 - zeta^2))), and a sigma with a
-known first sign change. The results are built as :class:`cosim.result.Result` over the columns
-of the real experiments, the way the runner hands them to :func:`cosim.metrics.compute_metrics`.
+known first sign change. The results are built as :class:`cosim.master.result.Result` over the columns
+of the real experiments, the way the runner hands them to :func:`cosim.analysis.metrics.compute_metrics`.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cosim.experiments import get_experiment
-from cosim.metrics import SS_WINDOW, WEIGHT_WINDOW, compute_metrics, json_safe, step_metrics
-from cosim.result import Result
+from cosim.systems.experiments import get_experiment
+from cosim.analysis.metrics import SS_WINDOW, WEIGHT_WINDOW, compute_metrics, json_safe, step_metrics
+from cosim.master.result import Result
 
 REL = 1e-9
 DT = 1e-4
@@ -412,7 +412,7 @@ def test_json_safe_replaces_non_finite_numbers_in_lists_only():
 
 
 def test_a_step_spec_with_one_rate_column_is_refused():
-    from cosim.experiments import StepSpec
+    from cosim.systems.experiments import StepSpec
 
     with pytest.raises(ValueError, match="rate_reference and rate_output go together"):
         StepSpec(0.1, 1.1, 1e-3, "AdalineSmc.sigma", rate_reference="Trajectory.dy")

@@ -8,10 +8,10 @@ import ctypes
 import numpy as np
 import pytest
 
-import cosim.master as master
-from cosim.build import FmuSource, build_fmu
-from cosim.experiments import get_experiment
-from cosim.master import CoSimulationError, ConfigurationError, Master
+import cosim.master.loop as master
+from cosim.fmus.build import FmuSource, build_fmu
+from cosim.systems.experiments import get_experiment
+from cosim.master.loop import CoSimulationError, ConfigurationError, Master
 from tests.fmu_helpers import fake_master
 
 
@@ -174,7 +174,7 @@ def test_the_library_is_compiled_once_into_the_cache_and_reused(native, monkeypa
 def test_two_processes_compiling_at_once_each_put_a_whole_library_in_place(native, tmp_path):
     import subprocess
     import sys
-    code = ("import sys, ctypes, cosim.master as m; p = m._compile_stepper(m._compiler(), m.Path(sys.argv[1])); "
+    code = ("import sys, ctypes, cosim.master.loop as m; p = m._compile_stepper(m._compiler(), m.Path(sys.argv[1])); "
             "ctypes.CDLL(str(p)).cosim_run_rows; print(p)")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True,
                               cwd=master.STEPPER_SOURCE.parent.parent) for _ in range(2)]

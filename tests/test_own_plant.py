@@ -3,7 +3,7 @@
 The plant (tests/c_plant/carriage.c, a hand-written modelDescription.xml) is compiled with gcc
 and zipped in the test's folder: a DC motor driving a carriage with stiction and viscous friction,
 ``m v' = Kf u - b v - F_c sign(v)``, input gain ``GB = Kf / m`` = 10 m/(A s^2) at its defaults.
-The controller's gains are chosen as a user would (cosim.tuning): GB identified from two open-loop
+The controller's gains are chosen as a user would (cosim.systems.tuning): GB identified from two open-loop
 steps, then the belt experiment's loop moved to that GB (the same bias-path PID per unit of plant
 gain, i.e. the same nominal closed loop: C, D unchanged, eta scaled by (63/GB)^2).
 """
@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from cosim.experiments import EXPERIMENTS, Channel, Experiment, load_experiment
-from cosim.master import CoSimulationError, ConfigurationError, Master
-from cosim.runner import run_experiment
-from cosim.ssp import export_ssp, load_ssp
-from cosim.sweep import sweep
-from cosim.tuning import SmcGains, estimate_gb, pid_from_smc, smc_from_pid
+from cosim.systems.experiments import EXPERIMENTS, Channel, Experiment, load_experiment
+from cosim.master.loop import CoSimulationError, ConfigurationError, Master
+from cosim.runs.runner import run_experiment
+from cosim.hosts.ssp import export_ssp, load_ssp
+from cosim.sweeps.sweep import sweep
+from cosim.systems.tuning import SmcGains, estimate_gb, pid_from_smc, smc_from_pid
 from tests.clean_venvs import run
 from tests.fmu_helpers import C_PLANT, build_c_plant
 from tests.test_portability import HOSTS, libcosim_python  # noqa: F401  (the libcosim venv fixture)
@@ -61,7 +61,7 @@ def belt_loop_for(GB: float):
 
 
 def carriage_experiment(gains, carriage: Path | None = None) -> Experiment:
-    """The belt-sigmoid wiring (cosim.experiments) with the carriage in the belt's place (its FMU
+    """The belt-sigmoid wiring (cosim.systems.experiments) with the carriage in the belt's place (its FMU
     by path when ``carriage`` is given)."""
     parameters = {"AdalineSmc.C": gains.C, "AdalineSmc.D": gains.D, "AdalineSmc.eta": gains.eta,
                   "AdalineSmc.GB": gains.GB, "AdalineSmc.Ts": gains.Ts, "AdalineSmc.u_max": 6.6, **BELT_ADDITIONS,
@@ -203,14 +203,14 @@ def test_libcosim_runs_the_c_plant_loop_like_our_master(fmus, carriage, libcosim
 
 
 # --- the baselines on a plant of one's own ----------------------------------------------------
-# Pid from the experiment's GB (cosim.tuning.baseline_gains via apply_controller), measured on the
+# Pid from the experiment's GB (cosim.systems.tuning.baseline_gains via apply_controller), measured on the
 # carriage: e_rms 0.39 um, e_max 3.9 um. Bounds 2.5x and 2.6x; the Pid FMU's defaults (tuned on the
 # belt's GB = 63) give 2.2 um and 13.7 um and miss both.
 PID_E_RMS_BOUND, PID_E_MAX_BOUND = 1.0e-6, 1.0e-5
 
 
 def test_the_pid_baseline_takes_its_gains_from_the_experiments_gb(fmus, carriage):
-    from cosim.studies import apply_controller, with_controller
+    from cosim.studies.swaps import apply_controller, with_controller
 
     exp = carriage_experiment(belt_loop_for(estimate_gb(carriage, "u", "y").GB))
     paths = {**_paths(fmus, carriage), "Pid": fmus["Pid"]}

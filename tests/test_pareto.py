@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
-from cosim.experiments import get_experiment
-from cosim.pareto import ParetoError, condition_overrides, knob_point, non_dominated, pareto_study, pareto_tasks
+from cosim.systems.experiments import get_experiment
+from cosim.studies.pareto import ParetoError, condition_overrides, knob_point, non_dominated, pareto_study, pareto_tasks
 
 ROOT = Path(__file__).resolve().parent.parent
 OWN_SYSTEM = ROOT / "examples" / "own-system" / "own-system.toml"

@@ -2,7 +2,7 @@
 
 Measured (after the 0.3 s contact hold, true plant outputs; the runs are deterministic), the
 experiments' default law: every weight adapting on normalised inputs (N = 60 um, 0.6 m/s, 100 N),
-leakage 1/s, anti-windup (cosim/experiment_files/piezo-*.toml):
+leakage 1/s, anti-windup (cosim/systems/experiment_files/piezo-*.toml):
 
 ==============  ==========  ==========  =========  =========
 run             x_rms [um]  x_max [um]  F_rms [N]  F_max [N]
@@ -48,8 +48,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.experiments import PIEZO_HOLD
-from cosim.runner import run_experiment
+from cosim.systems.experiments import PIEZO_HOLD
+from cosim.runs.runner import run_experiment
 from cosim.testing import assert_metric
 from plant_models.piezo_pair import PiezoPairParameters
 from tests.reference_runs import SCALED_TOL, assert_reproduces, reference, reference_run
@@ -247,9 +247,9 @@ def test_hysteresis_changes_the_tracking_error_both_ways(hysteresis_runs, exp, q
 
 @pytest.mark.parametrize("experiment", ["piezo-sine", "piezo-sigmoid"])
 def test_figures_are_drawn(fmus, tmp_path, experiment):
-    """What `cosim run piezo-sine --plot` calls (cosim.runner.write_outputs with plot, which draws
-    cosim.figures_piezo's figures), on a short run past the contact hold."""
-    from cosim.runner import write_outputs
+    """What `cosim run piezo-sine --plot` calls (cosim.runs.runner.write_outputs with plot, which draws
+    cosim.analysis.figures_piezo's figures), on a short run past the contact hold."""
+    from cosim.runs.runner import write_outputs
     run = run_experiment(experiment, stop_time=0.6)
     assert run.status == "ok", run.error
     files = write_outputs(run, tmp_path / "out", plot=True)

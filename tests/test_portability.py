@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.build import FMU_SOURCES, ROOT, FmuSource, build_fmu, ensure_built, is_stale
-from cosim.experiments import get_experiment
-from cosim.master import Master
+from cosim.fmus.build import FMU_SOURCES, ROOT, FmuSource, build_fmu, ensure_built, is_stale
+from cosim.systems.experiments import get_experiment
+from cosim.master.loop import Master
 from tests.clean_venvs import installed_project, run, venv
 
 HOSTS = Path(__file__).parent / "hosts"
@@ -126,7 +126,7 @@ print(json.dumps(top))
 
 
 def _exported(experiment: str, tmp_path: Path) -> Path:
-    from cosim.ssp import export_ssp
+    from cosim.hosts.ssp import export_ssp
     return export_ssp(experiment, tmp_path / f"{experiment}.ssp", {})
 
 

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.build import FMU_SOURCES, ROOT
-from cosim.experiments import EXPERIMENTS, get_experiment
-from cosim.master import Master
-from cosim.runner import run_experiment
+from cosim.fmus.build import FMU_SOURCES, ROOT
+from cosim.systems.experiments import EXPERIMENTS, get_experiment
+from cosim.master.loop import Master
+from cosim.runs.runner import run_experiment
 from tests.fmu_helpers import drive, loop_copies, renamed
 
 
@@ -157,7 +157,7 @@ def test_a_seed_changes_the_noise_and_nothing_else(fmus):
 def test_a_process_that_loaded_many_fmu_libraries_exits_with_its_own_status(fmus):
     """Separately extracted copies of pythonfmu's export library, then exit code 7.
 
-    cosim.master ends the process with _exit after Python's finalisation, so the
+    cosim.master.loop ends the process with _exit after Python's finalisation, so the
     libraries' exit-time finalisers (which corrupt the heap when several copies are
     loaded: the full test suite aborted with 134 before) never run. This checks that
     the exit status and the flushed output come through that path, three times.
@@ -165,7 +165,7 @@ def test_a_process_that_loaded_many_fmu_libraries_exits_with_its_own_status(fmus
     script = f"""
 import sys
 sys.path.insert(0, {str(ROOT)!r})
-import cosim.master
+import cosim.master.loop
 from tests.fmu_helpers import Slave
 paths = {[str(p) for p in fmus.values()]!r}
 slaves = [Slave(p, name=f"s{{k}}") for k, p in enumerate(paths)]

@@ -14,7 +14,7 @@ from fmpy import read_model_description
 
 from cosim import __version__
 from cosim.cli import main
-from cosim.result import Result
+from cosim.master.result import Result
 
 
 def _bits(a):
@@ -45,7 +45,7 @@ def test_csv_is_written_in_blocks_with_one_header(tmp_path, monkeypatch):
     """A result longer than one block of rows is the same file as one written at once."""
     r = Result(np.arange(1001) * 1e-3, ["A.x", "B.y"], np.random.default_rng(1).standard_normal((1001, 2)))
     whole = r.to_csv(tmp_path / "whole.csv").read_bytes()
-    monkeypatch.setattr("cosim.result._BLOCK_DOUBLES", 7 * 3)          # 7 rows of 3 columns per block
+    monkeypatch.setattr("cosim.master.result._BLOCK_DOUBLES", 7 * 3)          # 7 rows of 3 columns per block
     assert r.to_csv(tmp_path / "blocks.csv").read_bytes() == whole
     assert whole.count(b"time,") == 1
 
@@ -184,11 +184,11 @@ def test_fmi_logging_prints_the_fmus_messages(fmus, tmp_path, capsys):
                          ids=["every-step", "every-10th", "two-columns"])
 def test_the_csv_streamed_during_the_run_is_the_file_to_csv_writes(fmus, tmp_path, monkeypatch, loop, options):
     """Told of every row as soon as it is recorded (_TELL_EVERY = 0: the native loop a row per call)."""
-    from cosim.experiments import get_experiment
-    from cosim.runner import run_on, write_outputs
+    from cosim.systems.experiments import get_experiment
+    from cosim.runs.runner import run_on, write_outputs
 
     monkeypatch.setenv("COSIM_LOOP", loop)
-    monkeypatch.setattr("cosim.master._TELL_EVERY", 0.0)
+    monkeypatch.setattr("cosim.master.loop._TELL_EVERY", 0.0)
     stream = tmp_path / "stream.csv"
     run = run_on(replace(get_experiment("belt-sigmoid"), stop_time=0.05), fmus, stream_to=stream, **options)
     assert run.error is None and run.csv_file == stream
@@ -200,8 +200,8 @@ def test_the_csv_streamed_during_the_run_is_the_file_to_csv_writes(fmus, tmp_pat
 
 
 def test_a_run_failing_part_way_streams_exactly_its_partial_result(fmus, tmp_path):
-    from cosim.experiments import get_experiment
-    from cosim.runner import run_on
+    from cosim.systems.experiments import get_experiment
+    from cosim.runs.runner import run_on
 
     exp = get_experiment("belt-sigmoid").with_parameters({"Trajectory.A": 2.0})    # leaves the stroke
     run = run_on(exp, fmus, stream_to=tmp_path / "stream.csv")
@@ -210,8 +210,8 @@ def test_a_run_failing_part_way_streams_exactly_its_partial_result(fmus, tmp_pat
 
 
 def test_a_stream_that_cannot_be_written_leaves_the_csv_to_the_result(fmus, tmp_path):
-    from cosim.experiments import get_experiment
-    from cosim.runner import run_on, write_outputs
+    from cosim.systems.experiments import get_experiment
+    from cosim.runs.runner import run_on, write_outputs
 
     run = run_on(replace(get_experiment("belt-sigmoid"), stop_time=0.01), fmus,
                  stream_to=tmp_path / "no-such-folder" / "stream.csv")
@@ -221,7 +221,7 @@ def test_a_stream_that_cannot_be_written_leaves_the_csv_to_the_result(fmus, tmp_
 
 
 def test_csv_stream_rows_in_order_only_and_the_header_alone_without_rows(tmp_path):
-    from cosim.result import CsvStream
+    from cosim.master.result import CsvStream
 
     empty = CsvStream(tmp_path / "e.csv", ["time", "A.x"])
     assert empty.close() == 0

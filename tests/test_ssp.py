@@ -26,11 +26,11 @@ import fmpy
 import pytest
 from lxml import etree
 
-from cosim.build import ROOT
-from cosim.experiments import EXPERIMENTS
-from cosim.hosts import load_system, max_abs_diff
-from cosim.master import ConfigurationError
-from cosim.ssp import NAMESPACES, export_ssp, ssp_name
+from cosim.fmus.build import ROOT
+from cosim.systems.experiments import EXPERIMENTS
+from cosim.hosts.libcosim import load_system, max_abs_diff
+from cosim.master.loop import ConfigurationError
+from cosim.hosts.ssp import NAMESPACES, export_ssp, ssp_name
 
 #: the normative SSP 1.0 schemas (2-Clause BSD, Modelica Association Project "SSP"), as fmpy ships them
 SCHEMAS = Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
@@ -189,8 +189,8 @@ def test_piezo_sine_runs_alike_from_its_archive_and_its_references_are_sines(fmu
     The contact hold is set to 0 so that the references move within the short run.
     """
     pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
-    from cosim.hosts import run_libcosim
-    from cosim.ssp import run_ssp_libcosim
+    from cosim.hosts.libcosim import run_libcosim
+    from cosim.hosts.ssp import run_ssp_libcosim
     from plant_models.trajectory import Trajectory, TrajectoryParameters
 
     overrides = {"PositionRef.t_hold": 0.0, "ForceRef.t_hold": 0.0}

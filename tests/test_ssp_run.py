@@ -1,4 +1,4 @@
-"""`cosim run FILE.ssp`: our master runs any SSP 1.0 archive (cosim.ssp.load_ssp): one written by
+"""`cosim run FILE.ssp`: our master runs any SSP 1.0 archive (cosim.hosts.ssp.load_ssp): one written by
 hand around a plant FMU of the tests' own (tests/linear_stage_fmu.py), and the round trip of
 `cosim export-ssp`."""
 
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.master import ConfigurationError
-from cosim.result import Result
-from cosim.runner import run_experiment
-from cosim.ssp import export_ssp, load_ssp
+from cosim.master.loop import ConfigurationError
+from cosim.master.result import Result
+from cosim.runs.runner import run_experiment
+from cosim.hosts.ssp import export_ssp, load_ssp
 from tests.fmu_helpers import build_linear_stage
 
 SSD_NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '

@@ -1,4 +1,4 @@
-"""SSP 1.0 as the standard means it, in `cosim run FILE.ssp` (cosim.ssp.load_ssp): units, connection
+"""SSP 1.0 as the standard means it, in `cosim run FILE.ssp` (cosim.hosts.ssp.load_ssp): units, connection
 transformations, parameter binding precedence, the SSD as the truth over the project's annotation,
 the DefaultExperiment's start, `--step-size`, what is refused by name, and `--controller` and the
 controllers study on an archive. The archives are variants of `cosim export-ssp belt-sigmoid`.
@@ -14,12 +14,12 @@ import pytest
 from lxml import etree
 
 from cosim.cli import main
-from cosim.coupling import Linear, ValueMap
-from cosim.master import ConfigurationError
-from cosim.result import Result
-from cosim.runner import run_experiment
-from cosim.ssp import NAMESPACES, export_ssp, load_ssp
-from cosim.studies import apply_controller
+from cosim.master.coupling import Linear, ValueMap
+from cosim.master.loop import ConfigurationError
+from cosim.master.result import Result
+from cosim.runs.runner import run_experiment
+from cosim.hosts.ssp import NAMESPACES, export_ssp, load_ssp
+from cosim.studies.swaps import apply_controller
 
 STOP = 0.05
 SSV_NS = 'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
@@ -173,7 +173,7 @@ def test_a_transformation_on_the_wrong_type_is_refused(belt, tmp_path, capsys, i
 
 
 def test_mapping_transformations_give_a_value_map_that_keeps_unmapped_values():
-    from cosim.ssp_reader import _mapping
+    from cosim.systems.ssp_reader import _mapping
 
     el = etree.fromstring(f'<ssc:IntegerMappingTransformation {SSC_NS}><ssc:MapEntry source="1" target="10"/>'
                           '<ssc:MapEntry source="2" target="20"/></ssc:IntegerMappingTransformation>')
@@ -587,6 +587,6 @@ KELVIN = (0, 0, 0, 0, 1, 0, 0, 0)                   # exponents of kg m s A K mo
 ])
 def test_a_conversion_goes_through_the_si_value_of_both_units(source, target, value, expected):
     """SI value = factor * value + offset for each unit (SSP 1.0 / FMI 2.0 BaseUnit)."""
-    from cosim.ssp_reader import _conversion
+    from cosim.systems.ssp_reader import _conversion
 
     assert _conversion("here", source, target)(value) == pytest.approx(expected, rel=1e-12, abs=1e-12)

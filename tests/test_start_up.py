@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.build import ROOT
+from cosim.fmus.build import ROOT
 
 PROBE = """
 import sys, time
 from pathlib import Path
-from cosim.master import Master, _open_fmu
+from cosim.master.loop import Master, _open_fmu
 go = Path(sys.argv[2]) if len(sys.argv) > 2 else None
 while go is not None and not go.exists():
     time.sleep(0.005)
@@ -79,7 +79,7 @@ def test_a_short_run_imports_neither_plotting_nor_dask_nor_polars(fmus, tmp_path
     assert done.returncode == 0, done.stderr
     imported = {line.rsplit("|", 1)[1].strip() for line in done.stderr.splitlines()
                 if line.startswith("import time:") and "|" in line}
-    assert {"numpy", "fmpy", "cosim.master"} <= imported            # the probe sees the imports
+    assert {"numpy", "fmpy", "cosim.master.loop"} <= imported            # the probe sees the imports
     heavy = {m for m in imported if m.split(".")[0] in ("matplotlib", "dask", "distributed", "polars", "scipy",
                                                            "pandas")}
     assert heavy == set()
@@ -89,7 +89,7 @@ def test_a_short_run_imports_neither_plotting_nor_dask_nor_polars(fmus, tmp_path
 def test_result_csv_formatted_in_python_has_the_bytes_polars_writes():
     import polars as pl
 
-    from cosim.result import _python_rows, _series
+    from cosim.master.result import _python_rows, _series
 
     rng = random.Random(7)
     reals = [struct.unpack("d", struct.pack("Q", rng.getrandbits(64)))[0] for _ in range(5000)]
@@ -173,7 +173,7 @@ def test_a_bad_fmu_cache_bound_is_one_line(fmus, tmp_path, value):
 
 
 def test_the_staleness_check_reads_a_modules_imports_once_per_content(tmp_path, monkeypatch):
-    import cosim.build as build
+    import cosim.fmus.build as build
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     source = (ROOT / "examples" / "own-system" / "stage_fmu.py").read_text()

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.experiments import get_experiment
-from cosim.runner import run_experiment
-from cosim.studies import (BELT_VARIANTS, PIEZO_VARIANTS, Variant, apply_controller, belt_study, hold_study,
+from cosim.systems.experiments import get_experiment
+from cosim.runs.runner import run_experiment
+from cosim.studies.swaps import (BELT_VARIANTS, PIEZO_VARIANTS, Variant, apply_controller, belt_study, hold_study,
                            piezo_study, with_controller)
 
 
@@ -142,7 +142,7 @@ def test_cosim_study_from_the_command_line_with_a_stop_time(fmus, tmp_path):
     import subprocess
     import sys
 
-    from cosim.build import ROOT
+    from cosim.fmus.build import ROOT
 
     out = tmp_path / "studies"
     done = subprocess.run([sys.executable, "-m", "cosim.cli", "study", "belt", "--stop-time", "0.3", "--workers", "0",
@@ -164,7 +164,7 @@ def test_cosim_study_from_the_command_line_with_a_stop_time(fmus, tmp_path):
 
 
 def test_eta_for_gain_inverts_the_per_sample_gain_of_the_bias_path():
-    from cosim.studies import eta_for_gain
+    from cosim.studies.swaps import eta_for_gain
 
     Ts, C, GB_x, GB_F = 1e-4, 1e4, 0.35e-6, 1.8
     # the experiments' learning rates have gains 1.225 (position) and 1.458 (force)
@@ -176,7 +176,7 @@ def test_eta_for_gain_inverts_the_per_sample_gain_of_the_bias_path():
 
 
 def test_hold_metrics_against_closed_forms():
-    from cosim.studies import hold_metrics
+    from cosim.studies.swaps import hold_metrics
 
     exp = apply_controller("piezo-sine", "paper")
     t = np.arange(0, 200001) * 1e-4                     # 20 s

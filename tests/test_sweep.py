@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.experiments import get_experiment
-from cosim.metrics import compute_metrics
-from cosim.runner import run_experiment
-from cosim.sweep import (SweepError, combine_points, grid_points, local_cluster_options, parse_sample,
+from cosim.systems.experiments import get_experiment
+from cosim.analysis.metrics import compute_metrics
+from cosim.runs.runner import run_experiment
+from cosim.sweeps.sweep import (SweepError, combine_points, grid_points, local_cluster_options, parse_sample,
                          sample_points, sweep, write_table)
 
 

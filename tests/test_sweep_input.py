@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.build import ROOT
+from cosim.fmus.build import ROOT
 from cosim.cli import main
-from cosim.sweep import SweepError
+from cosim.sweeps.sweep import SweepError
 
 
 def one_line(capsys, *needles) -> str:
@@ -52,7 +52,7 @@ def test_sweep_input_that_ran_something_else_is_refused(fmus, tmp_path, capsys, 
 
 
 def test_the_point_count_is_checked_before_any_point_is_made():
-    from cosim.sweep import POINT_BYTES, check_point_count
+    from cosim.sweeps.sweep import POINT_BYTES, check_point_count
 
     grid = [f"BeltDrive.p{i}=" + ",".join(str(v) for v in range(1000)) for i in range(4)]   # 10^12 points
     with pytest.raises(SweepError, match=r"the sweep has 1,000,000,000,000 points \(1000 values of BeltDrive.p0 x "):
@@ -101,7 +101,7 @@ def test_a_sweep_whose_workers_are_all_gone_gives_its_runs_up(monkeypatch):
     after NO_WORKERS_GRACE, instead of a sweep that waits for ever."""
     import distributed
 
-    from cosim import sweep as sw
+    from cosim.sweeps import sweep as sw
 
     class Future:
         def result(self):                                  # pragma: no cover - never completes

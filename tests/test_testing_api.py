@@ -1,5 +1,5 @@
 """The API users test their systems with: cosim.run_experiment, RunFailed, cosim.testing, cosim compare,
-the pytest plugin (cosim.pytest_plugin)."""
+the pytest plugin (cosim.testing.plugin)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.build import ROOT
-from cosim.result import Result
+from cosim.fmus.build import ROOT
+from cosim.master.result import Result
 from cosim.testing import assert_metric, assert_results_close, compare_results, decimate
 
 
@@ -134,8 +134,8 @@ def test_cosim_compare_of_a_result_with_itself_is_0_and_of_two_runs_is_1_naming_
 
 # --- the pytest plugin ----------------------------------------------------------------------------
 def _plugin_args() -> list[str]:
-    installed = any(ep.value == "cosim.pytest_plugin" for ep in importlib.metadata.entry_points(group="pytest11"))
-    return [] if installed else ["-p", "cosim.pytest_plugin"]
+    installed = any(ep.value == "cosim.testing.plugin" for ep in importlib.metadata.entry_points(group="pytest11"))
+    return [] if installed else ["-p", "cosim.testing.plugin"]
 
 
 def test_the_plugin_runs_an_experiment_and_compares_with_a_reference(fmu_dir, tmp_path):

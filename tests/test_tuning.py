@@ -1,4 +1,4 @@
-"""cosim.tuning: the bias path as a PID (both ways, exact), GB from open-loop steps, ``cosim identify``."""
+"""cosim.systems.tuning: the bias path as a PID (both ways, exact), GB from open-loop steps, ``cosim identify``."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from controller_fmu.baselines import PidLaw, triple_pole_pid
 from controller_fmu.smc import SlidingModeNeuroController
 from cosim.cli import main
-from cosim.studies import CONTROLLERS
-from cosim.tuning import PidGains, SmcGains, estimate_gb, pid_from_smc, smc_from_pid
+from cosim.studies.swaps import CONTROLLERS
+from cosim.systems.tuning import PidGains, SmcGains, estimate_gb, pid_from_smc, smc_from_pid
 from plant_models.belt_drive import BeltDriveParameters
 from tests.fmu_helpers import build_c_plant
 
@@ -53,7 +53,7 @@ def _kpid(p: PidGains):
 
 
 def _frozen_law(g, w0_init=0.0):
-    """The "frozen" controller's law (cosim.studies), unlimited: the e-weights held at zero."""
+    """The "frozen" controller's law (cosim.studies.swaps), unlimited: the e-weights held at zero."""
     assert CONTROLLERS["frozen"]["siso"] == ("AdalineSmc", {"adapt_e_weights": False})
     return SlidingModeNeuroController([[g["C"], 1.0]], g["GB"], g["D"], g["eta"], g["Ts"], adapt_e_weights=False,
                                       w0_init=[w0_init])
@@ -258,7 +258,7 @@ def _of(exp, comp):
 def test_the_belt_and_piezo_baselines_keep_the_fmus_default_gains_exactly():
     """The studies' numbers are unchanged: the gains derived from GB = 63 (GB_x, GB_F, Ts) are the defaults."""
     from controller_fmu import pid_fmu, pid_mimo_fmu
-    from cosim.studies import apply_controller
+    from cosim.studies.swaps import apply_controller
 
     for name in ("belt-sigmoid", "belt-pulse"):
         pid = _of(apply_controller(name, "pid"), "Pid")
@@ -274,8 +274,8 @@ def test_the_belt_and_piezo_baselines_keep_the_fmus_default_gains_exactly():
 
 def test_an_experiment_with_another_gb_gets_baselines_tuned_to_it():
     from controller_fmu.baselines import simc_pi
-    from cosim.experiments import get_experiment
-    from cosim.studies import apply_controller
+    from cosim.systems.experiments import get_experiment
+    from cosim.studies.swaps import apply_controller
 
     belt = get_experiment("belt-sigmoid").with_parameters({"AdalineSmc.GB": "10", "AdalineSmc.C": 5.0})
     pid = _of(apply_controller(belt, "pid"), "Pid")
@@ -291,8 +291,8 @@ def test_an_experiment_with_another_gb_gets_baselines_tuned_to_it():
 
 
 def test_a_gb_that_is_no_number_is_refused_by_name():
-    from cosim.experiments import get_experiment
-    from cosim.studies import apply_controller
+    from cosim.systems.experiments import get_experiment
+    from cosim.studies.swaps import apply_controller
 
     with pytest.raises(ValueError, match=r"AdalineSmc.GB = 'fast': must be a number"):
         apply_controller(get_experiment("belt-sigmoid").with_parameters({"AdalineSmc.GB": "fast"}), "pid")

@@ -31,8 +31,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.enums import Fmi2Status
 
-from cosim.build import ROOT, _export_library
-from cosim.hosts import host_env
+from cosim.fmus.build import ROOT, _export_library
+from cosim.hosts.libcosim import host_env
 from fmu_runtime.fmu_base import NEW_SLAVES, FmuShell, input_, output
 from tests.fmu_probe import host_callbacks
 

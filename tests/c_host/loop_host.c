@@ -1,6 +1,6 @@
 /*
  * A small generic FMI 2.0 co-simulation master in C: it dlopens the binaries of unzipped FMUs,
- * connects Real outputs to Real inputs and steps them all at a fixed step, as cosim.master.Master
+ * connects Real outputs to Real inputs and steps them all at a fixed step, as cosim.master.loop.Master
  * does (same calls in the same order, so that the results agree to the last bit).
  *
  *   loop_host SYSTEM_FILE
@@ -20,7 +20,7 @@
  *   steps     N                                number of steps
  *   output    NAME VR [VR ...]                 Real variables printed per row, in this order
  *
- * The calls, as cosim/master.py makes them:
+ * The calls, as cosim/master/loop.py makes them:
  *   for each component (fmu lines' order): fmi2Instantiate (co-simulation, resources file://DIR/resources,
  *       visible false, loggingOn true), fmi2SetupExperiment(no tolerance, start 0, no stop time),
  *       fmi2EnterInitializationMode;

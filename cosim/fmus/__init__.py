@@ -1,0 +1,1 @@
+"""The project's FMUs: building them from the model code (:mod:`cosim.fmus.build`)."""
