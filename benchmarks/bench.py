@@ -31,7 +31,7 @@ serves only Real inputs and outputs, and every parameter read enters Python, as 
 parameters, locals, Integers and Booleans. Then C host / our master per call (get, set, doStep; our master's
 from a profiled run) and per step, and a breakdown of (a): FMI calls per component, the model
 code inside each FMU, recording and the master's own overhead; a profiled run times each call from
-Python, so it runs the master's Python loop, not the native one (cosim/stepper.c) that (a) uses.
+Python, so it runs the master's Python loop, not the native one (cosim/master/stepper.c) that (a) uses.
 
 After the tables: the time to make, initialise, step once and free the belt loop's three FMUs,
 with the same instance names every time (the status shim hands back parked instances) and with
@@ -59,9 +59,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cosim.build import FMU_SOURCES, ensure_built  # noqa: E402
-from cosim.experiments import EXPERIMENTS, get_experiment  # noqa: E402
-from cosim.master import Master, _convert  # noqa: E402
+from cosim.fmus.build import FMU_SOURCES, ensure_built  # noqa: E402
+from cosim.systems.experiments import EXPERIMENTS, get_experiment  # noqa: E402
+from cosim.master.loop import Master, _convert  # noqa: E402
 
 
 def _classes(exp):
@@ -169,7 +169,7 @@ def run_naive(exp, paths):
 
 def run_libcosim(exp):
     try:
-        from cosim.hosts import run_libcosim as libcosim
+        from cosim.hosts.libcosim import run_libcosim as libcosim
         import libcosimpy  # noqa: F401
     except ImportError:
         return None
@@ -398,7 +398,7 @@ def recording_share(name, runs=7):
     recording two rows and writing nothing, in pairs (which one goes first alternates). Returns the
     median share of the pairs with its min and max, the median seconds with and without, and the
     median seconds from the run's end to the files in place."""
-    from cosim.runner import run_on, write_outputs
+    from cosim.runs.runner import run_on, write_outputs
 
     exp = get_experiment(name)
     paths = ensure_built(sorted(set(exp.fmus.values())))

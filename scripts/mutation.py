@@ -35,11 +35,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: target -> (module file, the tests that must catch its mutants)
 TARGETS = {
-    "metrics": ("cosim/metrics.py", ["tests/test_metrics.py"]),
+    "metrics": ("cosim/analysis/metrics.py", ["tests/test_metrics.py"]),
     "law": ("controller_fmu/smc.py", ["tests/test_smc.py", "tests/test_controller_fmu.py"]),
     "belt": ("plant_models/belt_drive.py", ["tests/test_belt_drive.py", "tests/test_belt_closed_loop.py"]),
     "piezo": ("plant_models/piezo_pair.py", ["tests/test_piezo_pair.py", "tests/test_piezo_closed_loop.py"]),
-    "master": ("cosim/master.py", ["tests/test_master.py"]),
+    "master": ("cosim/master/loop.py", ["tests/test_master.py"]),
 }
 
 #: target -> its fast unit tests (``--fast``): no closed-loop test, so no FMU is rebuilt per mutant
