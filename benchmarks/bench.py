@@ -61,7 +61,8 @@ sys.path.insert(0, str(ROOT))
 
 from cosim.fmus.build import FMU_SOURCES, ensure_built  # noqa: E402
 from cosim.systems.experiments import EXPERIMENTS, get_experiment  # noqa: E402
-from cosim.master.loop import Master, _convert  # noqa: E402
+from cosim.master.loop import Master
+from cosim.master.variables import _convert
 
 
 def _classes(exp):

@@ -12,7 +12,7 @@ in turn (``resources/*.fmu`` of an SSP archive, the FMUs of a container FMU) are
 the same way, to any depth up to :data:`MAX_DEPTH`, each streamed through a temporary
 file (never read whole into memory).
 
-Used by our master (:func:`cosim.master.loop._open_fmu`), the libcosim runs and the SSP
+Used by our master (:func:`cosim.master.opening._open_fmu`), the libcosim runs and the SSP
 export and import (:mod:`cosim.hosts.libcosim`, :mod:`cosim.hosts.ssp`), the container builder and
 :func:`cosim.hosts.libcosim.make_standalone`.
 """

@@ -126,7 +126,8 @@ def fake_master(algorithm: str, fail=(), step_times: bool = False):
     import ctypes
     from types import SimpleNamespace
 
-    from cosim.master.loop import Master, _Logger
+    from cosim.master.loop import Master
+    from cosim.master.messages import _Logger
 
     get_set = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
                                ctypes.POINTER(ctypes.c_double))

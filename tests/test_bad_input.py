@@ -32,7 +32,8 @@ import pytest
 
 from cosim.archives import check_archive
 from cosim.fmus.build import ROOT
-from cosim.master.loop import ConfigurationError, Master, _convert, no_such_variable
+from cosim.master.loop import ConfigurationError, Master
+from cosim.master.variables import _convert, no_such_variable
 
 BELT = ("AdalineSmc", "BeltDrive", "Trajectory")
 
@@ -261,14 +262,15 @@ def broken_entry(src: Path, dst: Path, text: str) -> Path:
 @pytest.mark.parametrize("text, message", BROKEN_ENTRY)
 def test_master_refuses_a_pythonfmu_fmu_whose_module_is_not_there(fmus, tmp_path, text, message):
     import cosim.master.loop as master
+    import cosim.master.opening as opening
 
     bad = broken_entry(fmus["Trajectory"], tmp_path / "Trajectory.fmu", text)
-    before = set(Path(master._EXTRACT_ROOT[0]).iterdir()) if master._EXTRACT_ROOT else set()
+    before = set(Path(opening._EXTRACT_ROOT[0]).iterdir()) if opening._EXTRACT_ROOT else set()
     with pytest.raises(ConfigurationError) as info:
         Master({"Trajectory": bad})
     assert str(info.value).startswith(f"Trajectory: {str(bad)!r} ") and message in str(info.value)
     assert "resources/NAME.py" in str(info.value)
-    after = set(Path(master._EXTRACT_ROOT[0]).iterdir()) if master._EXTRACT_ROOT else set()
+    after = set(Path(opening._EXTRACT_ROOT[0]).iterdir()) if opening._EXTRACT_ROOT else set()
     assert after == before                        # its extraction folder is removed at once
 
 

@@ -12,6 +12,8 @@ from dataclasses import replace
 import pytest
 
 import cosim.master.loop as master
+import cosim.master.budget as budget
+import cosim.master.stepper as stepper
 from cosim.cli import main
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import ConfigurationError, Master
@@ -31,8 +33,8 @@ def bits(metrics: dict) -> dict:
 def runs(fmus):
     """(experiment, loop, record_every) -> Run: belt-pulse to 0.2 s (the step at 0.1 s: step metrics
     too), piezo-sine to 0.32 s (metrics from 0.3 s)."""
-    if master.native_stepper()[0] is None:
-        pytest.skip(f"the native loop cannot be built here: {master.native_stepper()[1]}")
+    if stepper.native_stepper()[0] is None:
+        pytest.skip(f"the native loop cannot be built here: {stepper.native_stepper()[1]}")
     out = {}
     with pytest.MonkeyPatch.context() as mp:
         for name, stop in (("belt-pulse", 0.2), ("piezo-sine", 0.32)):
@@ -94,22 +96,22 @@ def test_the_kept_columns_count_against_the_recording_budget(fmus, monkeypatch, 
     and the 6 judged columns at 101 steps, with their times: 101 x 7 x 8 = 5656 bytes."""
     exp = replace(get_experiment("belt-sigmoid"), stop_time=0.01)
     assert len(columns_needed(exp)) == 6
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 1936 + 5656)
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 1936 + 5656)
     assert len(run_on(exp, fmus, record_every=10).judged) == 101
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 1936 + 5655)
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 1936 + 5655)
     with pytest.raises(ConfigurationError, match=r"^recording 11 rows of 20 columns \(every 10 steps of 0.0001 s up "
                                                  r"to t = 0.01 s\) and the 6 columns the metrics judge at every step "
                                                  r"\(101 rows\) needs 7.41 KiB, more than the recording budget "
                                                  r"\(7.41 KiB\): use --output-interval or a shorter --stop-time$"):
         run_on(exp, fmus, record_every=10)
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 5000)          # the judged columns alone do not fit
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 5000)          # the judged columns alone do not fit
     assert main(["run", "belt-sigmoid", "--stop-time", "0.01", "--output-interval", "0.001"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["cosim: error: recording 11 rows of 20 columns (every 10 steps of 0.0001 s up to t = 0.01 s) and "
                    "the 6 columns the metrics judge at every step (101 rows) needs 7.41 KiB, more than the recording "
                    "budget (4.88 KiB): use a shorter --stop-time (the metrics' columns are kept at every step "
                    "whatever --output-interval)"]
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 101 * 22 * 8)  # every step: the result itself is judged
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 101 * 22 * 8)  # every step: the result itself is judged
     assert len(run_on(exp, fmus).result) == 101
 
 

@@ -226,7 +226,7 @@ def test_progress_reports_the_time_reached_and_can_stop_the_run(fmus):
 
 
 def test_record_every_for_an_output_interval():
-    from cosim.master.loop import record_every_for
+    from cosim.master.budget import record_every_for
     assert record_every_for(1e-3, 1e-4) == 10
     assert record_every_for(1e-4, 1e-4) == 1
     assert record_every_for(0.3, 1e-4) == 3000
@@ -253,7 +253,7 @@ def _var(t, name="v"):
     ("Boolean", "off", False), ("Boolean", "No", False), ("Boolean", "0", False), ("Boolean", "FALSE", False),
     ("Boolean", 1, True), ("Boolean", 0, False), ("Boolean", False, False), ("String", 5, "5")])
 def test_parameter_values_are_converted_to_the_fmi_type(t, value, expected):
-    from cosim.master.loop import _convert
+    from cosim.master.variables import _convert
     got = _convert("C.v", _var(t), value)
     assert got == expected and type(got) is type(expected)
 
@@ -263,7 +263,7 @@ def test_parameter_values_are_converted_to_the_fmi_type(t, value, expected):
                                       ("Integer", -2**31 - 1), ("Integer", "0x10"), ("Boolean", 2),
                                       ("Boolean", "maybe"), ("Boolean", 0.5), ("Boolean", -1)])
 def test_values_that_are_not_of_the_fmi_type_are_refused(t, value):
-    from cosim.master.loop import _convert
+    from cosim.master.variables import _convert
     accepted = {"Real": "a finite number", "Integer": "a whole number from -2147483648 to 2147483647",
                 "Boolean": "true or false"}[t]
     with pytest.raises(ConfigurationError, match=rf"C.v = .*: C.v is {t}, give {accepted}$"):
@@ -273,13 +273,13 @@ def test_values_that_are_not_of_the_fmi_type_are_refused(t, value):
 @pytest.mark.parametrize("value, code", [("sigmoid", 0), (" pulse ", 1), ("sine", 2), (0, 0), (2, 2), ("1", 1),
                                          (2.0, 2)])
 def test_a_named_integer_takes_its_name_or_its_code(value, code):
-    from cosim.master.loop import _convert
+    from cosim.master.variables import _convert
     assert _convert("Trajectory.shape", _var("Integer", "shape"), value, "Trajectory") == code
 
 
 @pytest.mark.parametrize("value", ["cosine", 3, -1, True, 1.5, "3"])
 def test_a_named_integer_refuses_anything_else_listing_the_names(value):
-    from cosim.master.loop import _convert
+    from cosim.master.variables import _convert
     with pytest.raises(ConfigurationError, match=r"not a known value: give one of sigmoid \(0\), pulse \(1\), "
                                                  r"sine \(2\)"):
         _convert("Trajectory.shape", _var("Integer", "shape"), value, "Trajectory")
@@ -303,7 +303,7 @@ def test_warning_passes_discard_and_error_stop_the_run_and_error_forbids_termina
 
 
 def test_the_logger_labels_and_keeps_the_last_messages(capsys):
-    from cosim.master.loop import _Logger
+    from cosim.master.messages import _Logger
     log = _Logger(echo=True)
     for status in range(7):
         log(None, b"C", status, b"cat", f"m{status}".encode())
@@ -320,15 +320,16 @@ def test_the_logger_labels_and_keeps_the_last_messages(capsys):
 def test_the_recording_budget_is_the_bytes_of_every_row(fmus, monkeypatch):
     """10 steps of 3 columns: 11 rows x (3 columns + time + grid) x 8 bytes = 440 bytes."""
     import cosim.master.loop as master
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 440)
-    assert master.recording_budget() == (440, "the recording budget")
+    import cosim.master.budget as budget
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 440)
+    assert budget.recording_budget() == (440, "the recording budget")
     assert len(_sine(fmus).run(0.001)) == 11
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 439)
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 439)
     with pytest.raises(ConfigurationError, match=r"recording 11 rows of 3 columns \(every step of 0.0001 s up to "
                                                  r"t = 0.001 s\) needs 440 bytes, more than the recording budget "
                                                  r"\(439 bytes\)"):
         _sine(fmus).run(0.001)
-    monkeypatch.setattr(master, "RECORDING_BUDGET", 239)          # every 2 steps: 6 rows, 240 bytes
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", 239)          # every 2 steps: 6 rows, 240 bytes
     with pytest.raises(ConfigurationError, match=r"recording 6 rows of 3 columns \(every 2 steps of .* needs 240 bytes"):
         _sine(fmus, record_every=2).run(0.001)
 
@@ -344,6 +345,7 @@ def test_the_recording_budget_is_the_bytes_of_every_row(fmus, monkeypatch):
 def test_the_default_budget_is_half_of_memavailable_else_4_gib(monkeypatch, meminfo, expected):
     import io
     import cosim.master.loop as master
+    import cosim.master.budget as budget
 
     def fake_open(path, *args, **kw):
         assert path == "/proc/meminfo"
@@ -351,13 +353,13 @@ def test_the_default_budget_is_half_of_memavailable_else_4_gib(monkeypatch, memi
             raise FileNotFoundError(path)
         return io.StringIO(meminfo)
 
-    monkeypatch.setattr(master, "RECORDING_BUDGET", None)
-    monkeypatch.setattr(master, "open", fake_open, raising=False)
-    assert master.recording_budget() == expected
+    monkeypatch.setattr(budget, "RECORDING_BUDGET", None)
+    monkeypatch.setattr(budget, "open", fake_open, raising=False)
+    assert budget.recording_budget() == expected
 
 
 def test_byte_counts_are_written_in_binary_units():
-    from cosim.master.loop import _bytes
+    from cosim.master.budget import _bytes
     assert [_bytes(n) for n in (0, 1023, 1024, 1536, 10 << 20, 5 << 30, 3 << 40, 2 << 50, 2 << 60)] == [
         "0 bytes", "1023 bytes", "1 KiB", "1.5 KiB", "10 MiB", "5 GiB", "3 TiB", "2 PiB", "2.05e+03 PiB"]
 
@@ -366,6 +368,7 @@ def test_progress_comes_after_each_row_once_the_interval_has_passed(fmus, monkey
     """With an interval of 0 s every recorded row reports (then the end once more); with an interval
     longer than the run only the end does."""
     import cosim.master.loop as master
+    import cosim.master.budget as budget
     for interval, expected in ((0.0, [k * 1e-3 for k in range(1, 11)] + [0.01]), (1e9, [0.01])):
         monkeypatch.setattr(master, "_PROGRESS_EVERY", interval)
         seen = []
@@ -455,7 +458,7 @@ def test_free_terminates_only_what_may_be_terminated_and_frees_every_instance():
 def test_a_failing_fmpy_call_is_a_cosimulation_error_with_the_log():
     from types import SimpleNamespace
     from fmpy.fmi1 import FMICallException
-    from cosim.master.loop import _Logger
+    from cosim.master.messages import _Logger
     m = Master.__new__(Master)
     m._logger = _Logger(False)
     m._logger(None, b"C", 3, b"", b"it broke")
@@ -495,7 +498,7 @@ def test_a_failing_fmpy_call_is_a_cosimulation_error_with_the_log():
     ({"resources/slavemodule.txt/x": b""}, "without resources/slavemodule.txt"),     # a folder of that name
 ])
 def test_what_keeps_a_pythonfmu_fmu_from_loading_is_named(tmp_path, files, problem):
-    from cosim.master.loop import _pythonfmu_problem
+    from cosim.master.opening import _pythonfmu_problem
     for name, data in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_bytes(data)

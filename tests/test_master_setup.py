@@ -14,7 +14,8 @@ import zipfile
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from cosim.master.loop import INIT_ATOL, INIT_RTOL, ConfigurationError, Master, initial_dependencies, \
+from cosim.master.initialisation import INIT_ATOL, INIT_RTOL, initial_dependencies
+from cosim.master.loop import ConfigurationError, Master, \
     start_value_refusal
 from tests.c_fmus import build_c_fmu
 from tests.test_bad_input import cosim, one_line_error, rewrite

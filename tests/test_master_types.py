@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import cosim.master.loop as master
+import cosim.master.stepper as stepping
 from cosim.master.coupling import Linear, ValueMap
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import ConfigurationError, Master
@@ -15,7 +16,7 @@ from tests.test_native_loop import assert_identical, both  # noqa: F401  (the tw
 
 @pytest.fixture(scope="module")
 def native():
-    stepper, why = master.native_stepper()
+    stepper, why = stepping.native_stepper()
     if stepper is None:
         pytest.skip(f"the native loop cannot be built here: {why}")
     return stepper

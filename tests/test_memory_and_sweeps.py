@@ -29,7 +29,8 @@ from cosim.sweeps import sweep as sw
 from cosim.fmus.build import ROOT
 from cosim.cli import main
 from cosim.systems.experiments import get_experiment
-from cosim.master.loop import ConfigurationError, Master, record_every_for
+from cosim.master.loop import ConfigurationError, Master
+from cosim.master.budget import record_every_for
 
 
 def probe(*args, timeout=600):
@@ -79,7 +80,7 @@ def test_the_recording_budget_is_checked_before_anything_is_instantiated(fmus, m
     exp = get_experiment("belt-sigmoid")
     m = Master({c: fmus[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                order=exp.order, record_every=10)
-    monkeypatch.setattr("cosim.master.loop.RECORDING_BUDGET", 100_000)
+    monkeypatch.setattr("cosim.master.budget.RECORDING_BUDGET", 100_000)
     with pytest.raises(ConfigurationError, match=r"recording 1,001 rows of 20 columns \(every 10 steps of 0.0001 s "
                                                  r"up to t = 1 s\) needs 172 KiB, more than the recording budget "
                                                  r"\(97.7 KiB\): use --output-interval"):

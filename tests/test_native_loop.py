@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import cosim.master.loop as master
+import cosim.master.stepper as stepping
 from cosim.fmus.build import FmuSource, build_fmu
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import CoSimulationError, ConfigurationError, Master
@@ -22,7 +23,7 @@ def faulty(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def native():
-    stepper, why = master.native_stepper()
+    stepper, why = stepping.native_stepper()
     if stepper is None:
         pytest.skip(f"the native loop cannot be built here: {why}")
     return stepper
@@ -131,11 +132,11 @@ def test_progress_is_called_and_can_stop_the_native_loop_with_the_rows_so_far(fm
 
 def test_without_a_compiler_the_master_steps_in_python(fmus, monkeypatch, tmp_path):
     reference = experiment(fmus, "belt-sigmoid", "python").run(0.01)
-    monkeypatch.setattr(master, "_NATIVE", [])                     # not yet tried in this process
+    monkeypatch.setattr(stepping, "_NATIVE", [])                     # not yet tried in this process
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))           # nothing compiled before
     monkeypatch.setenv("CC", "no-such-compiler")
     monkeypatch.delenv("COSIM_LOOP", raising=False)
-    assert master.native_stepper() == (None, "$CC = 'no-such-compiler' is not found")
+    assert stepping.native_stepper() == (None, "$CC = 'no-such-compiler' is not found")
     m = experiment(fmus, "belt-sigmoid", None)                     # auto
     assert_identical(m.run(0.01), reference)
     assert m.used_loop == "python"
@@ -148,11 +149,11 @@ def test_a_compiler_that_fails_leaves_no_file_and_the_master_steps_in_python(fmu
     broken = tmp_path / "cc"
     broken.write_text("#!/bin/sh\necho 'cc: internal error' >&2\nexit 4\n")
     broken.chmod(0o755)
-    monkeypatch.setattr(master, "_NATIVE", [])
+    monkeypatch.setattr(stepping, "_NATIVE", [])
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", str(broken))
     monkeypatch.delenv("COSIM_LOOP", raising=False)
-    stepper, why = master.native_stepper()
+    stepper, why = stepping.native_stepper()
     assert stepper is None and why == f"compiling stepper.c with {broken} failed: cc: internal error"
     assert list((tmp_path / "cache").rglob("*")) == [tmp_path / "cache" / "sliding-mode-neuro-fmi"]  # no temp file
     m = experiment(fmus, "belt-sigmoid", "auto")
@@ -160,24 +161,24 @@ def test_a_compiler_that_fails_leaves_no_file_and_the_master_steps_in_python(fmu
 
 
 def test_the_library_is_compiled_once_into_the_cache_and_reused(native, monkeypatch, tmp_path):
-    monkeypatch.setattr(master, "_NATIVE", [])
+    monkeypatch.setattr(stepping, "_NATIVE", [])
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    stepper, why = master.native_stepper()
-    assert why is None and master.native_stepper()[0] is stepper
+    stepper, why = stepping.native_stepper()
+    assert why is None and stepping.native_stepper()[0] is stepper
     built = list((tmp_path / "sliding-mode-neuro-fmi").iterdir())
     assert len(built) == 1 and built[0].name.startswith("stepper-") and built[0].suffix == ".so"
     stamp = built[0].stat().st_mtime_ns
-    assert master._compile_stepper(master._compiler(), built[0].parent) == built[0]
+    assert stepping._compile_stepper(stepping._compiler(), built[0].parent) == built[0]
     assert built[0].stat().st_mtime_ns == stamp
 
 
 def test_two_processes_compiling_at_once_each_put_a_whole_library_in_place(native, tmp_path):
     import subprocess
     import sys
-    code = ("import sys, ctypes, cosim.master.loop as m; p = m._compile_stepper(m._compiler(), m.Path(sys.argv[1])); "
+    code = ("import sys, ctypes, cosim.master.stepper as m; p = m._compile_stepper(m._compiler(), m.Path(sys.argv[1])); "
             "ctypes.CDLL(str(p)).cosim_run_rows; print(p)")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True,
-                              cwd=master.STEPPER_SOURCE.parent.parent) for _ in range(2)]
+                              cwd=stepping.STEPPER_SOURCE.parent.parent) for _ in range(2)]
     paths = {p.communicate(timeout=120)[0].strip() for p in procs}
     assert all(p.returncode == 0 for p in procs) and len(paths) == 1
     assert [f.name for f in tmp_path.iterdir()] == [master.Path(paths.pop()).name]   # no temporary file left

@@ -30,7 +30,8 @@ from cosim.fmus.build import ROOT
 PROBE = """
 import sys, time
 from pathlib import Path
-from cosim.master.loop import Master, _open_fmu
+from cosim.master.loop import Master
+from cosim.master.opening import _open_fmu
 go = Path(sys.argv[2]) if len(sys.argv) > 2 else None
 while go is not None and not go.exists():
     time.sleep(0.005)

@@ -223,7 +223,8 @@ def _record_every(args, exp) -> int:
     """The master's ``record_every`` for ``--output-interval`` (a whole multiple of the experiment's step)."""
     if args.output_interval is None:
         return 1
-    from cosim.master.loop import ConfigurationError, record_every_for
+    from cosim.master.loop import ConfigurationError
+    from cosim.master.budget import record_every_for
     try:
         return record_every_for(args.output_interval, exp.step)
     except ConfigurationError as exc:
@@ -590,7 +591,7 @@ def _cmd_cache(args) -> int:
     """``cosim cache info``: the SSP cache's and the FMU cache's folders, entries and sizes;
     ``cosim cache clear``: empty them (what a running process uses is kept)."""
     from cosim.caches import FMU_CACHE, SSP_CACHE
-    from cosim.master.loop import _bytes
+    from cosim.master.budget import _bytes
 
     for cache, what in ((SSP_CACHE, "archives' FMUs"), (FMU_CACHE, "extracted FMUs")):
         if args.action == "clear":

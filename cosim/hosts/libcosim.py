@@ -36,7 +36,8 @@ from fmpy import read_model_description
 from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
 from cosim.systems.experiments import Experiment, get_experiment
 from cosim.archives import check_archive
-from cosim.master.loop import ALGORITHMS, ConfigurationError, _convert, no_such_variable
+from cosim.master.loop import ALGORITHMS, ConfigurationError
+from cosim.master.variables import _convert, no_such_variable
 from cosim.master.result import Result
 
 __all__ = ["System", "load_system", "HostError", "run_libcosim", "build_container", "run_container",

@@ -52,7 +52,7 @@ from cosim.systems.experiments import Experiment, get_experiment
 from cosim.systems.inputs import FileInputs, InputTable
 from cosim.leftovers import remove_dead_beside
 from cosim.master.loop import CoSimulationError, ConfigurationError, Master
-from cosim.master.loop import _open_fmu as open_fmu      # the master's own reading of an FMU (cached)
+from cosim.master.opening import _open_fmu as open_fmu
 from cosim.analysis.metrics import columns_needed, compute_metrics, json_safe
 from cosim.runs.provenance import column_info, csv_metadata, provenance
 from cosim.master.result import CsvStream, Result
@@ -202,7 +202,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
 
     The metrics are judged at every step whatever ``record_every``: the master keeps the columns
     they read (:func:`cosim.analysis.metrics.columns_needed`) at every step (``run.judged``), and these count
-    against the recording budget (:func:`cosim.master.loop.recording_budget`: a run they would not fit in
+    against the recording budget (:func:`cosim.master.budget.recording_budget`: a run they would not fit in
     is refused with ConfigurationError before it runs). Streams and ``result`` get the recorded rows.
 
     ``interrupt``, if given, is asked whenever the master reports progress (between steps):

@@ -198,8 +198,8 @@ POINT_BYTES = 4096
 def check_point_count(grid_specs: Sequence[str], samples: int | None) -> int:
     """The number of points ``--grid`` specs and ``--samples`` make (grid values x samples); SweepError
     before any point is made if that is not a whole number >= 1 or their table would not fit in memory
-    (:data:`POINT_BYTES` a point, against :func:`cosim.master.loop.recording_budget`)."""
-    from cosim.master.loop import _bytes, recording_budget
+    (:data:`POINT_BYTES` a point, against :func:`cosim.master.budget.recording_budget`)."""
+    from cosim.master.budget import _bytes, recording_budget
 
     if samples is not None:
         _check_samples(samples)

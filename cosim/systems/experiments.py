@@ -7,7 +7,7 @@ and how to judge it (:mod:`cosim.analysis.metrics`) and draw it (:mod:`cosim.ana
 
 A Trajectory's ``shape`` is given here by name (``"sigmoid"``, ``"pulse"``, ``"sine"``); it is an
 Integer parameter of the FMU, and the master, the other hosts and the SSP export give it the
-integer (0, 1, 2; :data:`cosim.master.loop.VALUE_NAMES`).
+integer (0, 1, 2; :data:`cosim.master.variables.VALUE_NAMES`).
 """
 
 from __future__ import annotations
