@@ -1,0 +1,83 @@
+/* The shared part of the test FMUs in tests/c_fmus3: the FMI 3.0 co-simulation API over a model's
+ * variable table and four model functions.
+ *
+ * A model file defines `const Model MODEL` (its identifier, instantiation token, one table of all
+ * its variables and its functions) and is compiled together with slave3.c. slave3.c owns the
+ * instance, the values (one array per type, indexed by value reference), the FMI 3.0 state
+ * machine, the rules of which variable a host may set in which state, FMU states, logging and the
+ * statuses. FMI 3.0 value references are unique over all types: a variable's value reference is
+ * its index in the table, and only the array of its type holds its value.
+ */
+#ifndef C_FMUS3_SLAVE3_H
+#define C_FMUS3_SLAVE3_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fmi3Functions.h"
+
+typedef enum { FLOAT64, INT32, ENUMERATION, BOOLEAN, STRING } Type;   /* Enumerations: fmi3Get/SetInt64 */
+typedef enum { PARAMETER, INPUT, OUTPUT, LOCAL, INDEPENDENT } Causality;   /* INDEPENDENT: time */
+typedef enum { CONSTANT, FIXED, TUNABLE, DISCRETE, CONTINUOUS } Variability;
+typedef enum { EXACT, APPROX, CALCULATED } Initial;                  /* inputs: EXACT (they have a start) */
+
+/* One variable as its modelDescription.xml declares it; its value reference is its index. */
+typedef struct {
+    const char *name;
+    Type type;
+    Causality causality;
+    Variability variability;
+    Initial initial;
+} Variable;
+
+typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_MODE, TERMINATED, ERROR_STATE } State;
+
+typedef struct Instance Instance;
+typedef struct FmuState FmuState;
+
+typedef struct {
+    const char *identifier;
+    const char *token;               /* instantiationToken */
+    size_t n;                        /* variables, value references 0 .. n - 1 */
+    const Variable *variables;
+    /* start values into the value arrays (they are zero, strings "" before); NULL: none */
+    void (*defaults)(Instance *);
+    /* outputs from inputs and parameters: in initialisation mode on every get and at its exit;
+       0 (after slave_error) when a value cannot be used */
+    int (*initial_outputs)(Instance *);
+    /* parameters fit to run: at fmi3ExitInitializationMode; 0 (after slave_error) if not; NULL: any */
+    int (*check)(Instance *);
+    /* one communication step from t to t + h; 0 (after slave_error) on an error. A model that ends
+       the simulation inside the step sets `terminated` and `time` (the time it reached) */
+    int (*step)(Instance *, double t, double h);
+} Model;
+
+struct Instance {
+    const Model *model;
+    char *name;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback logger;
+    int log_events, log_errors;      /* the categories logEvents and logStatusError are on */
+    int early_return_allowed;
+    State state;
+    double start_time, time;         /* s */
+    int terminated;                  /* the model ended the simulation (terminateSimulation) */
+    double *f;
+    int32_t *i32;
+    int64_t *i64;
+    bool *b;
+    char **s;
+    FmuState **states;               /* the live FMU states this instance made */
+    size_t n_states, cap_states;
+};
+
+extern const Model MODEL;
+
+/* Log an error (category logStatusError) of this instance, if that category is on. */
+void slave_error(Instance *, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* Log an information message (category logEvents) of this instance, if that category is on. */
+void slave_info(Instance *, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* Replace String variable `vr` by a copy of `value`; 0 (after slave_error) when out of memory. */
+int slave_set_string(Instance *, size_t vr, const char *value);
+
+#endif
