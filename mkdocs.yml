@@ -35,6 +35,7 @@ nav:
       - Findings: explanation/findings.md
       - Design: explanation/design.md
       - Speed: explanation/speed.md
+      - The FMI 3.0 layer: explanation/fmi3-layer.md
 plugins:
   - search
   - mkdocstrings:
