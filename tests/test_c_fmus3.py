@@ -102,6 +102,41 @@ def test_build_c_fmu3_names_the_models_it_has(tmp_path):
         build_c_fmu3("Lag", tmp_path)
 
 
+#: FMI 3.0: what a host may set in each state (how far to go, the rule, the FMU's words)
+SETTABLE = [
+    (0, lambda v: v.causality in ("parameter", "input") or v.initial in ("exact", "approx"),
+     "before initialisation a host may set variables with initial exact or approx"),
+    (1, lambda v: v.causality in ("parameter", "input") or v.initial == "exact",
+     "in initialisation mode a host may set inputs and variables with initial exact"),
+    (2, lambda v: v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable"),
+     "in step mode a host may set inputs and tunable parameters"),
+]
+A_VALUE = {"Float64": 0.25, "Int32": 2, "Enumeration": 2, "Boolean": True, "String": "s"}
+
+
+@pytest.mark.parametrize("name", C_FMUS3)
+@pytest.mark.parametrize("phase, settable, rule", SETTABLE, ids=["instantiated", "initialisation", "step"])
+def test_each_c_fmu3_lets_a_host_set_what_fmi3_allows_and_refuses_the_rest_by_name(fmus3, name, phase, settable,
+                                                                                    rule):
+    """A refused set is fmi3Error with the variable's name, causality and variability (so the C table and
+    the modelDescription.xml agree); fmi3Reset makes the instance usable again."""
+    with Instance(fmus3[name]) as s:
+        for v in s.md.modelVariables:
+            s.fmu.reset()
+            s.initialise(phase)
+            if phase:
+                s.get(v.name)                                    # every variable can be read once initialising
+            s.log.clear()
+            status = s.status_of(s.set, v.name, A_VALUE[v.type])
+            if v.causality != "independent" and settable(v):
+                assert status == 0, (v.name, s.log)
+            else:
+                assert status == fmi3Error, v.name
+                assert s.log[-1][1] == (f"fmi3Set{s._type(v.name)}: {v.name} (causality {v.causality}, variability "
+                                        f"{v.variability}) cannot be set in state "
+                                        f"{['instantiated', 'initialization mode', 'step mode'][phase]}: {rule}")
+
+
 # --- Lag3 ------------------------------------------------------------------------------------
 def test_lag3_in_fmpy_follows_its_closed_form(fmus3):
     """Constant u: y(t) = k u + (y0 - k u) exp(-t / tau), exact per step, so to rounding."""
