@@ -8,6 +8,7 @@ early return, FMU states, and the fmi3Error and message of every call out of ord
 
 from __future__ import annotations
 
+import ctypes
 import math
 import re
 import shutil
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Slave, fmi3Error
+from fmpy.fmi3 import FMU3Slave, fmi3Error, fmi3FMUState
 from fmpy.validation import validate_fmu
 
 from tests.c_fmus import fmi2_headers
@@ -385,3 +386,26 @@ def test_types3_fmu_state_keeps_strings_and_refuses_the_bytes_of_another_model(f
         token = read_model_description(str(fmus3["Lag3"])).guid
         assert lag.log[-1] == ["error", f"fmi3DeserializeFMUState: the {len(blob)} bytes are refused: they are a state "
                                         f"of another FMU (not instantiation token {token})"]
+
+
+def test_fmu_state_reuse_a_short_buffer_and_a_null_state(fmus3):
+    """fmi3GetFMUState into a state it made overwrites it; serialising into a short buffer names both sizes;
+    fmi3FreeFMUState of NULL does nothing (FMI 3.0)."""
+    with Instance(fmus3["Lag3"]) as s:
+        s.initialise()
+        state = s.fmu.getFMUState()
+        s.set("u", 1.0)
+        s.fmu.doStep(0.0, 0.1)
+        y = s.get("y")
+        s.fmu.fmi3GetFMUState(s.fmu.component, ctypes.byref(state))     # the same state, now at t = 0.1 s
+        s.fmu.doStep(0.1, 0.1)
+        s.fmu.setFMUState(state)
+        assert (s.get("time"), s.get("y")) == (pytest.approx(0.1, abs=1e-15), y)
+        size = len(s.fmu.serializeFMUState(state))
+        short = ctypes.create_string_buffer(size - 1)
+        assert s.status_of(s.fmu.fmi3SerializeFMUState, s.fmu.component, state,
+                           ctypes.cast(short, ctypes.POINTER(ctypes.c_uint8)), size - 1) == fmi3Error
+        assert s.log[-1] == ["error", f"fmi3SerializeFMUState: a buffer of {size - 1} bytes, the state needs {size} "
+                                      "(fmi3SerializedFMUStateSize)"]
+        s.fmu.reset()
+        assert s.fmu.fmi3FreeFMUState(s.fmu.component, ctypes.byref(fmi3FMUState())) == 0
