@@ -30,6 +30,18 @@ nav:
       - Failure modes: reference/failure-modes.md
       - The Python API: reference/python-api.md
       - API from the docstrings: reference/api.md
+      - API by room:
+          - Shared small modules: reference/api-rooms/shared.md
+          - cosim.fmus: reference/api-rooms/fmus.md
+          - cosim.master: reference/api-rooms/master.md
+          - cosim.systems: reference/api-rooms/systems.md
+          - cosim.hosts: reference/api-rooms/hosts.md
+          - cosim.analysis: reference/api-rooms/analysis.md
+          - cosim.runs: reference/api-rooms/runs.md
+          - cosim.sweeps: reference/api-rooms/sweeps.md
+          - cosim.studies: reference/api-rooms/studies.md
+          - cosim.testing: reference/api-rooms/testing.md
+          - cosim.cli: reference/api-rooms/cli.md
   - Explanation:
       - The law and the experiments: explanation/law.md
       - Findings: explanation/findings.md
@@ -37,6 +49,9 @@ nav:
       - Speed: explanation/speed.md
 plugins:
   - search
+  # a name on both the API page and its room's page: a link goes to the entry on its own page
+  - autorefs:
+      resolve_closest: true
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -49,6 +64,10 @@ plugins:
             show_root_full_path: true
             members_order: source
             filters: public
+            extensions:
+              # the docstrings' Sphinx roles (:func:`x`, :class:`~a.b.C`) as links
+              - scripts/sphinx_roles.py:
+                  packages: [cosim, fmu_runtime, controller_fmu, plant_models]
 markdown_extensions:
   - toc:
       permalink: true

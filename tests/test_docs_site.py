@@ -52,6 +52,59 @@ def test_the_api_page_documents_every_public_name(site):
     assert not missing, missing
 
 
+#: a Sphinx role as the docstrings write it (shown literally where the site does not convert it)
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|class|mod|data|attr|meth|exc|obj|const):`")
+
+
+def test_the_api_pages_turn_the_docstrings_roles_into_links(site):
+    """No :func:`x` etc. left on the API page or a room's page, and a role to a documented name is a
+    link to its entry (run_experiment's :class:`RunFailed` to cosim.runs.runner.RunFailed, shown as
+    written; the master room's :class:`~cosim.master.loop.Master` shown as Master)."""
+    rooms = sorted((site / "reference" / "api-rooms").glob("*/index.html"))
+    pages = [site / "reference" / "api" / "index.html", *rooms]
+    assert len(pages) == 12, pages
+    for page in pages:
+        found = SPHINX_ROLE.findall(page.read_text())
+        assert not found, (page, found[:5])
+    html = pages[0].read_text()
+    link = re.compile(r'<a class="autorefs autorefs-internal"[^>]* href="#cosim\.runs\.runner\.RunFailed">'
+                      r"<code>RunFailed</code></a>")
+    assert link.search(html)
+    master = (site / "reference" / "api-rooms" / "master" / "index.html").read_text()
+    assert re.search(r'href="#cosim\.master\.loop\.Master"><code>Master</code></a>', master)
+
+
+def test_a_role_naming_nothing_fails_the_strict_build(tmp_path):
+    """The site's roles extension: a role whose name resolves to nothing is a warning with the file,
+    line and role, so mkdocs build --strict fails; ~ shortens the shown name of one that resolves."""
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "__init__.py").write_text("")
+    (tmp_path / "pkg" / "mod.py").write_text(
+        'def known():\n    """See :func:`~pkg.mod.other`."""\n\n\n'
+        'def other():\n    """Something."""\n\n\n'
+        'def broken():\n    """Nothing.\n\n    See :func:`missing`.\n    """\n')
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "index.md").write_text("# API\n\n::: pkg.mod\n")
+    assert "- scripts/sphinx_roles.py:" in (ROOT / "mkdocs.yml").read_text()   # the site's own
+    (tmp_path / "mkdocs.yml").write_text(
+        "site_name: t\nplugins:\n  - mkdocstrings:\n      handlers:\n        python:\n"
+        "          paths: [.]\n          options:\n            docstring_style: numpy\n"
+        f"            extensions:\n              - {ROOT / 'scripts' / 'sphinx_roles.py'}:\n"
+        "                  packages: [pkg]\n")
+    build = [sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")]
+    proc = subprocess.run(build, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "pkg/mod.py:12: :func:`missing` in the docstring of pkg.mod.broken: names nothing in pkg" \
+        in proc.stderr, proc.stderr
+    (tmp_path / "pkg" / "mod.py").write_text(
+        (tmp_path / "pkg" / "mod.py").read_text().replace(":func:`missing`", ":func:`known`"))
+    proc = subprocess.run(build, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    html = (tmp_path / "site" / "index.html").read_text()
+    assert re.search(r'href="#pkg\.mod\.other"><code>other</code></a>', html)
+    assert re.search(r'href="#pkg\.mod\.known"><code>known</code></a>', html)
+
+
 def test_the_readme_is_a_front_page_whose_links_exist():
     """At most 12 KB, the two commands for a fresh machine, and every relative link a file here."""
     text = (ROOT / "README.md").read_text()

@@ -15,8 +15,8 @@ paper       eta GB^2/Ts, the law's per-sample     eta (C, D, GB and the rest as 
 frozen      the same eta as paper                 the law with adapt_e_weights = false: its bias
                                                   path alone, a PID of gain K = eta GB/Ts
 pid         omega [rad/s], the triple pole        Kp = 3 omega^2/GB, Ki = omega^3/GB,
-            (:func:`~controller_fmu.baselines.    Kd = 3 omega/GB, Tt = sqrt(3)/omega, from the
-            triple_pole_pid`), nominal 250 rad/s  experiment's GB
+            (``triple_pole_pid`` in baselines),   Kd = 3 omega/GB, Tt = sqrt(3)/omega, from the
+            nominal 250 rad/s                     experiment's GB
 bl-smc      lambda [rad/s], the layer's           C = lambda and phi = k/lambda (the balance
             bandwidth k/phi, nominal 250 rad/s    condition: both poles inside the layer at
                                                   -lambda); the switching gain k stays 30 m/s^2

@@ -532,6 +532,8 @@ def run_tasks(tasks: Sequence[Task], *, workers: int = 2, scheduler: str | None 
     on_result : callable, optional
         ``on_result(index, result)`` as each task finishes (in finishing order).
 
+    Notes
+    -----
     A task with a ``timeout`` stops between two steps when its time is up (status
     ``timeout``, its partial metrics); on Dask, one still running :func:`hard_timeout`
     seconds after it started (stuck in one FMU call) is given up, status ``timeout``, and its

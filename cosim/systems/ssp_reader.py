@@ -565,7 +565,8 @@ def ssp_cache_limit() -> int:
 
 def ssp_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/ssp`` (``~/.cache`` without it): a folder per archive
-    content (16 hex digits of its SHA-256) holding its FMUs as :func:`load_ssp` extracted them."""
+    content (16 hex digits of its SHA-256) holding its FMUs as
+    :func:`~cosim.systems.experiments.load_ssp` extracted them."""
     return SSP_CACHE.root
 
 

@@ -6,8 +6,9 @@ Fixtures:
   first time a run needs them (``--cosim-fmus DIR`` to use a folder of one's own instead).
 - ``cosim_run``: ``cosim_run(experiment, overrides=None, **options)`` runs an experiment (a
   built-in name, a TOML or SSP path, an :class:`cosim.systems.experiments.Experiment`) with
-  :func:`cosim.run_experiment` on those FMUs, once per session for the same arguments; a run
-  that fails raises :class:`cosim.RunFailed` with the FMU's messages, so a test cannot pass on it.
+  :func:`cosim.run_experiment <cosim.runs.runner.run_experiment>` on those FMUs, once per session
+  for the same arguments; a run that fails raises :class:`cosim.RunFailed
+  <cosim.runs.runner.RunFailed>` with the FMU's messages, so a test cannot pass on it.
 - ``cosim_reference``: ``cosim_reference(actual, path, columns=None, rtol=..., atol=...,
   every=None)`` asserts that a result matches the reference CSV at ``path``
   (:func:`cosim.testing.assert_results_close`); with ``--cosim-update-references`` it writes
@@ -53,7 +54,8 @@ def _key(experiment, overrides, options) -> tuple:
 
 @pytest.fixture(scope="session")
 def cosim_run(cosim_fmus):
-    """``run(experiment, overrides=None, **options)`` -> :class:`cosim.Run`, cached per arguments."""
+    """``run(experiment, overrides=None, **options)`` -> :class:`cosim.Run <cosim.runs.runner.Run>`,
+    cached per arguments."""
     from cosim.runs.runner import RunFailed, run_experiment
     cache: dict[tuple, object] = {}
 
