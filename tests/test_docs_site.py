@@ -3,6 +3,7 @@ reference that does not resolve), its API page documents every public name, and 
 front page whose links land on files of the repository."""
 
 import contextlib
+import importlib.util
 import io
 import re
 import subprocess
@@ -103,6 +104,23 @@ def test_a_role_naming_nothing_fails_the_strict_build(tmp_path):
     html = (tmp_path / "site" / "index.html").read_text()
     assert re.search(r'href="#pkg\.mod\.other"><code>other</code></a>', html)
     assert re.search(r'href="#pkg\.mod\.known"><code>known</code></a>', html)
+
+
+def test_the_design_page_shows_cosims_rooms_in_the_order_of_the_import_check():
+    """docs/explanation/design.md has a row per room of tests/test_import_graph.py's LAYERS, from
+    the floor up, each naming its modules or package."""
+    spec = importlib.util.spec_from_file_location("import_graph", ROOT / "tests" / "test_import_graph.py")
+    graph = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(graph)
+    page = (ROOT / "docs" / "explanation" / "design.md").read_text()
+    rows = [line for line in page.splitlines() if line.startswith("| ")]
+    found = []
+    for room in graph.LAYERS:           # a package by its name, the shared modules by their files
+        names = [f"`{room[0]}`"] if len(room) == 1 else [m.rsplit(".", 1)[1] + ".py" for m in room]
+        found.append(next((i for i, row in enumerate(rows)
+                           if all(n in row.split(" | ")[0] for n in names)), None))
+    assert None not in found, list(zip(graph.LAYERS, found))
+    assert found == sorted(found), list(zip(graph.LAYERS, found))
 
 
 def test_the_readme_is_a_front_page_whose_links_exist():
