@@ -144,7 +144,7 @@ def _model_exchange_only(text: str) -> str:
     (lambda tmp, fmus: (tmp / "text.fmu").write_text("not a zip") and tmp / "text.fmu",
      r"text.fmu: not a readable FMU \("),
     (lambda tmp, fmus: _edited(fmus["BeltDrive"], tmp / "me.fmu", _model_exchange_only),
-     r"me.fmu: the FMU has no co-simulation interface \(model exchange only\): cosim runs FMI 2.0 co-simulation"),
+     r"me.fmu: the FMU has no co-simulation interface \(model exchange only\): cosim runs FMI 2.0 and FMI 3.0 co-simulation"),
     (lambda tmp, fmus: _default_experiment(fmus["BeltDrive"], tmp / "late.fmu", 'startTime="2" stopTime="1"'),
      r"late.fmu: start time 2 s and stop time 1 s: the run needs a finite stop time after the start time"),
 ])

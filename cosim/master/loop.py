@@ -7,7 +7,8 @@ components at a fixed communication step h with time from an integer tick,
 predecessors in ``order`` have just produced) or as Jacobi (every component sees
 the outputs of the previous step).
 
-Variables of every FMI 2.0 type are connected (type to same type, or through a
+FMI 3.0 co-simulation FMUs run beside FMI 2.0 ones, each instance behind the same calls
+(:mod:`cosim.master.fmi3`). Variables of every FMI 2.0 type are connected (type to same type, or through a
 transform of :mod:`cosim.master.coupling` where the types differ), fed from input signals and
 recorded. Per step and component it makes at most one batched fmi2SetReal, fmi2SetInteger
 (Integer and Enumeration inputs), fmi2SetBoolean and fmi2SetString, one fmi2DoStep, and
@@ -54,6 +55,7 @@ from fmpy.fmi2 import FMU2Slave
 from cosim.errors import ConfigurationError
 from cosim.master.budget import _bytes, record_every_for, recording_budget
 from cosim.master.coupling import InputSignals, ValueMap
+from cosim.master.fmi3 import Fmi3Slave, call_name, is_fmi3, loop_variables, refusal
 from cosim.master.initialisation import (
     INIT_ATOL, INIT_RTOL, INIT_SWEEPS, _change, _settled, _strongly_connected, initial_dependencies
 )
@@ -289,7 +291,11 @@ class Master:
             path = Path(path)
             unzip, md = _open_fmu(name, path)
             self._unzip[path] = unzip
-            self.components[name] = _Component(name, path, md, {v.name: v for v in md.modelVariables})
+            if is_fmi3(md) and native_stepper()[0] is None:
+                raise ConfigurationError(f"{name}: {str(path)!r} is an FMI 3.0 FMU, which the master steps through "
+                                         f"its FMI 3.0 adapter, compiled with the native loop: {native_stepper()[1]}")
+            variables = loop_variables(md) if is_fmi3(md) else {v.name: v for v in md.modelVariables}
+            self.components[name] = _Component(name, path, md, variables)
         self.order = list(order) if order is not None else list(self.components)
         if sorted(self.order) != sorted(self.components):
             raise ConfigurationError(f"order {self.order} must name every component exactly once: "
@@ -442,6 +448,9 @@ class Master:
             kind = " or ".join(wanted) if wanted else "variable"
             c = self.components[comp]
             raise ConfigurationError(no_such_variable(comp, kind, var, valid, c.md.modelName, c.path))
+        why = refusal(qname, variables[var])
+        if why is not None:
+            raise ConfigurationError(why)
         return comp, variables[var]
 
     def _start_variable(self, qname: str):
@@ -454,6 +463,9 @@ class Master:
             if why is not None:
                 raise ConfigurationError(f"{qname} takes no start value: it {why}; FMI 2.0 lets a host set "
                                          "parameters, inputs and variables with initial exact or approx")
+            why = refusal(qname, var)
+            if why is not None:
+                raise ConfigurationError(why)
             return comp, var
         c = self.components.get(comp)
         if c is None:
@@ -785,10 +797,15 @@ class Master:
         self._callbacks = cb = _callbacks(self._logger)
         for comp in self.components.values():
             md = comp.md
-            comp.slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
-                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
-            self._call(comp, "fmi2Instantiate", start_time,
-                       lambda s=comp.slave: s.instantiate(callbacks=cb, loggingOn=True))
+            if is_fmi3(md):
+                comp.slave = Fmi3Slave(md, self._unzip[comp.path], comp.name, native_stepper()[0].library)
+                self._call(comp, "fmi2Instantiate", start_time,
+                           lambda s=comp.slave: s.instantiate(loggingOn=True, logger=self._logger))
+            else:
+                comp.slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
+                                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+                self._call(comp, "fmi2Instantiate", start_time,
+                           lambda s=comp.slave: s.instantiate(callbacks=cb, loggingOn=True))
             self._call(comp, "fmi2SetupExperiment", start_time,
                        lambda s=comp.slave: s.setupExperiment(startTime=start_time))
         for comp_name, var, value in self.parameters:
@@ -811,7 +828,8 @@ class Master:
             errors = [m for m in logged if m.startswith(("[error]", "[fatal]"))]
             if errors:
                 comp.terminable = False
-                raise CoSimulationError(comp.name, "fmi2ExitInitializationMode", start_time, "error", errors)
+                raise CoSimulationError(comp.name, call_name(comp.md, "fmi2ExitInitializationMode"), start_time,
+                                        "error", errors)
 
     def _links(self) -> list[tuple]:
         """Each connection as (source component, its variable, destination component, its variable,
@@ -904,11 +922,11 @@ class Master:
         except FMICallException as exc:
             if exc.status >= 3:
                 comp.terminable = False
-            raise CoSimulationError(comp.name, call, t, _STATUS[exc.status] if 0 <= exc.status < 6 else
-                                    str(exc.status), self._logger.last(comp.name)) from None
+            raise CoSimulationError(comp.name, call_name(getattr(comp, "md", None), call), t, _STATUS[exc.status]
+                                    if 0 <= exc.status < 6 else str(exc.status), self._messages(comp)) from None
         except Exception as exc:
-            raise CoSimulationError(comp.name, call, t, "failure", self._logger.last(comp.name) + [str(exc)]) \
-                from None
+            raise CoSimulationError(comp.name, call_name(getattr(comp, "md", None), call), t, "failure",
+                                    self._logger.last(comp.name) + [str(exc)]) from None
 
     def _wire(self):
         """Preallocated value-reference and value arrays, one output buffer for all components.
@@ -1050,8 +1068,15 @@ class Master:
         if status > 1:
             if status >= 3:
                 comp.terminable = False
-            raise CoSimulationError(comp.name, call, t, _STATUS[status] if status < 6 else str(status),
-                                    self._logger.last(comp.name))
+            raise CoSimulationError(comp.name, call_name(getattr(comp, "md", None), call), t,
+                                    _STATUS[status] if status < 6 else str(status), self._messages(comp))
+
+    def _messages(self, comp) -> list[str]:
+        """The last log messages of ``comp`` for an error report, and an FMI 3.0 adapter's own reason."""
+        found = self._logger.last(comp.name)
+        slave = getattr(comp, "slave", None)
+        why = slave.adapter_message() if isinstance(slave, Fmi3Slave) else ""
+        return found + [f"[error] {why}"] if why else found
 
     def _check_terminated(self, comp, t) -> None:
         """Raise :class:`_Terminated` if ``comp``, whose doStep from ``t`` returned fmi2Discard, says

@@ -259,7 +259,11 @@ _LIBRARIES: dict[str, Path] = {}              # sha256 of an FMU binary -> the f
 
 
 def _library(unzip: Path, model_identifier: str) -> Path:
-    return unzip / "binaries" / "linux64" / f"{model_identifier}.so"
+    """The FMU's Linux binary: FMI 2.0's ``binaries/linux64``, else FMI 3.0's ``binaries/x86_64-linux``."""
+    lib = unzip / "binaries" / "linux64" / f"{model_identifier}.so"
+    if not lib.is_file() and (unzip / "binaries" / "x86_64-linux" / f"{model_identifier}.so").is_file():
+        return unzip / "binaries" / "x86_64-linux" / f"{model_identifier}.so"
+    return lib
 
 
 def _link_library(root: Path, unzip: Path, model_identifier: str) -> str | None:

@@ -25,6 +25,8 @@ _LOG = logging.getLogger(__name__)
 
 
 STEPPER_SOURCE = Path(__file__).with_name("stepper.c")
+#: FMI 3.0 instances behind the loop's FMI 2.0 signatures (:mod:`cosim.master.fmi3`), in the same library
+ADAPTER_SOURCE = Path(__file__).with_name("fmi3_adapter.c")
 _STEPPER_FLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-std=c99", "-ffp-contract=off", "-fno-fast-math")
 
 
@@ -83,15 +85,15 @@ def _compiler() -> list[str] | None:
 
 
 def _compile_stepper(cc: list[str], folder: Path) -> Path:
-    """``stepper-HASH.so`` in ``folder``, compiled from :data:`STEPPER_SOURCE` by the command ``cc``
-    unless it is there.
+    """``stepper-HASH.so`` in ``folder``, compiled from :data:`STEPPER_SOURCE` and :data:`ADAPTER_SOURCE`
+    by the command ``cc`` unless it is there.
 
     HASH covers the source, the flags, the machine and the compiler (the command, and the
     resolved executable's path, size and time).
     The library is compiled into a temporary file and renamed into place, so processes
     compiling at once each rename a whole library. RuntimeError if the compiler fails.
     """
-    source = STEPPER_SOURCE.read_bytes()
+    source = STEPPER_SOURCE.read_bytes() + b"\0" + ADAPTER_SOURCE.read_bytes()
     real = os.path.realpath(cc[0])
     st = os.stat(real)
     key = hashlib.sha256(b"\0".join([source, " ".join([*cc, *_STEPPER_FLAGS]).encode(), real.encode(),
@@ -104,8 +106,8 @@ def _compile_stepper(cc: list[str], folder: Path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=".stepper-", suffix=".so", dir=folder)
     os.close(fd)
     try:
-        done = subprocess.run([*cc, *_STEPPER_FLAGS, "-o", tmp, str(STEPPER_SOURCE)], capture_output=True,
-                              text=True)
+        done = subprocess.run([*cc, *_STEPPER_FLAGS, "-o", tmp, str(STEPPER_SOURCE), str(ADAPTER_SOURCE)],
+                              capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"compiling {STEPPER_SOURCE.name} with {shlex.join(cc)} failed: "
                                f"{done.stderr.strip() or f'exit status {done.returncode}'}")
@@ -132,6 +134,7 @@ def _load_stepper():
     library = ctypes.CDLL(str(path))
     fn = library.cosim_run_rows                         # CDLL: the GIL is released while it runs
     fn.strings_add, fn.strings_free = library.cosim_strings_add, library.cosim_strings_free
+    fn.library = library                                # also the FMI 3.0 adapter's functions
     fn.strings_add.argtypes, fn.strings_add.restype = [ctypes.POINTER(_Strings), ctypes.c_char_p], ctypes.c_int64
     fn.strings_free.argtypes, fn.strings_free.restype = [ctypes.POINTER(_Strings)], None
     i64, ptr = ctypes.c_int64, ctypes.c_void_p

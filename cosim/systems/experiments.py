@@ -340,7 +340,7 @@ def fmpy_auto_step(duration: float) -> float:
 
 def experiment_from_fmu(path: str | Path, *, start_time: float | None = None, stop_time: float | None = None,
                         step: float | None = None) -> Experiment:
-    """One FMI 2.0 co-simulation FMU alone, as ``fmpy simulate`` runs it: no connections, no channels.
+    """One FMI 2.0 or FMI 3.0 co-simulation FMU alone, as ``fmpy simulate`` runs it: no connections, no channels.
 
     Times [s] not given are the FMU's DefaultExperiment's, where it has them, else fmpy's:
     start 0, stop = start + 1, step :func:`fmpy_auto_step` of the run's length. (fmpy simulate
@@ -358,11 +358,12 @@ def experiment_from_fmu(path: str | Path, *, start_time: float | None = None, st
     except Exception as exc:                            # fmpy raises whatever the file makes it raise
         raise ExperimentFileError(f"{where}: not a readable FMU ({' '.join(str(exc).split()) or type(exc).__name__})"
                                   ) from None
-    if md.fmiVersion != "2.0":
-        raise ExperimentFileError(f"{where}: an FMI {md.fmiVersion} FMU: cosim runs FMI 2.0 co-simulation FMUs")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise ExperimentFileError(f"{where}: an FMI {md.fmiVersion} FMU: cosim runs FMI 2.0 and FMI 3.0 "
+                                  "co-simulation FMUs")
     if md.coSimulation is None:
         raise ExperimentFileError(f"{where}: the FMU has no co-simulation interface (model exchange only): "
-                                  "cosim runs FMI 2.0 co-simulation FMUs")
+                                  "cosim runs FMI 2.0 and FMI 3.0 co-simulation FMUs")
     default = md.defaultExperiment
     given = {"startTime": start_time, "stopTime": stop_time, "stepSize": step}
     times = {}
