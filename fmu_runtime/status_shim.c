@@ -134,7 +134,7 @@
  * 11. Status calls. The shim answers fmi2Get*Status itself (the export library answers fmi2Error
  *    to each, which would put the instance into state error), in the states the standard allows.
  *
- * Everything else is passed through unchanged. Built by cosim/build.py with the system C
+ * Everything else is passed through unchanged. Built by cosim/fmus/build.py with the system C
  * compiler; binaries/linux64 only.
  */
 #define _GNU_SOURCE

@@ -148,3 +148,34 @@ def test_cosim_run_runs_an_fmi3_fmu_alone(c_fmus, tmp_path, capsys):
     rows = np.genfromtxt(out / "result.csv", delimiter=",", names=True)
     assert np.allclose(rows["Lag3y"], 2.0 * np.exp(-rows["time"]), rtol=0, atol=1e-12)
     assert math.isclose(rows["time"][-1], 0.5)
+
+
+def test_an_fmi3_fmu_goes_into_an_ssp_with_ssp_types_and_runs_from_it_as_from_its_experiment(c_fmus, tmp_path):
+    import dataclasses
+
+    from cosim.hosts.ssp import export_ssp
+    from cosim.runs.runner import run_experiment
+    from cosim.systems.experiments import experiment_from_fmu, load_ssp
+
+    exp = dataclasses.replace(experiment_from_fmu(c_fmus["Types3"]), stop_time=0.3,
+                              parameters={"Types3.gain": 2.0, "Types3.int_offset": 3, "Types3.float_in": 1.5})
+    export_ssp(exp, tmp_path / "types.ssp")
+    with zipfile.ZipFile(tmp_path / "types.ssp") as z:
+        ssd, ssv = z.read("SystemStructure.ssd").decode(), z.read("resources/Types3.ssv").decode()
+    assert "<ssc:Real" in ssd and "<ssc:Integer" in ssd and "<ssc:Float64" not in ssd and "<ssc:Int32" not in ssd
+    assert "(FMI 3.0)" in ssd and '<ssv:Real value="2.0"' in ssv and '<ssv:Integer value="3"' in ssv
+    direct = run_experiment(exp, stop_time=0.3)
+    via_ssp = run_experiment(load_ssp(tmp_path / "types.ssp"), stop_time=0.3)
+    identical(direct.result, via_ssp.result)
+    assert via_ssp.result["Types3.float_out"][-1] == 3.0
+
+
+def test_libcosim_and_the_container_refuse_an_fmi3_fmu_by_name(c_fmus):
+    from cosim.hosts.libcosim import build_container, run_libcosim
+    from cosim.systems.experiments import experiment_from_fmu
+
+    exp = experiment_from_fmu(c_fmus["Lag3"])
+    for run in (lambda: run_libcosim(exp), lambda: build_container(exp, "never.fmu")):
+        with pytest.raises(ConfigurationError, match=r"^Lag3: an FMI 3.0 FMU \(.*\): .* runs the FMI 2.0 FMUs of a "
+                                                     r"system here; cosim run runs FMI 3.0 FMUs in our master"):
+            run()

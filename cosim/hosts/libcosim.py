@@ -37,6 +37,7 @@ from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
 from cosim.systems.experiments import Experiment, get_experiment
 from cosim.archives import check_archive
 from cosim.master.loop import ALGORITHMS, ConfigurationError
+from cosim.master.fmi3 import is_fmi3, loop_variables, refusal
 from cosim.master.variables import _convert, no_such_variable
 from cosim.master.result import Result
 
@@ -105,13 +106,17 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
     for c, p in paths.items():             # before any host extracts them (libcosim writes '../' entries out)
         check_archive(p, kind="FMU", label=f"{c}: ")
     models = {c: read_model_description(str(p)) for c, p in paths.items()}
-    tables = {c: {v.name: v for v in md.modelVariables} for c, md in models.items()}
+    # an FMI 3.0 FMU's variables by the loop's types (cosim.master.fmi3): Float64 a Real, Int32 an Integer
+    tables = {c: loop_variables(md) if is_fmi3(md) else {v.name: v for v in md.modelVariables}
+              for c, md in models.items()}
 
     def lookup(qname, causalities):
         comp, dot, var = qname.partition(".")
         if not dot or comp not in tables:
             raise ConfigurationError(f"{qname!r}: unknown component; components are {', '.join(tables)}")
         sv = tables[comp].get(var)
+        if sv is not None and refusal(qname, sv) is not None:
+            raise ConfigurationError(refusal(qname, sv))
         if sv is None or sv.causality not in causalities:
             valid = sorted(n for n, v in tables[comp].items() if v.causality in causalities)
             raise ConfigurationError(no_such_variable(comp, " or ".join(causalities), var, valid,
@@ -131,9 +136,17 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
         if s[1].type != "Real" or d[1].type != "Real":
             raise ConfigurationError(f"{src} -> {dst}: only Real connections are supported")
         connections.append((s, d))
-    outputs = [f"{c}.{v.name}" for c, md in models.items() for v in md.modelVariables
+    outputs = [f"{c}.{v.name}" for c, table in tables.items() for v in table.values()
                if v.causality == "output" and v.type == "Real"]
     return System(exp, paths, models, parameters, connections, outputs)
+
+
+def fmi2_only(system: System, host: str) -> None:
+    """ConfigurationError naming the first FMI 3.0 component of ``system``: ``host`` runs FMI 2.0 FMUs."""
+    for comp, md in system.models.items():
+        if is_fmi3(md):
+            raise ConfigurationError(f"{comp}: an FMI 3.0 FMU ({system.paths[comp]}): {host} runs the FMI 2.0 FMUs "
+                                     "of a system here; cosim run runs FMI 3.0 FMUs in our master")
 
 
 def step_ns(step: float) -> int:
@@ -250,6 +263,7 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
         Row k is the state after k steps; times from libcosim's nanosecond clock [s].
     """
     system = load_system(experiment, overrides, stop_time=stop_time, fmu_dir=fmu_dir)
+    fmi2_only(system, "libcosim")
     exp = system.experiment
     Execution, LocalSlave, _, _ = libcosim_classes()
     h_ns = step_ns(exp.step)
@@ -314,6 +328,7 @@ def build_container(experiment: Experiment | str, path: Path | str, overrides: M
         raise HostError("fmu-manipulation-toolbox is not installed: "
                         "pip install 'sliding-mode-neuro-fmi[interop]'") from exc
     system = load_system(experiment, overrides, fmu_dir=fmu_dir)
+    fmi2_only(system, "the container FMU")
     exp = system.experiment
     algorithm = algorithm or exp.algorithm
     if algorithm not in ALGORITHMS:

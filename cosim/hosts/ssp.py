@@ -43,6 +43,7 @@ from cosim.fmus.build import DEFAULT_OUT
 from cosim.errors import ConfigurationError
 from cosim.systems.experiments import Experiment, load_ssp
 from cosim.hosts.libcosim import HostError, System, libcosim_classes, step_ns, load_system, record_libcosim, value_text
+from cosim.master.fmi3 import LOOP_TYPE, is_fmi3, loop_variables, refusal
 from cosim.master.result import Result
 from cosim.systems.ssp_reader import (BASE_UNITS, EXPERIMENT_ANNOTATION, EXPERIMENT_NS, NAMESPACES, SSP_CACHE_LIMIT, clear_ssp_cache,
                               read_ssp, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit, ssp_name, tag_name,
@@ -103,7 +104,11 @@ def _ssv(component: str, parameters: list) -> bytes:
     params = _el(root, "ssv", "Parameters")
     for sv, value in parameters:
         p = _el(params, "ssv", "Parameter", name=sv.name)
-        _el(p, "ssv", sv.type, value=value_text(value))
+        why = refusal(f"{component}.{sv.name}", sv) if hasattr(sv, "fmi3_type") else None
+        if why is not None or sv.type in ("Binary", "Clock", "Int64", "UInt32", "UInt64"):
+            raise ConfigurationError(why or f"{component}.{sv.name} is an FMI 3.0 {sv.type}: SSP 1.0 has no such "
+                                     "parameter type")
+        _el(p, "ssv", LOOP_TYPE.get(sv.type, sv.type), value=value_text(value))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -119,11 +124,16 @@ def _ssd(system: System, fmu_names: Mapping[str, str], names: Mapping[str, str])
     units_used: dict[str, Any] = {}
     for comp, md in system.models.items():
         c = _el(elements, "ssd", "Component", name=names[comp], type="application/x-fmu-sharedlibrary",
-                source=f"resources/{fmu_names[comp]}.fmu", description=md.description)
+                source=f"resources/{fmu_names[comp]}.fmu",
+                description=f"{md.description or md.modelName} (FMI {md.fmiVersion})")
         connectors = _el(c, "ssd", "Connectors")
-        for v in md.modelVariables:
+        # an FMI 3.0 FMU's variables by the loop's types, which are SSP 1.0's (Float64 a Real, Int32 an
+        # Integer, ...); one SSP 1.0 cannot type (Int64, UInt32, UInt64, Binary, Clock) is no connector
+        # (a connection or parameter of it is refused before: cosim.master.fmi3.refusal)
+        variables = loop_variables(md).values() if is_fmi3(md) else md.modelVariables
+        for v in variables:
             kind = _KINDS.get(v.causality)
-            if kind is None:
+            if kind is None or refusal(v.name, v) is not None:
                 continue
             con = _el(connectors, "ssd", "Connector", name=_connector_name(comp, v.name), kind=kind,
                       description=v.description)

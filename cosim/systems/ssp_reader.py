@@ -21,6 +21,7 @@ from lxml import etree
 from cosim.archives import check_archive
 from cosim.caches import SSP_CACHE
 from cosim.master.coupling import Linear, ValueMap
+from cosim.master.fmi3 import is_fmi3, loop_variables
 from cosim.errors import ConfigurationError
 
 __all__ = ["read_ssp", "ssp_name", "tag_name", "NAMESPACES", "EXPERIMENT_ANNOTATION", "EXPERIMENT_NS", "BASE_UNITS",
@@ -252,7 +253,8 @@ class _Element:
 
     def __init__(self, name: str, md, ssd_units: Mapping[str, tuple]):
         self.name, self.md = name, md
-        self.variables = {v.name: v for v in md.modelVariables}
+        # an FMI 3.0 FMU's variables by the loop's types (Float64 is a Real, Int32 an Integer, ...)
+        self.variables = loop_variables(md) if is_fmi3(md) else {v.name: v for v in md.modelVariables}
         self.fmu_units = _fmu_units(md)
         self.ssd_units = ssd_units
         self.connector_units: dict[str, str] = {}
