@@ -59,7 +59,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cosim.fmus.build import FMU_SOURCES, ensure_built  # noqa: E402
+from cosim.fmus.build import ensure_built  # noqa: E402
+from cosim.fmus.sources import FMU_SOURCES  # noqa: E402
 from cosim.systems.experiments import EXPERIMENTS, get_experiment  # noqa: E402
 from cosim.master.loop import Master, _convert  # noqa: E402
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import pytest
 
 import cosim.master.loop  # noqa: F401  (ends the test process without the FMU libraries' exit finalisers)
-from cosim.fmus.build import FMU_SOURCES, ROOT, ensure_built
+from cosim.fmus.build import ensure_built
+from cosim.fmus.sources import FMU_SOURCES, ROOT
 
 pytest_plugins = ["tests.ci_skips"]
 

@@ -109,7 +109,8 @@ def build_c_plant(out: Path, name: str = "Carriage") -> Path:
 
 def build_linear_stage(out: Path) -> Path:
     """The tests' own Python plant (tests/linear_stage_fmu.py, GB = Kf/m = 10 m/(A s^2)) as ``out/LinearStage.fmu``."""
-    from cosim.fmus.build import FmuSource, build_fmu
+    from cosim.fmus.build import build_fmu
+    from cosim.fmus.sources import FmuSource
 
     return build_fmu(FmuSource("LinearStage", "tests/linear_stage_fmu.py"), out)
 

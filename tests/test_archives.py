@@ -26,7 +26,7 @@ import pytest
 
 from cosim import archives
 from cosim.archives import check_archive
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.master.loop import ConfigurationError
 
 MiB = 2**20

@@ -31,7 +31,7 @@ from types import SimpleNamespace
 import pytest
 
 from cosim.archives import check_archive
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.master.loop import ConfigurationError, Master, _convert, no_such_variable
 
 BELT = ("AdalineSmc", "BeltDrive", "Trajectory")

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.systems.experiments import ExperimentFileError, experiment_from_dict, get_experiment
 
 BIG = "9" * 400

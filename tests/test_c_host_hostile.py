@@ -22,7 +22,8 @@ from urllib.parse import quote
 import pytest
 from fmpy import extract, read_model_description
 
-from cosim.fmus.build import ROOT, FmuSource, build_fmu
+from cosim.fmus.build import build_fmu
+from cosim.fmus.sources import FmuSource, ROOT
 from tests.test_c_host_loop import _bare_env
 from tests.test_c_host_pervar import compile_host
 

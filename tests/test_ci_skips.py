@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 
 SKIPPING = '''
 import pytest

@@ -11,7 +11,8 @@ import sys
 
 import pytest
 
-from cosim.fmus.build import ROOT, FmuSource, ensure_built, is_stale
+from cosim.fmus.build import ensure_built, is_stale
+from cosim.fmus.sources import FmuSource, ROOT
 from cosim.cli import main
 from cosim.systems.experiments import EXPERIMENTS, get_experiment
 from cosim.analysis.metrics import compute_metrics
@@ -137,7 +138,7 @@ def test_run_without_profile_prints_no_breakdown(fmus, tmp_path):
 def test_a_stale_fmu_is_rebuilt_after_a_source_edit(tmp_path):
     """Copies of the FMU packages in a temporary root, as test_portability does: built, then a
     constant edited in the plant: the FMU is stale, and ensure_built gives one with a new GUID."""
-    from cosim.fmus.build import PROJECT_PACKAGES
+    from cosim.fmus.sources import PROJECT_PACKAGES
     for package in PROJECT_PACKAGES:
         shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
     source = FmuSource("Trajectory", "plant_models/trajectory_fmu.py", root=tmp_path)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from tests.clean_venvs import clean_env, extra_requirements, installed_project
 
 PAGE = ROOT / "docs" / "tutorials" / "your-own-plant.md"

@@ -25,7 +25,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.fmus.build import FmuSource, build_fmu
+from cosim.fmus.build import build_fmu
+from cosim.fmus.sources import FmuSource
 from cosim.systems.tuning import estimate_gb
 from tests.fmu_helpers import build_c_plant, build_linear_stage
 

@@ -15,7 +15,7 @@ import zipfile
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from tests.clean_venvs import installed_project, run
 
 EXAMPLE = ROOT / "examples" / "own-system"

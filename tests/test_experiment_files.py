@@ -10,7 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from cosim.fmus.build import FMU_SOURCES
+from cosim.fmus.sources import FMU_SOURCES
 from cosim.cli import main
 from cosim.systems.experiments import BUILT_IN_DIR, EXPERIMENTS, ExperimentFileError, get_experiment, load_experiment
 from cosim.master.result import Result

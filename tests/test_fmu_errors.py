@@ -19,7 +19,7 @@ import sys
 import pytest
 from fmpy import read_model_description
 
-from cosim.fmus.build import FMU_SOURCES, ROOT
+from cosim.fmus.sources import FMU_SOURCES, ROOT
 
 
 def probe(path, scenario):

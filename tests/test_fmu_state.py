@@ -20,7 +20,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.fmus.build import FMU_SOURCES, ROOT, ensure_built
+from cosim.fmus.build import ensure_built
+from cosim.fmus.sources import FMU_SOURCES, ROOT
 from fmu_runtime.fmu_base import _plain
 
 H = 1e-4

@@ -12,7 +12,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from cosim.fmus.build import FMU_SOURCES
+from cosim.fmus.sources import FMU_SOURCES
 from fmu_runtime.pythonfmu_entry import entry_module_name, entry_source, reentered
 
 

@@ -24,7 +24,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from cosim.fmus.build import FMU_SOURCES, ROOT, ensure_built
+from cosim.fmus.build import ensure_built
+from cosim.fmus.sources import FMU_SOURCES, ROOT
 from cosim.systems.experiments import EXPERIMENTS, get_experiment
 from cosim.hosts.libcosim import build_container, host_env, load_system, max_abs_diff, run_container, run_libcosim
 from cosim.runs.runner import run_experiment

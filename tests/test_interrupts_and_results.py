@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.systems.experiments import get_experiment
 from cosim.master.result import Result
 from cosim.runs.runner import Run, write_outputs

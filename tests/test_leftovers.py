@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 
 COSIM = [sys.executable, "-m", "cosim.cli"]
 

@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from cosim.fmus.build import FmuSource, build_fmu
+from cosim.fmus.build import build_fmu
+from cosim.fmus.sources import FmuSource
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import CoSimulationError, ConfigurationError, Master
 from cosim.master.result import Result

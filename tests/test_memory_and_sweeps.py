@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from cosim.sweeps import sweep as sw
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.cli import main
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import ConfigurationError, Master, record_every_for

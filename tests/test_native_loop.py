@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import cosim.master.loop as master
-from cosim.fmus.build import FmuSource, build_fmu
+from cosim.fmus.build import build_fmu
+from cosim.fmus.sources import FmuSource
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import CoSimulationError, ConfigurationError, Master
 from tests.fmu_helpers import fake_master

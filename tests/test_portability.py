@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.fmus.build import FMU_SOURCES, ROOT, FmuSource, build_fmu, ensure_built, is_stale
+from cosim.fmus.build import build_fmu, ensure_built, is_stale
+from cosim.fmus.sources import FMU_SOURCES, FmuSource, ROOT
 from cosim.systems.experiments import get_experiment
 from cosim.master.loop import Master
 from tests.clean_venvs import installed_project, run, venv

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.fmus.build import FMU_SOURCES, ROOT
+from cosim.fmus.sources import FMU_SOURCES, ROOT
 from cosim.systems.experiments import EXPERIMENTS, get_experiment
 from cosim.master.loop import Master
 from cosim.runs.runner import run_experiment

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.systems.experiments import BUILT_IN_DIR, get_experiment
 from cosim.master.result import Result
 from cosim.runs.runner import RUN_MARKER, Run, OutputError, check_replaceable, run_folder_files, write_outputs

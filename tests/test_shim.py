@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from cosim.fmus.build import ROOT, FmuSource, build_fmu, ensure_built
+from cosim.fmus.build import build_fmu, ensure_built
+from cosim.fmus.sources import FmuSource, ROOT
 
 #: a test FMU whose doStep raises into pythonfmu: fmi2Fatal, and a message with category NULL
 FATAL_FMU = '''"""An FMU whose doStep raises into pythonfmu's export library (test of the status shim)."""

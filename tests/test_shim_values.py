@@ -23,7 +23,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.fmus.build import FmuSource, build_fmu
+from cosim.fmus.build import build_fmu
+from cosim.fmus.sources import FmuSource
 from cosim.master.loop import CoSimulationError, Master
 from tests.fmu_probe import NAMES, host_callbacks
 from tests.test_c_host_loop import _bare_env

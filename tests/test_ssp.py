@@ -26,7 +26,7 @@ import fmpy
 import pytest
 from lxml import etree
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.systems.experiments import EXPERIMENTS
 from cosim.hosts.libcosim import load_system, max_abs_diff
 from cosim.master.loop import ConfigurationError

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 
 PROBE = """
 import sys, time
@@ -173,31 +173,32 @@ def test_a_bad_fmu_cache_bound_is_one_line(fmus, tmp_path, value):
 
 
 def test_the_staleness_check_reads_a_modules_imports_once_per_content(tmp_path, monkeypatch):
-    import cosim.fmus.build as build
+    import cosim.fmus.bundle as bundle
+    from cosim.fmus.sources import source_from_spec
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     source = (ROOT / "examples" / "own-system" / "stage_fmu.py").read_text()
     (tmp_path / "user").mkdir()
     module = tmp_path / "user" / "stage_fmu.py"
     module.write_text(source)
-    spec = build.source_from_spec(f"{module}:Stage")
-    monkeypatch.setattr(build, "_REACHED", {})
-    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
-    first = build.closure(spec)
+    spec = source_from_spec(f"{module}:Stage")
+    monkeypatch.setattr(bundle, "_REACHED", {})
+    monkeypatch.setattr(bundle, "_IMPORTS_MEMO", [])
+    first = bundle.closure(spec)
     assert (tmp_path / "cache" / "sliding-mode-neuro-fmi" / "imports.json").is_file()
 
     def parse_not_allowed(*args, **kwargs):
         raise AssertionError("a module was parsed again")
 
     # a new process: nothing memoised in memory, the file says what each module imports
-    monkeypatch.setattr(build, "_REACHED", {})
-    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
+    monkeypatch.setattr(bundle, "_REACHED", {})
+    monkeypatch.setattr(bundle, "_IMPORTS_MEMO", [])
     with monkeypatch.context() as m:
-        m.setattr(build, "_imports", parse_not_allowed)
-        assert build.closure(spec) == first
+        m.setattr(bundle, "_imports", parse_not_allowed)
+        assert bundle.closure(spec) == first
     # the module's content changes (one more bundled import): it is read again
     (tmp_path / "user" / "helper.py").write_text("GAIN = 2.0\n")
     module.write_text("from helper import GAIN  # noqa: F401\n" + source)
-    monkeypatch.setattr(build, "_REACHED", {})
-    monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
-    assert set(build.closure(build.source_from_spec(f"{module}:Stage"))) == set(first) | {"helper"}
+    monkeypatch.setattr(bundle, "_REACHED", {})
+    monkeypatch.setattr(bundle, "_IMPORTS_MEMO", [])
+    assert set(bundle.closure(source_from_spec(f"{module}:Stage"))) == set(first) | {"helper"}

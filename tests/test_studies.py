@@ -142,7 +142,7 @@ def test_cosim_study_from_the_command_line_with_a_stop_time(fmus, tmp_path):
     import subprocess
     import sys
 
-    from cosim.fmus.build import ROOT
+    from cosim.fmus.sources import ROOT
 
     out = tmp_path / "studies"
     done = subprocess.run([sys.executable, "-m", "cosim.cli", "study", "belt", "--stop-time", "0.3", "--workers", "0",

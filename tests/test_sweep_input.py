@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.cli import main
 from cosim.sweeps.sweep import SweepError
 

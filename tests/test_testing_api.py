@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.fmus.build import ROOT
+from cosim.fmus.sources import ROOT
 from cosim.master.result import Result
 from cosim.testing import assert_metric, assert_results_close, compare_results, decimate
 

@@ -31,7 +31,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from pythonfmu.enums import Fmi2Status
 
-from cosim.fmus.build import ROOT, _export_library
+from cosim.fmus.binaries import export_library
+from cosim.fmus.sources import ROOT
 from cosim.hosts.libcosim import host_env
 from fmu_runtime.fmu_base import NEW_SLAVES, FmuShell, input_, output
 from tests.fmu_probe import host_callbacks
@@ -392,7 +393,7 @@ def _without_shim(path: Path, out: Path) -> Path:
         for item in zin.infolist():
             if item.filename == "binaries/linux64/pythonfmu-export.so":
                 continue
-            data = _export_library().read_bytes() if item.filename == binary else zin.read(item.filename)
+            data = export_library().read_bytes() if item.filename == binary else zin.read(item.filename)
             zout.writestr(item, data)
     return out
 

@@ -50,7 +50,8 @@ def variable_units(experiment, fmu_dir=None) -> dict[str, str]:
     """``{COMPONENT.NAME: unit}`` of every variable of the experiment's FMUs that declares one."""
     from fmpy import read_model_description
 
-    from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+    from cosim.fmus.build import resolve_fmus
+    from cosim.fmus.sources import DEFAULT_OUT
 
     paths = resolve_fmus(sorted(set(experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
     units: dict[str, str] = {}

@@ -69,7 +69,8 @@ def _parse_sets(items) -> dict[str, str]:
 
 
 def _cmd_build(args) -> int:
-    from cosim.fmus.build import FMU_SOURCES, build_all
+    from cosim.fmus.build import build_all
+    from cosim.fmus.sources import FMU_SOURCES
     from cosim.runs.runner import Interrupted, StopSignals
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
@@ -637,7 +638,8 @@ def _cmd_identify(args) -> int:
 
 def _cmd_build_fmu(args) -> int:
     """``cosim build-fmu PATH.py:CLASS``: a user's FMU class (an fmu_runtime.FmuShell) as a self-contained FMU."""
-    from cosim.fmus.build import build_fmu, source_from_spec
+    from cosim.fmus.build import build_fmu
+    from cosim.fmus.sources import source_from_spec
     try:
         source = source_from_spec(args.source)
     except ValueError as exc:
@@ -877,7 +879,7 @@ def _main(argv=None) -> int:
     p.add_argument("--amplitude", type=float, default=1.0, metavar="U", help="held input U (default 1)")
     p.add_argument("--duration", type=float, default=0.05, metavar="T", help="length of each run [s] (default 0.05)")
     args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
-    from cosim.fmus.build import DEFAULT_OUT
+    from cosim.fmus.sources import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build-fmu":

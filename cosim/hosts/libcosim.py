@@ -33,7 +33,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from fmpy import read_model_description
 
-from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+from cosim.fmus.build import resolve_fmus
+from cosim.fmus.sources import DEFAULT_OUT
 from cosim.systems.experiments import Experiment, get_experiment
 from cosim.archives import check_archive
 from cosim.master.loop import ALGORITHMS, ConfigurationError, _convert, no_such_variable

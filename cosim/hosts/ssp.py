@@ -39,7 +39,7 @@ from typing import Any, Mapping, Sequence
 from lxml import etree
 
 from cosim.archives import check_archive
-from cosim.fmus.build import DEFAULT_OUT
+from cosim.fmus.sources import DEFAULT_OUT
 from cosim.errors import ConfigurationError
 from cosim.systems.experiments import Experiment, load_ssp
 from cosim.hosts.libcosim import HostError, System, libcosim_classes, step_ns, load_system, record_libcosim, value_text

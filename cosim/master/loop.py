@@ -352,7 +352,7 @@ def _checked_transform(label: str, sv, dv, transform):
 def no_such_variable(comp: str, kind: str, var: str, valid: Sequence[str], model: str, path) -> str:
     """The message for a name the component's FMU lacks: the valid names and the closest of them; for a
     file named like one of the project's FMUs that holds another model, what the file holds."""
-    from cosim.fmus.build import FMU_SOURCES
+    from cosim.fmus.sources import FMU_SOURCES
 
     path = Path(path)
     if model != path.stem and path.stem in FMU_SOURCES:

@@ -52,7 +52,8 @@ def info_lines(target: str, fmu_dir: str | Path) -> list[str]:
     KeyError
         If ``target`` is neither an experiment, a project FMU nor an existing ``.fmu`` file.
     """
-    from cosim.fmus.build import FMU_SOURCES, ensure_built, resolve_fmus
+    from cosim.fmus.build import ensure_built, resolve_fmus
+    from cosim.fmus.sources import FMU_SOURCES
     from cosim.systems.experiments import EXPERIMENTS, load_experiment
 
     if target in EXPERIMENTS or target.endswith(".toml"):

@@ -46,7 +46,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+from cosim.fmus.build import resolve_fmus
+from cosim.fmus.sources import DEFAULT_OUT
 from cosim.master.coupling import InputSignals
 from cosim.systems.experiments import Experiment, get_experiment
 from cosim.systems.inputs import FileInputs, InputTable

@@ -128,7 +128,7 @@ def parse_limit(spec: str, metrics: Sequence[str]) -> Limit:
 
 def _variables(fmu: str) -> dict:
     """Name -> :class:`fmu_runtime.fmu_base.Variable` of a project controller FMU."""
-    from cosim.fmus.build import FMU_SOURCES
+    from cosim.fmus.sources import FMU_SOURCES
 
     module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))
     return {v.name: v for v in getattr(module, fmu).variables}

@@ -109,7 +109,8 @@ def _start_value(exp: Experiment, qname: str, fmu_dir=None):
     """The value of a plant parameter in the experiment: its override, else the FMU's start value."""
     from fmpy import read_model_description
 
-    from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+    from cosim.fmus.build import resolve_fmus
+    from cosim.fmus.sources import DEFAULT_OUT
 
     if qname in exp.parameters:
         return exp.parameters[qname]

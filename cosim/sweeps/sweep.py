@@ -338,7 +338,8 @@ def execute_task(task: Task, blobs: dict[str, tuple[str, bytes]] | None = None,
             if missing:
                 raise FileNotFoundError(f"FMUs not shipped to the worker: {', '.join(missing)}")
         else:
-            from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+            from cosim.fmus.build import resolve_fmus
+            from cosim.fmus.sources import DEFAULT_OUT
             paths = resolve_fmus(sorted(set(task.experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
         deadline = _Deadline(task.timeout) if task.timeout is not None else None
         run = _run(task, paths, deadline)
@@ -392,7 +393,8 @@ def _run(task: Task, paths: dict, deadline: _Deadline | None = None):
 
 def fmu_blobs(names: Iterable[str], fmu_dir=None) -> dict[str, tuple[str, bytes]]:
     """Build (if stale) and read the named FMUs (or FMU paths): ``{name: (sha256, bytes)}``."""
-    from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+    from cosim.fmus.build import resolve_fmus
+    from cosim.fmus.sources import DEFAULT_OUT
 
     paths = resolve_fmus(sorted(set(names)), fmu_dir or DEFAULT_OUT)
     out = {}
@@ -939,7 +941,8 @@ def check_names(experiment: Experiment, names: Iterable[str], fmu_dir=None) -> N
     """Raise SweepError if a name is not a parameter (or input) of the experiment's components."""
     from fmpy import read_model_description
 
-    from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+    from cosim.fmus.build import resolve_fmus
+    from cosim.fmus.sources import DEFAULT_OUT
 
     names = list(names)
     if not names:

@@ -59,7 +59,7 @@ BASELINE_CHOICES = ("paper", "paper-raw", "frozen", "pid", "bl-smc")
 # --- swapping the controller -------------------------------------------------------------
 def _fmu_variables(fmu: str) -> dict[str, str]:
     """Variable name -> causality of a project FMU, from its class's variable table."""
-    from cosim.fmus.build import FMU_SOURCES
+    from cosim.fmus.sources import FMU_SOURCES
 
     if fmu not in FMU_SOURCES:
         raise KeyError(f"unknown FMU {fmu!r}: known are {', '.join(FMU_SOURCES)}")
@@ -71,7 +71,8 @@ def project_fmu(fmu: str) -> str | None:
     """The project FMU that a component's FMU is: a project FMU's name as it is, or for an ``.fmu``
     file that this project built (its generationTool says so: an FMU of an SSP archive, say) the
     name of its model; None for any other FMU."""
-    from cosim.fmus.build import FMU_SOURCES, built_by_us
+    from cosim.fmus.build import built_by_us
+    from cosim.fmus.sources import FMU_SOURCES
 
     if fmu in FMU_SOURCES:
         return fmu
@@ -172,7 +173,7 @@ NOMINAL = ("GB", "GB_x", "GB_F", "C", "Ts")
 def nominal_values(experiment: Experiment, component: str, names: Sequence[str] = NOMINAL) -> dict:
     """The values of ``names`` (default :data:`NOMINAL`) the experiment's controller has: its parameters,
     else the FMU's defaults; a name the FMU lacks is left out."""
-    from cosim.fmus.build import FMU_SOURCES
+    from cosim.fmus.sources import FMU_SOURCES
 
     fmu = project_fmu(experiment.fmus[component])
     module = importlib.import_module(FMU_SOURCES[fmu].script[:-3].replace("/", "."))

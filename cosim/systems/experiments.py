@@ -181,7 +181,7 @@ def _check(where: str, key: str, value, kind) -> None:
 def _fmu_value(where: str, comp: str, value, base: Path | None) -> str:
     """A project FMU's name as it is, or a path made absolute (relative to the file's folder)."""
     _check(where, f"components.{comp}", value, str)
-    from cosim.fmus.build import FMU_SOURCES, is_source_spec, source_from_spec
+    from cosim.fmus.sources import FMU_SOURCES, is_source_spec, source_from_spec
     if value in FMU_SOURCES:
         return value
     if "\0" in value or not value.strip():

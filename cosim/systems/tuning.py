@@ -271,7 +271,8 @@ def estimate_gb(fmu: str | Path, input: str, output: str, *, amplitude: float = 
     import numpy as np
     from fmpy import read_model_description
 
-    from cosim.fmus.build import FMU_SOURCES, ensure_built
+    from cosim.fmus.build import ensure_built
+    from cosim.fmus.sources import FMU_SOURCES
 
     U = _finite("amplitude", amplitude, "input unit", positive=False)
     if U == 0.0:
