@@ -13,8 +13,8 @@ the same way, to any depth up to :data:`MAX_DEPTH`, each streamed through a temp
 file (never read whole into memory).
 
 Used by our master (:func:`cosim.master.loop._open_fmu`), the libcosim runs and the SSP
-export and import (:mod:`cosim.hosts.libcosim`, :mod:`cosim.hosts.ssp`), the container builder and
-:func:`cosim.hosts.libcosim.make_standalone`.
+export and import (:mod:`cosim.hosts.system`, :mod:`cosim.hosts.ssp`), the container FMU
+(:mod:`cosim.hosts.container`) and :func:`cosim.hosts.c_host.make_standalone`.
 """
 
 from __future__ import annotations

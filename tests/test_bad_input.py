@@ -174,7 +174,7 @@ def test_libcosim_is_never_handed_an_ssp_archive_with_an_entry_outside(fmus, tmp
 
 
 def test_the_container_builder_and_fmpys_runner_refuse_it_too(fmus, tmp_path):
-    from cosim.hosts.libcosim import run_container
+    from cosim.hosts.container import run_container
 
     folder = belt_folder(fmus, tmp_path / "fmus")
     name = escape_name()
@@ -182,7 +182,7 @@ def test_the_container_builder_and_fmpys_runner_refuse_it_too(fmus, tmp_path):
     with pytest.raises(ConfigurationError, match="which is a symbolic link"):
         run_container(bad, 0.001, 1e-4)
     pytest.importorskip("fmu_manipulation_toolbox", reason="fmu-manipulation-toolbox is in the 'interop' extra")
-    from cosim.hosts.libcosim import build_container
+    from cosim.hosts.container import build_container
 
     with pytest.raises(ConfigurationError, match=re.escape(f"BeltDrive: {str(bad)!r} has the entry")):
         build_container("belt-sigmoid", tmp_path / "Belt.fmu", fmu_dir=folder)
@@ -308,7 +308,7 @@ def test_cli_refuses_a_foreign_fmu_without_slavemodule(fmus, tmp_path):
 
 # --- Row 12: host-env lines survive eval --------------------------------------------------------
 def test_host_env_lines_survive_eval_with_quotes_and_spaces(monkeypatch):
-    import cosim.hosts.libcosim as hosts
+    import cosim.hosts.c_host as hosts
 
     values = {"LD_PRELOAD": "/opt/it's here/lib python.so", "PYTHONHOME": "/a 'b' \"c\" $HOME `id` \\ ;x"}
     monkeypatch.setattr(hosts, "host_env", lambda: dict(values))
@@ -324,7 +324,7 @@ def test_cli_host_env_lines_are_shell_words():
     proc = cosim("host-env")
     if proc.returncode != 0:
         pytest.skip(f"this Python has no shared libpython: {proc.stderr.strip()}")
-    from cosim.hosts.libcosim import host_env
+    from cosim.hosts.c_host import host_env
     env = dict(shlex.split(line)[1].split("=", 1) for line in proc.stdout.splitlines())
     assert env == host_env()
 

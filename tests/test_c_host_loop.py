@@ -21,7 +21,7 @@ import pytest
 from fmpy import extract, read_model_description
 
 from cosim.systems.experiments import get_experiment
-from cosim.hosts.libcosim import host_env
+from cosim.hosts.c_host import host_env
 from cosim.master.loop import CoSimulationError, Master
 
 HERE = Path(__file__).resolve().parent

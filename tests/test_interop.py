@@ -27,7 +27,11 @@ from fmpy.validation import validate_fmu
 from cosim.fmus.build import ensure_built
 from cosim.fmus.sources import FMU_SOURCES, ROOT
 from cosim.systems.experiments import EXPERIMENTS, get_experiment
-from cosim.hosts.libcosim import build_container, host_env, load_system, max_abs_diff, run_container, run_libcosim
+from cosim.hosts.c_host import host_env
+from cosim.hosts.compare import max_abs_diff
+from cosim.hosts.container import build_container, run_container
+from cosim.hosts.libcosim import run_libcosim
+from cosim.hosts.system import load_system
 from cosim.runs.runner import run_experiment
 
 STOP = 0.3
@@ -341,7 +345,7 @@ def test_load_system_names_the_bad_parameter():
 
 
 def test_standalone_fmu_starts_in_a_c_host_with_no_environment(c_host, tmp_path):
-    from cosim.hosts.libcosim import make_standalone
+    from cosim.hosts.c_host import make_standalone
 
     original = ensure_built(["BeltDrive"])["BeltDrive"]
     path = make_standalone(original, tmp_path / "BeltDrive.fmu")

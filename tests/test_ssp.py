@@ -28,7 +28,8 @@ from lxml import etree
 
 from cosim.fmus.sources import ROOT
 from cosim.systems.experiments import EXPERIMENTS
-from cosim.hosts.libcosim import load_system, max_abs_diff
+from cosim.hosts.compare import max_abs_diff
+from cosim.hosts.system import load_system
 from cosim.master.loop import ConfigurationError
 from cosim.hosts.ssp import NAMESPACES, export_ssp, ssp_name
 

@@ -33,7 +33,7 @@ from pythonfmu.enums import Fmi2Status
 
 from cosim.fmus.binaries import export_library
 from cosim.fmus.sources import ROOT
-from cosim.hosts.libcosim import host_env
+from cosim.hosts.c_host import host_env
 from fmu_runtime.fmu_base import NEW_SLAVES, FmuShell, input_, output
 from tests.fmu_probe import host_callbacks
 

@@ -669,7 +669,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_host_env(args) -> int:
-    from cosim.hosts.libcosim import host_env_command
+    from cosim.hosts.c_host import host_env_command
     return host_env_command()
 
 

@@ -42,7 +42,8 @@ from cosim.archives import check_archive
 from cosim.fmus.sources import DEFAULT_OUT
 from cosim.errors import ConfigurationError
 from cosim.systems.experiments import Experiment, load_ssp
-from cosim.hosts.libcosim import HostError, System, libcosim_classes, step_ns, load_system, record_libcosim, value_text
+from cosim.hosts.libcosim import libcosim_classes, record_libcosim, step_ns
+from cosim.hosts.system import HostError, System, load_system, value_text
 from cosim.master.result import Result
 from cosim.systems.ssp_reader import (BASE_UNITS, EXPERIMENT_ANNOTATION, EXPERIMENT_NS, NAMESPACES, SSP_CACHE_LIMIT, clear_ssp_cache,
                               read_ssp, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit, ssp_name, tag_name,
