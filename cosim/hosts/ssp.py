@@ -45,9 +45,10 @@ from cosim.systems.experiments import Experiment, load_ssp
 from cosim.hosts.libcosim import libcosim_classes, record_libcosim, step_ns
 from cosim.hosts.system import HostError, System, load_system, value_text
 from cosim.master.result import Result
-from cosim.systems.ssp_reader import (BASE_UNITS, EXPERIMENT_ANNOTATION, EXPERIMENT_NS, NAMESPACES, SSP_CACHE_LIMIT, clear_ssp_cache,
-                              read_ssp, ssp_cache_dir, ssp_cache_entries, ssp_cache_limit, ssp_name, tag_name,
-                              trim_ssp_cache)
+from cosim.systems.ssp_cache import (SSP_CACHE_LIMIT, clear_ssp_cache, ssp_cache_dir, ssp_cache_entries,
+                                     ssp_cache_limit, trim_ssp_cache)
+from cosim.systems.ssp_reader import (BASE_UNITS, EXPERIMENT_ANNOTATION, EXPERIMENT_NS, NAMESPACES, read_ssp, ssp_name,
+                                      tag_name)
 
 __all__ = ["export_ssp", "load_ssp", "read_ssp", "read_ssp_experiment", "run_ssp_libcosim", "ssp_name", "NAMESPACES",
            "EXPERIMENT_ANNOTATION", "ssp_cache_dir", "ssp_cache_entries", "trim_ssp_cache", "clear_ssp_cache",

@@ -1,4 +1,5 @@
-"""Reading any SSP 1.0 archive: its system as experiment-file data, and the cache its FMUs go to.
+"""Reading any SSP 1.0 archive: its system as experiment-file data, its FMUs into the SSP cache
+(:mod:`cosim.systems.ssp_cache`).
 
 :func:`read_ssp` gives the data that :func:`cosim.systems.experiments.load_ssp` makes an experiment of;
 :mod:`cosim.hosts.ssp` writes archives and runs them in libcosim, and gathers both sides' names.
@@ -7,7 +8,6 @@ Below the experiment files and the other hosts: it imports neither.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -19,13 +19,11 @@ from typing import Any, Mapping
 from lxml import etree
 
 from cosim.archives import check_archive
-from cosim.caches import SSP_CACHE
 from cosim.master.coupling import Linear, ValueMap
 from cosim.errors import ConfigurationError
+from cosim.systems.ssp_cache import cache_entry, trim_ssp_cache
 
-__all__ = ["read_ssp", "ssp_name", "tag_name", "NAMESPACES", "EXPERIMENT_ANNOTATION", "EXPERIMENT_NS", "BASE_UNITS",
-           "ssp_cache_dir", "ssp_cache_entries", "trim_ssp_cache", "clear_ssp_cache", "ssp_cache_limit",
-           "SSP_CACHE_LIMIT"]
+__all__ = ["read_ssp", "ssp_name", "tag_name", "NAMESPACES", "EXPERIMENT_ANNOTATION", "EXPERIMENT_NS", "BASE_UNITS"]
 
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -460,7 +458,7 @@ def read_ssp(path: Path | str, *, step: float | None = None,
         ssd_units = _unit_table(f"{where}: SystemStructure.ssd", root, "ssd")
         cached = extract_to is None
         if cached:
-            extract_to = _cache_entry(path)
+            extract_to = cache_entry(path)
         extract_to = Path(extract_to)
         fmus: dict[str, str] = {}
         elements: dict[str, _Element] = {}
@@ -550,48 +548,3 @@ def read_ssp(path: Path | str, *, step: float | None = None,
     if ours is not None and len(ours):
         data.update(_annotation(f"{where}: the {EXPERIMENT_ANNOTATION} annotation", ours[0].text))
     return data, connections
-
-
-# --- the SSP cache: the FMUs of the archives that read_ssp read (cosim.caches) ----------------
-#: the most bytes the SSP cache keeps (``$COSIM_SSP_CACHE_MB`` MiB if set): past it, the archives
-#: used least recently are removed
-SSP_CACHE_LIMIT = SSP_CACHE.default
-
-
-def ssp_cache_limit() -> int:
-    """The SSP cache's bound [bytes]: ``$COSIM_SSP_CACHE_MB`` MiB, else :data:`SSP_CACHE_LIMIT`."""
-    return SSP_CACHE.limit()
-
-
-def ssp_cache_dir() -> Path:
-    """``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/ssp`` (``~/.cache`` without it): a folder per archive
-    content (16 hex digits of its SHA-256) holding its FMUs as :func:`load_ssp` extracted them."""
-    return SSP_CACHE.root
-
-
-def _cache_entry(archive: Path) -> Path:
-    """The cache folder of ``archive``'s content, made if need be, marked as just used (its time) and
-    held (a shared lock for the rest of this process, so another process does not remove it)."""
-    digest = hashlib.sha256()
-    with open(archive, "rb") as f:
-        for chunk in iter(lambda: f.read(2**20), b""):
-            digest.update(chunk)
-    folder = ssp_cache_dir() / digest.hexdigest()[:16]
-    SSP_CACHE.hold(folder, make=True)
-    return folder
-
-
-def ssp_cache_entries() -> list[tuple[Path, int, float]]:
-    """The cache's folders as ``(folder, bytes, last use [s since the epoch])``, least recently used first."""
-    return SSP_CACHE.entries()
-
-
-def trim_ssp_cache(limit: int | None = None) -> list[Path]:
-    """Remove the least recently used cache folders until the cache holds at most ``limit`` bytes
-    (default :func:`ssp_cache_limit`); folders in use are kept. Returns the folders removed."""
-    return SSP_CACHE.trim(limit)
-
-
-def clear_ssp_cache() -> tuple[list[Path], list[Path]]:
-    """Remove every cache folder not in use: ``(removed, kept because in use)``."""
-    return SSP_CACHE.clear()
