@@ -25,7 +25,10 @@ import time
 import numpy as np
 import pytest
 
+from cosim.sweeps import cluster as sweep_cluster
+from cosim.sweeps.cluster import SchedulerError
 from cosim.sweeps import sweep as sw
+from cosim.sweeps.outputs import RowWriter
 from cosim.fmus.sources import ROOT
 from cosim.cli import main
 from cosim.systems.experiments import get_experiment
@@ -203,7 +206,7 @@ def test_a_finished_sweep_leaves_no_temporary_folder(fmus, tmp_path):
 
 
 def test_the_row_file_grows_a_column_when_a_row_brings_one(tmp_path):
-    w = sw.RowWriter(tmp_path / "rows.csv", ["run", "status"])
+    w = RowWriter(tmp_path / "rows.csv", ["run", "status"])
     w.add({"run": 1, "status": "failed"})
     w.add({"run": 0, "status": "ok", "e_rms": 0.25})
     w.add({"run": 2, "status": "ok", "e_rms": 1e-5})
@@ -266,7 +269,7 @@ def test_a_scheduler_address_that_accepts_and_never_answers_fails_within_the_con
 
 def test_a_server_that_is_no_dask_scheduler_is_named_as_such(fmus, tmp_path, capsys, monkeypatch):
     """An HTTP server: distributed read "HTTP/1.1" as a frame length ("Unable to allocate 3.01 EiB")."""
-    monkeypatch.setattr(sw, "CONNECT_TIMEOUT", 3.0)
+    monkeypatch.setattr(sweep_cluster, "CONNECT_TIMEOUT", 3.0)
     with server(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\nConnection: close\r\n\r\n") as address:
         assert main(["sweep", "belt-sigmoid", "--grid", "BeltDrive.m_load=1,2", "--stop-time", "0.1",
                      "--scheduler", address, "--out", str(tmp_path)]) == 2
@@ -274,29 +277,29 @@ def test_a_server_that_is_no_dask_scheduler_is_named_as_such(fmus, tmp_path, cap
     assert err == [f"cosim: error: not a Dask scheduler at {address}: it does not answer in Dask's protocol"]
     with server(None) as address:
         t0 = time.monotonic()
-        with pytest.raises(sw.SchedulerError, match=f"no Dask scheduler answered at {address} within 3 s"):
-            sw.check_scheduler(address)
+        with pytest.raises(SchedulerError, match=f"no Dask scheduler answered at {address} within 3 s"):
+            sweep_cluster.check_scheduler(address)
         assert time.monotonic() - t0 >= 3                  # it waited the connect timeout
     closed = socket.create_server(("127.0.0.1", 0))
     port = closed.getsockname()[1]
     closed.close()
-    with pytest.raises(sw.SchedulerError, match=r"within 1 s \(connection refused: nothing listens there\)"):
-        sw.check_scheduler(f"tcp://127.0.0.1:{port}", 1.0)
+    with pytest.raises(SchedulerError, match=r"within 1 s \(connection refused: nothing listens there\)"):
+        sweep_cluster.check_scheduler(f"tcp://127.0.0.1:{port}", 1.0)
 
 
 def test_a_dask_worker_or_a_scheduler_without_workers_is_refused(fmus):
     from distributed import LocalCluster
 
     exp = get_experiment("belt-sigmoid")
-    with LocalCluster(**sw.local_cluster_options(1)) as cluster:
+    with LocalCluster(**sweep_cluster.local_cluster_options(1)) as cluster:
         worker = next(iter(cluster.scheduler_info["workers"]))
-        with pytest.raises(sw.SchedulerError, match=f"not a Dask scheduler at {worker}: it is a Dask Worker; its "
-                                                    f"scheduler is {cluster.scheduler_address}"):
+        with pytest.raises(SchedulerError, match=f"not a Dask scheduler at {worker}: it is a Dask Worker; its "
+                                                 f"scheduler is {cluster.scheduler_address}"):
             sw.sweep(exp, [{}], stop_time=0.01, scheduler=worker, progress=False)
-    with LocalCluster(**sw.local_cluster_options(0)) as empty:
+    with LocalCluster(**sweep_cluster.local_cluster_options(0)) as empty:
         t0 = time.monotonic()
-        with pytest.raises(sw.SchedulerError, match=f"the Dask scheduler at {empty.scheduler_address} has no "
-                                                    "workers \\(none within 2 s\\)"):
+        with pytest.raises(SchedulerError, match=f"the Dask scheduler at {empty.scheduler_address} has no "
+                                                 "workers \\(none within 2 s\\)"):
             sw.sweep(exp, [{}], stop_time=0.01, scheduler=empty.scheduler_address, progress=False,
                      connect_timeout=2.0)
         assert time.monotonic() - t0 >= 2

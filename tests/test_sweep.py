@@ -12,8 +12,10 @@ from cosim.cli import main
 from cosim.systems.experiments import get_experiment
 from cosim.analysis.metrics import compute_metrics
 from cosim.runs.runner import run_experiment
-from cosim.sweeps.sweep import (SweepError, combine_points, grid_points, local_cluster_options, parse_sample,
-                         sample_points, sweep, write_table)
+from cosim.sweeps.cluster import local_cluster_options
+from cosim.sweeps.outputs import write_table
+from cosim.sweeps.points import SweepError, combine_points, grid_points, parse_sample, sample_points
+from cosim.sweeps.sweep import sweep
 
 
 def test_grid_is_the_cartesian_product_in_order():

@@ -21,7 +21,7 @@ import pytest
 
 from cosim.fmus.sources import ROOT
 from cosim.cli import main
-from cosim.sweeps.sweep import SweepError
+from cosim.sweeps.points import SweepError
 
 
 def one_line(capsys, *needles) -> str:
@@ -52,7 +52,7 @@ def test_sweep_input_that_ran_something_else_is_refused(fmus, tmp_path, capsys, 
 
 
 def test_the_point_count_is_checked_before_any_point_is_made():
-    from cosim.sweeps.sweep import POINT_BYTES, check_point_count
+    from cosim.sweeps.points import POINT_BYTES, check_point_count
 
     grid = [f"BeltDrive.p{i}=" + ",".join(str(v) for v in range(1000)) for i in range(4)]   # 10^12 points
     with pytest.raises(SweepError, match=r"the sweep has 1,000,000,000,000 points \(1000 values of BeltDrive.p0 x "):
@@ -101,7 +101,8 @@ def test_a_sweep_whose_workers_are_all_gone_gives_its_runs_up(monkeypatch):
     after NO_WORKERS_GRACE, instead of a sweep that waits for ever."""
     import distributed
 
-    from cosim.sweeps import sweep as sw
+    from cosim.sweeps import cluster
+    from cosim.sweeps.tasks import Task
 
     class Future:
         def result(self):                                  # pragma: no cover - never completes
@@ -118,10 +119,10 @@ def test_a_sweep_whose_workers_are_all_gone_gives_its_runs_up(monkeypatch):
             self.cancelled = list(futures)
 
     monkeypatch.setattr(distributed, "wait", lambda futures, timeout, return_when: ((), set(futures)))
-    monkeypatch.setattr(sw, "NO_WORKERS_GRACE", 0.0)
-    tasks = [sw.Task(key=f"p{i}", experiment=None) for i in range(3)]
+    monkeypatch.setattr(cluster, "NO_WORKERS_GRACE", 0.0)
+    tasks = [Task(key=f"p{i}", experiment=None) for i in range(3)]
     client, got = Client(), {}
-    sw._gather(client, tasks, "shipped", "token", lambda i, res: got.setdefault(i, res))
+    cluster._gather(client, tasks, "shipped", "token", lambda i, res: got.setdefault(i, res))
     assert sorted(got) == [0, 1, 2]
     assert all(r.status == "failed" and "no worker" in r.error for r in got.values())
     assert len(client.cancelled) == 3

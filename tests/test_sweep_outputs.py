@@ -186,7 +186,7 @@ def test_figure_name_is_a_plain_file_name():
 def test_a_worker_names_an_fmu_given_by_path_or_source_inside_its_own_folder(fmu, tmp_path):
     """An FMU given by path or by its Python source is written into the worker's folder under a plain
     file name (a source spec with a path used to become a path of its own, beside the user's source)."""
-    from cosim.sweeps.sweep import shipped_name
+    from cosim.sweeps.shipping import shipped_name
 
     name = shipped_name(fmu)
     assert "/" not in name and ":" not in name and name.endswith(".fmu"), name

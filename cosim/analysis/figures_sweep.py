@@ -90,7 +90,7 @@ def sweep_figures(rows: Sequence[dict], experiment, axes: dict[str, str], out: s
     Parameters
     ----------
     rows : sequence of dict
-        The sweep's table (:func:`cosim.sweeps.sweep.sweep_rows`).
+        The sweep's table (:func:`cosim.sweeps.outputs.sweep_rows`).
     experiment : Experiment
         The swept experiment (with the ``--set`` values), for its channels, controls and subtitle.
     axes : dict

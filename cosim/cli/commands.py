@@ -294,7 +294,9 @@ def _holding(out: Path):
 
 
 def _cmd_sweep(args) -> int:
-    from cosim.sweeps import sweep as sw
+    from cosim.sweeps import points as sp
+    from cosim.sweeps.outputs import clear_outputs
+    from cosim.sweeps.points import SweepError
 
     exp = _experiment(args.experiment, args.controller)
     if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
@@ -304,14 +306,14 @@ def _cmd_sweep(args) -> int:
         raise UsageError("--samples and --seed need at least one --sample")
     try:
         samples = (10 if args.samples is None else args.samples) if args.sample else None
-        sw.check_point_count(args.grid or (), samples)
-        grid = sw.grid_points(args.grid) if args.grid else None
-        sample = sw.sample_points(args.sample, samples, args.seed or 0) if args.sample else None
-        points = sw.combine_points(grid, sample)
+        sp.check_point_count(args.grid or (), samples)
+        grid = sp.grid_points(args.grid) if args.grid else None
+        sample = sp.sample_points(args.sample, samples, args.seed or 0) if args.sample else None
+        points = sp.combine_points(grid, sample)
         fixed = _parse_sets(args.set)
-        sw.check_fixed(fixed, points)
-        sw.check_names(exp, list(fixed) + list(points[0]), args.fmus)
-    except sw.SweepError as exc:
+        sp.check_fixed(fixed, points)
+        sp.check_names(exp, list(fixed) + list(points[0]), args.fmus)
+    except SweepError as exc:
         raise UsageError(str(exc)) from None
     if args.timeout is not None and not args.timeout > 0:
         raise UsageError(f"--timeout {args.timeout!r}: must be a number of seconds > 0")
@@ -325,23 +327,27 @@ def _cmd_sweep(args) -> int:
     signals = StopSignals() if args.workers or args.scheduler else contextlib.nullcontext()
     with _holding(out):
         try:
-            sw.clear_outputs(out)                    # the folder describes one sweep: no older figures or runs/
-        except sw.SweepError as exc:
+            clear_outputs(out)                       # the folder describes one sweep: no older figures or runs/
+        except SweepError as exc:
             raise UsageError(f"--out {exc}") from None
-        return _sweep_into(args, sw, exp, points, fixed, record_every, out, stream, signals)
+        return _sweep_into(args, exp, points, fixed, record_every, out, stream, signals)
 
 
-def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: Path, signals) -> int:
+def _sweep_into(args, exp, points, fixed, record_every, out: Path, stream: Path, signals) -> int:
     """The sweep's runs, table and figures, holding its folder's lock."""
+    from cosim.sweeps.outputs import write_table
+    from cosim.sweeps.points import SweepError
+    from cosim.sweeps.sweep import sweep
+
     kept: dict[int, tuple[str | None, str | None]] = {}
     try:
         with signals:
-            rows = sw.sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
-                            scheduler=args.scheduler, fmu_dir=args.fmus, timeout=args.timeout,
-                            record_every=record_every, stream=stream,
-                            keep=out / "runs" if args.keep_results else None,
-                            on_result=lambda i, r: kept.__setitem__(i, (r.folder, r.folder_error)))
-    except sw.SweepError as exc:                     # no scheduler answered, or not one
+            rows = sweep(exp, points, fixed=fixed, stop_time=args.stop_time, workers=args.workers,
+                         scheduler=args.scheduler, fmu_dir=args.fmus, timeout=args.timeout,
+                         record_every=record_every, stream=stream,
+                         keep=out / "runs" if args.keep_results else None,
+                         on_result=lambda i, r: kept.__setitem__(i, (r.folder, r.folder_error)))
+    except SweepError as exc:                        # no scheduler answered, or not one
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         if stream.is_file():
@@ -350,7 +356,7 @@ def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: P
             print(f"cosim: sweep interrupted: the {kept} of {len(points)} runs that finished are in {stream}",
                   file=sys.stderr)
         raise
-    files = sw.write_table(rows, out, "sweep", title=f"sweep of {exp.name}")
+    files = write_table(rows, out, "sweep", title=f"sweep of {exp.name}")
     failed = sum(r["status"] != "ok" for r in rows)
     timed_out = sum(r["status"] == "timeout" for r in rows)
     wall = sum(r["wall_s"] for r in rows if r["wall_s"] == r["wall_s"])
@@ -360,13 +366,13 @@ def _sweep_into(args, sw, exp, points, fixed, record_every, out: Path, stream: P
     if args.keep_results:
         _report_run_folders(out / "runs", kept, len(rows))
     if args.plot:
-        _sweep_figures(args, sw, exp.with_parameters(fixed), rows, out)
+        _sweep_figures(args, exp.with_parameters(fixed), rows, out)
     return 1 if failed == len(rows) else 0
 
 
 def _report_run_folders(runs: Path, kept: dict, count: int) -> None:
     """Say where the runs' folders are, and which could not be written (or are not on this machine)."""
-    from cosim.sweeps.sweep import run_folder_name
+    from cosim.sweeps.outputs import run_folder_name
 
     missing = {i: why for i, (folder, why) in kept.items() if folder is None}
     elsewhere = sorted(i for i, (folder, _) in kept.items() if folder is not None and not Path(folder).is_dir())
@@ -383,13 +389,15 @@ def _report_run_folders(runs: Path, kept: dict, count: int) -> None:
               f"(run {elsewhere[0]}): --keep-results with --scheduler needs a folder the workers share", file=sys.stderr)
 
 
-def _sweep_figures(args, sw, exp, rows, out: Path) -> None:
+def _sweep_figures(args, exp, rows, out: Path) -> None:
     """The sweep's figures beside its table; one that cannot be drawn is a warning line, the table kept."""
     from cosim.analysis import figures_sweep
+    from cosim.sweeps.outputs import write_marker
+    from cosim.sweeps.points import parse_grid, parse_sample
 
-    axes = {n: "grid" for n in (sw.parse_grid(g)[0] for g in args.grid or ())}
-    axes.update({n: "sample" for n in (sw.parse_sample(x)[0] for x in args.sample or ())})
-    log_axes = [sw.parse_sample(x)[0] for x in args.sample or () if sw.parse_sample(x)[1] == "loguniform"]
+    axes = {n: "grid" for n in (parse_grid(g)[0] for g in args.grid or ())}
+    axes.update({n: "sample" for n in (parse_sample(x)[0] for x in args.sample or ())})
+    log_axes = [parse_sample(x)[0] for x in args.sample or () if parse_sample(x)[1] == "loguniform"]
     before = {p.name for p in out.glob("*.png")}
     try:
         units = figures_sweep.variable_units(exp, args.fmus)
@@ -402,7 +410,7 @@ def _sweep_figures(args, sw, exp, rows, out: Path) -> None:
         why = str(exc) if type(exc) is ValueError else f"{type(exc).__name__}: {exc}"
         print(f"cosim: warning: no sweep figures drawn: {(why.splitlines() or [''])[0]}", file=sys.stderr)
         return
-    sw.write_marker(out, drawn.values())
+    write_marker(out, drawn.values())
     print(f"figures in {out}/ ({', '.join(sorted(p.name for p in drawn.values()))})")
 
 
@@ -430,7 +438,7 @@ def _cmd_tune(args) -> int:
               + (f" with {', '.join(map(str, limits))}" if limits else "") + f", seed {args.seed}"
               + (f", stop time {args.stop_time:g} s" if args.stop_time is not None else ""))
     from cosim.runs.runner import StopSignals
-    from cosim.sweeps.sweep import write_table
+    from cosim.sweeps.outputs import write_table
 
     def batch_done(rows):                             # the table so far: an interrupted search keeps it
         write_table(rows, out, "trials")

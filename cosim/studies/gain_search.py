@@ -3,7 +3,7 @@
 The search minimises one metric of the experiment (``--objective e_rms``) over a few of the
 controller's parameters, each within a log-uniform range, subject to limits on other metrics
 (``--limit u_tv<=500``). A trial is one run of the experiment with the trial's gains, on the
-sweep engine's workers (:func:`cosim.sweeps.sweep.task_pool`: serial in this process, a LocalCluster
+sweep engine's workers (:func:`cosim.sweeps.cluster.task_pool`: serial in this process, a LocalCluster
 or a running Dask scheduler). A trial whose run fails, or whose metrics break a limit, is kept
 in the table with its status and counts as infeasible.
 
@@ -52,7 +52,9 @@ from typing import Any, Callable, Sequence
 
 from cosim.systems.experiments import Experiment
 from cosim.analysis.metrics import metric_names
-from cosim.sweeps.sweep import Task, TaskResult, markdown_table, task_pool, write_table
+from cosim.sweeps.cluster import task_pool
+from cosim.sweeps.outputs import markdown_table, write_table
+from cosim.sweeps.tasks import Task, TaskResult
 
 __all__ = ["SEARCH_SPACES", "BATCH", "Limit", "Range", "GainSearchError", "SearchResult", "parse_limit",
            "parse_params", "search_space", "check_search", "gain_search", "ranked", "short_table", "write_results",
@@ -272,7 +274,7 @@ def gain_search(experiment: Experiment, *, objective: str, limits: Sequence[Limi
     stop_time : float, optional
         Stop time [s] of every trial (default the experiment's).
     workers, scheduler, fmu_dir
-        Where the trials run, as for :func:`cosim.sweeps.sweep.run_tasks`.
+        Where the trials run, as for :func:`cosim.sweeps.cluster.run_tasks`.
     on_batch : callable, optional
         ``on_batch(rows)`` after each batch, with the table so far (best first).
 

@@ -2,7 +2,7 @@
 
 For every controller of :data:`KNOBS` one knob is scaled geometrically over ``points``
 factors from ``1/span`` to ``span`` of its nominal value (:data:`SPANS`), every point is one
-co-simulation on the sweep engine (:func:`cosim.sweeps.sweep.run_tasks`, Dask), under each
+co-simulation on the sweep engine (:func:`cosim.sweeps.cluster.run_tasks`, Dask), under each
 condition of :data:`CONDITIONS`. Tracking error (e_rms) against effort (u_rms, and u's
 total variation u_tv) then shows each controller's trade-off curve, and the points that no
 other point beats on both (:func:`non_dominated`) are the front.
@@ -44,7 +44,10 @@ import numpy as np
 
 from cosim.systems.experiments import Experiment, get_experiment
 from cosim.systems.controllers import CONTROLLER_FMUS, apply_controller, controller_component, nominal_values, project_fmu
-from cosim.sweeps.sweep import SweepError, Task, check_names, run_tasks, write_table
+from cosim.sweeps.cluster import run_tasks
+from cosim.sweeps.outputs import write_table
+from cosim.sweeps.points import SweepError, check_names
+from cosim.sweeps.tasks import Task
 
 __all__ = ["KNOBS", "SPANS", "CONDITIONS", "PLANT_CONDITIONS", "ParetoError", "scales", "knob_point",
            "condition_overrides", "pareto_tasks", "non_dominated", "pareto_study"]
@@ -296,7 +299,7 @@ def pareto_study(experiment: str | Experiment, out: str | Path, *, controllers: 
     spans : dict, optional
         Controller -> span, over :data:`SPANS`.
     workers, scheduler, fmu_dir, progress
-        As :func:`cosim.sweeps.sweep.run_tasks`.
+        As :func:`cosim.sweeps.cluster.run_tasks`.
 
     Returns
     -------

@@ -27,7 +27,7 @@ The baselines keep the experiment's shared settings (:data:`SHARED`: Ts, limits,
 filter, nominal GB), so every controller sees the same measurement chain.
 
 **Studies** (:func:`belt_study`, :func:`hold_study`, :func:`piezo_study`) run a grid of
-plant variants for every controller on the sweep engine (:mod:`cosim.sweeps.sweep`) and
+plant variants for every controller on the sweep engine (:mod:`cosim.sweeps.cluster`) and
 write a table (CSV, Markdown) and figures into a folder.
 """
 
@@ -45,7 +45,9 @@ import numpy as np
 from cosim.systems.controllers import (BASELINE_CHOICES, CONTROLLER_FMUS, CONTROLLERS, DEAD_ZONE, LEAK, NOMINAL, RAW,
                                SHARED, apply_controller, controller_component, project_fmu, with_controller)
 from cosim.systems.experiments import EXPERIMENTS, Experiment, get_experiment
-from cosim.sweeps.sweep import Task, TaskResult, markdown_table, run_tasks, write_table
+from cosim.sweeps.cluster import run_tasks
+from cosim.sweeps.outputs import markdown_table, write_table
+from cosim.sweeps.tasks import Task, TaskResult
 
 __all__ = ["controllers_study", "CONTROLLERS", "CONTROLLER_FMUS", "with_controller", "apply_controller", "controller_component",
            "project_fmu",

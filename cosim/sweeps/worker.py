@@ -1,4 +1,4 @@
-"""What a sweep (:mod:`cosim.sweeps.sweep`) puts on its Dask workers; imported only where Dask is used.
+"""What a sweep (:mod:`cosim.sweeps.cluster`) puts on its Dask workers; imported only where Dask is used.
 
 :class:`ShipFmus` is a worker plugin holding the FMU files as bytes: Dask runs its ``setup``
 on every worker that is there when the sweep starts, and on every worker that joins or is
@@ -31,7 +31,7 @@ class ShipFmus(WorkerPlugin):
 
 
 def execute_shipped(index: int, task, shipped: str, topic: str | None, execute: Callable):
-    """``execute(task, shipped=shipped)`` (the sweep's :func:`cosim.sweeps.sweep.execute_task`) on the FMUs
+    """``execute(task, shipped=shipped)`` (the sweep's :func:`cosim.sweeps.tasks.execute_task`) on the FMUs
     :class:`ShipFmus` wrote under ``shipped``.
 
     With ``topic``, the event ``{"index": index, "worker": address}`` on it says the task started.
