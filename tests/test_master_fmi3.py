@@ -171,7 +171,8 @@ def test_an_fmi3_fmu_goes_into_an_ssp_with_ssp_types_and_runs_from_it_as_from_it
 
 
 def test_libcosim_and_the_container_refuse_an_fmi3_fmu_by_name(c_fmus):
-    from cosim.hosts.libcosim import build_container, run_libcosim
+    from cosim.hosts.container import build_container
+    from cosim.hosts.libcosim import run_libcosim
     from cosim.systems.experiments import experiment_from_fmu
 
     exp = experiment_from_fmu(c_fmus["Lag3"])

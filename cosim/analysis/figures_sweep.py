@@ -50,7 +50,8 @@ def variable_units(experiment, fmu_dir=None) -> dict[str, str]:
     """``{COMPONENT.NAME: unit}`` of every variable of the experiment's FMUs that declares one."""
     from fmpy import read_model_description
 
-    from cosim.fmus.build import DEFAULT_OUT, resolve_fmus
+    from cosim.fmus.build import resolve_fmus
+    from cosim.fmus.sources import DEFAULT_OUT
 
     paths = resolve_fmus(sorted(set(experiment.fmus.values())), fmu_dir or DEFAULT_OUT)
     units: dict[str, str] = {}
@@ -89,7 +90,7 @@ def sweep_figures(rows: Sequence[dict], experiment, axes: dict[str, str], out: s
     Parameters
     ----------
     rows : sequence of dict
-        The sweep's table (:func:`cosim.sweeps.sweep.sweep_rows`).
+        The sweep's table (:func:`cosim.sweeps.outputs.sweep_rows`).
     experiment : Experiment
         The swept experiment (with the ``--set`` values), for its channels, controls and subtitle.
     axes : dict
