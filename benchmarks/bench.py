@@ -398,7 +398,8 @@ def recording_share(name, runs=7):
     recording two rows and writing nothing, in pairs (which one goes first alternates). Returns the
     median share of the pairs with its min and max, the median seconds with and without, and the
     median seconds from the run's end to the files in place."""
-    from cosim.runs.runner import run_on, write_outputs
+    from cosim.runs.outputs import write_outputs
+    from cosim.runs.runner import run_on
 
     exp = get_experiment(name)
     paths = ensure_built(sorted(set(exp.fmus.values())))

@@ -20,8 +20,8 @@ DISTRIBUTION = "sliding-mode-neuro-fmi"
 
 #: public name -> module that defines it (imported on first use)
 _API = {
-    "run_experiment": "cosim.runs.runner", "Run": "cosim.runs.runner", "RunFailed": "cosim.runs.runner",
-    "write_outputs": "cosim.runs.runner",
+    "run_experiment": "cosim.runs.runner", "Run": "cosim.runs.run", "RunFailed": "cosim.runs.run",
+    "write_outputs": "cosim.runs.outputs",
     "Result": "cosim.master.result",
     "Experiment": "cosim.systems.experiments", "Channel": "cosim.systems.experiments", "load_experiment": "cosim.systems.experiments",
     "get_experiment": "cosim.systems.experiments", "EXPERIMENTS": "cosim.systems.experiments",

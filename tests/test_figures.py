@@ -149,7 +149,8 @@ def test_the_figures_are_written_as_png(fmus, tmp_path, monkeypatch, experiment,
     """What `cosim run EXPERIMENT --plot` writes; the titles and subtitles of what it drew are kept."""
     import cosim.analysis.figures
     import cosim.analysis.figures_piezo
-    from cosim.runs.runner import run_experiment, write_outputs
+    from cosim.runs.outputs import write_outputs
+    from cosim.runs.runner import run_experiment
 
     drawn = {}
     save = cosim.analysis.figures.save_figure

@@ -21,7 +21,8 @@ import pytest
 from cosim.fmus.build import ROOT
 from cosim.systems.experiments import get_experiment
 from cosim.master.result import Result
-from cosim.runs.runner import Run, write_outputs
+from cosim.runs.outputs import write_outputs
+from cosim.runs.run import Run
 
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
@@ -161,16 +162,16 @@ def test_cosim_build_stops_once_the_fmu_being_built_is_written_and_leaves_no_tem
 
 
 def test_a_signal_while_the_results_are_written_waits_for_them(fmus, tmp_path, monkeypatch, capsys):
-    import cosim.runs.runner
+    import cosim.runs.outputs
     from cosim.cli import main
 
-    write = cosim.runs.runner.write_outputs
+    write = cosim.runs.outputs.write_outputs
 
     def signalled_write(*args, **kwargs):
         os.kill(os.getpid(), signal.SIGTERM)                   # handled at once: only marked
         return write(*args, **kwargs)
 
-    monkeypatch.setattr(cosim.runs.runner, "write_outputs", signalled_write)
+    monkeypatch.setattr(cosim.runs.outputs, "write_outputs", signalled_write)
     previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)     # as a shell starts a command, not as inherited
     try:
         before = signal.getsignal(signal.SIGTERM)
@@ -184,7 +185,7 @@ def test_a_signal_while_the_results_are_written_waits_for_them(fmus, tmp_path, m
 
 
 def test_stop_signals_restore_the_previous_handlers_and_keep_an_ignored_signal_ignored():
-    from cosim.runs.runner import Interrupted, StopSignals
+    from cosim.runs.signals import Interrupted, StopSignals
 
     # SIGINT as Python sets it up in a shell's foreground; a job started with `&` inherits it ignored
     previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -247,9 +247,9 @@ def test_hysteresis_changes_the_tracking_error_both_ways(hysteresis_runs, exp, q
 
 @pytest.mark.parametrize("experiment", ["piezo-sine", "piezo-sigmoid"])
 def test_figures_are_drawn(fmus, tmp_path, experiment):
-    """What `cosim run piezo-sine --plot` calls (cosim.runs.runner.write_outputs with plot, which draws
+    """What `cosim run piezo-sine --plot` calls (cosim.runs.outputs.write_outputs with plot, which draws
     cosim.analysis.figures_piezo's figures), on a short run past the contact hold."""
-    from cosim.runs.runner import write_outputs
+    from cosim.runs.outputs import write_outputs
     run = run_experiment(experiment, stop_time=0.6)
     assert run.status == "ok", run.error
     files = write_outputs(run, tmp_path / "out", plot=True)

@@ -185,7 +185,8 @@ def test_fmi_logging_prints_the_fmus_messages(fmus, tmp_path, capsys):
 def test_the_csv_streamed_during_the_run_is_the_file_to_csv_writes(fmus, tmp_path, monkeypatch, loop, options):
     """Told of every row as soon as it is recorded (_TELL_EVERY = 0: the native loop a row per call)."""
     from cosim.systems.experiments import get_experiment
-    from cosim.runs.runner import run_on, write_outputs
+    from cosim.runs.outputs import write_outputs
+    from cosim.runs.runner import run_on
 
     monkeypatch.setenv("COSIM_LOOP", loop)
     monkeypatch.setattr("cosim.master.loop._TELL_EVERY", 0.0)
@@ -211,7 +212,8 @@ def test_a_run_failing_part_way_streams_exactly_its_partial_result(fmus, tmp_pat
 
 def test_a_stream_that_cannot_be_written_leaves_the_csv_to_the_result(fmus, tmp_path):
     from cosim.systems.experiments import get_experiment
-    from cosim.runs.runner import run_on, write_outputs
+    from cosim.runs.outputs import write_outputs
+    from cosim.runs.runner import run_on
 
     run = run_on(replace(get_experiment("belt-sigmoid"), stop_time=0.01), fmus,
                  stream_to=tmp_path / "no-such-folder" / "stream.csv")

@@ -1,4 +1,4 @@
-"""A finished run is never lost to its figures or its folder (`cosim run`, cosim.runs.runner.write_outputs).
+"""A finished run is never lost to its figures or its folder (`cosim run`, cosim.runs.outputs.write_outputs).
 
 A figure that cannot be drawn is one warning and a reason in metrics.json, never a lost run; a
 folder that cannot be renamed (a mount point) gets its files replaced one by one; only a folder a
@@ -18,7 +18,9 @@ import pytest
 from cosim.fmus.build import ROOT
 from cosim.systems.experiments import BUILT_IN_DIR, get_experiment
 from cosim.master.result import Result
-from cosim.runs.runner import RUN_MARKER, Run, OutputError, check_replaceable, run_folder_files, write_outputs
+from cosim.runs.folders import RUN_MARKER, OutputError, check_replaceable, run_folder_files
+from cosim.runs.outputs import write_outputs
+from cosim.runs.run import Run
 
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
@@ -156,7 +158,7 @@ def test_results_land_in_a_mount_point_and_a_second_run_replaces_the_first(fmus,
 def test_files_replaced_one_by_one_killed_part_way_are_recognised_by_the_next_run(tmp_path):
     """The marker written first lists old, new and temporary names: a folder left half-replaced
     is still a run's folder."""
-    from cosim.runs.runner import _replace_files
+    from cosim.runs.folders import _replace_files
     out, new = tmp_path / "out", tmp_path / "new"
     exp = get_experiment("belt-pulse")
     write_outputs(Run(exp, Result([0.0, 1e-4], ["BeltDrive.y"], [[0.0], [1.0]]), {}), out)
@@ -174,13 +176,13 @@ def test_files_replaced_one_by_one_killed_part_way_are_recognised_by_the_next_ru
         if len(calls) == 2:
             killed()
         return real(src, dst)
-    import cosim.runs.runner
+    import cosim.runs.folders
     try:
-        cosim.runs.runner.os.replace = replace
+        cosim.runs.folders.os.replace = replace
         with pytest.raises(KeyboardInterrupt):
             _replace_files(new, out)
     finally:
-        cosim.runs.runner.os.replace = real
+        cosim.runs.folders.os.replace = real
     assert run_folder_files(out) >= set(in_folder(out))
     check_replaceable(out)                       # no OutputError: the next run may replace it
 

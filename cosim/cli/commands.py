@@ -70,7 +70,7 @@ def _parse_sets(items) -> dict[str, str]:
 
 def _cmd_build(args) -> int:
     from cosim.fmus.build import FMU_SOURCES, build_all
-    from cosim.runs.runner import Interrupted, StopSignals
+    from cosim.runs.signals import Interrupted, StopSignals
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
     with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
@@ -117,8 +117,11 @@ def _cmd_run(args) -> int:
     SIGINT, 143 for SIGTERM) for one a signal stopped (its partial result is written), 2 for
     bad input or an output folder in use by another run (nothing runs).
     """
-    from cosim.runs.runner import (OutputError, ProgressBar, StopSignals, output_lock, profile_lines, run_experiment,
-                              stream_file_for, write_outputs)
+    from cosim.runs.folders import OutputError, output_lock
+    from cosim.runs.outputs import write_outputs
+    from cosim.runs.progress import ProgressBar, profile_lines
+    from cosim.runs.runner import run_experiment, stream_file_for
+    from cosim.runs.signals import StopSignals
 
     if args.step_size is not None and not (math.isfinite(args.step_size) and args.step_size > 0):
         raise UsageError(f"--step-size {args.step_size!r}: give a communication step in seconds > 0")
@@ -282,7 +285,7 @@ def _writable(out) -> Path:
 def _holding(out: Path):
     """The lock of a sweep's or a study's output folder (the one of ``cosim run``: ``.DIR.lock``
     beside it); a folder in use by another run, sweep or study is refused in one line."""
-    from cosim.runs.runner import OutputError, output_lock
+    from cosim.runs.folders import OutputError, output_lock
 
     with contextlib.ExitStack() as held:
         try:
@@ -317,7 +320,7 @@ def _cmd_sweep(args) -> int:
     record_every = _record_every(args, exp)
     out = _writable(args.out or Path("results") / f"sweep-{exp.name}")
     stream = out / "sweep.csv"                       # rows as they finish: an interrupted sweep keeps them
-    from cosim.runs.runner import StopSignals
+    from cosim.runs.signals import StopSignals
     # on Dask the runs are in the workers: here SIGTERM, like Ctrl-C, stops the sweep at once (the Dask
     # cluster and the temporary folders are removed, the finished rows kept); serial runs are in this
     # process, in FMU code, where Ctrl-C stays Python's own
@@ -428,7 +431,7 @@ def _cmd_tune(args) -> int:
     header = (f"cosim tune {exp.name}: {args.budget} trials minimising {args.objective}"
               + (f" with {', '.join(map(str, limits))}" if limits else "") + f", seed {args.seed}"
               + (f", stop time {args.stop_time:g} s" if args.stop_time is not None else ""))
-    from cosim.runs.runner import StopSignals
+    from cosim.runs.signals import StopSignals
     from cosim.sweeps.sweep import write_table
 
     def batch_done(rows):                             # the table so far: an interrupted search keeps it
@@ -894,7 +897,7 @@ def _main(argv=None) -> int:
                 "sweep": _cmd_sweep, "study": _cmd_study, "tune": _cmd_tune, "info": _cmd_info,
                 "host-env": _cmd_host_env, "identify": _cmd_identify, "compare": _cmd_compare,
                 "build-fmu": _cmd_build_fmu, "cache": _cmd_cache}[args.command](args)
-    except KeyboardInterrupt as exc:                 # SIGINT; cosim.runs.runner.Interrupted: a signal before a run
+    except KeyboardInterrupt as exc:                 # SIGINT; cosim.runs.signals.Interrupted: a signal before a run
         if args.debug:
             traceback.print_exc()
         signum = getattr(exc, "signum", 2)
