@@ -13,7 +13,7 @@ import pytest
 
 import cosim
 import cosim.testing
-from cosim.cli import commands as cli
+import cosim.cli as cli
 import fmu_runtime
 
 ROOT = Path(__file__).resolve().parents[1]

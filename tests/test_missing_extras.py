@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli.commands import EXTRAS, main
+from cosim.cli.sweep_commands import EXTRAS, main
 
 try:
     import tomllib

@@ -1,8 +1,8 @@
 """``cosim``, the command line: build the FMUs, list, run, sweep and study the experiments.
 
-The parser and the commands are in :mod:`cosim.cli.commands`; ``python -m cosim.cli`` runs it.
+The parser and the commands are in :mod:`cosim.cli.sweep_commands`; ``python -m cosim.cli`` runs it.
 """
 
-from cosim.cli.commands import main  # noqa: F401
+from cosim.cli.sweep_commands import main  # noqa: F401
 
 __all__ = ["main"]

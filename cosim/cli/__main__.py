@@ -2,6 +2,6 @@
 
 import sys
 
-from cosim.cli.commands import main
+from cosim.cli.sweep_commands import main
 
 sys.exit(main())
