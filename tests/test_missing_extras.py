@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli.sweep_commands import EXTRAS, main
+from cosim.cli import main
+from cosim.cli.errors import EXTRAS
 
 try:
     import tomllib

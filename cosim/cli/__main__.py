@@ -2,6 +2,6 @@
 
 import sys
 
-from cosim.cli.sweep_commands import main
+from cosim.cli.entry import main
 
 sys.exit(main())
