@@ -345,27 +345,34 @@ runpy.run_module('cosim.cli', run_name='__main__', alter_sys=True)
 """
 
 
-def _start_process(args, environ):
-    """(wall seconds, peak RSS [MiB]) of one process ``python -m cosim.cli ARGS`` run to its end.
+def _start_process(args, environ, root=ROOT):
+    """(wall seconds, peak RSS [MiB], CPU seconds: user + system, its children's too) of one process
+    ``python -m cosim.cli ARGS`` run to its end, of the tree at ``root`` (its ``cosim`` first on the path).
 
     The peak is the process's own (``VmHWM`` at exit): a child's ``ru_maxrss`` also counts the
     memory of the parent it was forked from."""
     with tempfile.TemporaryDirectory(prefix="bench_peak_") as tmp:
         peak = Path(tmp) / "peak"
+        path = os.pathsep.join([str(root), *filter(None, [environ.get("PYTHONPATH")])])
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        done = subprocess.run([sys.executable, "-c", _PEAK_WRAPPER, *args], cwd=ROOT, capture_output=True,
-                              env={**environ, "BENCH_PEAK_FILE": str(peak)})
+        done = subprocess.run([sys.executable, "-c", _PEAK_WRAPPER, *args], cwd=root, capture_output=True,
+                              env={**environ, "BENCH_PEAK_FILE": str(peak), "PYTHONPATH": path})
         wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if done.returncode != 0:
             raise RuntimeError(f"cosim {' '.join(args)} failed: {done.stderr.decode().strip()}")
-        return wall, int(peak.read_text()) / 1024
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        return wall, int(peak.read_text()) / 1024, cpu
 
 
-def start_up(runs=5, name="belt-sigmoid", stop_time=0.001):
+def start_up(runs=5, name="belt-sigmoid", stop_time=0.001, before=None):
     """(s): ``cosim run NAME --stop-time 0.001`` as whole processes, interleaved: ``cosim --version``;
     the run with an empty FMU cache (every FMU extracted), with the cache warm, and warm with polars
     imported first (what a start cost before: a run of more than 1000 rows still imports it).
-    Returns ``{row: [(wall [s], peak RSS [MiB]), ...]}``. The children write bytecode as a user's
+    With ``before`` (the folder of another checkout, an older tree, its FMUs built by it), each row
+    again for that tree, in turn with this one's ("... (before)" rows).
+    Returns ``{row: [(wall [s], peak RSS [MiB], CPU [s]), ...]}``. The children write bytecode as a user's
     Python does (PYTHONDONTWRITEBYTECODE unset)."""
     from cosim.caches import cache_dir
 
@@ -377,17 +384,21 @@ def start_up(runs=5, name="belt-sigmoid", stop_time=0.001):
         rows = {"cosim --version": (["--version"], warm), "run, FMU cache cold": (run, None),
                 "run, FMU cache warm": (run, warm),
                 "run, warm, polars imported too": (run, {**warm, "BENCH_POLARS_FIRST": "1"})}
-        _start_process(run, warm)                                  # fills the warm cache (and bytecode)
-        out: dict[str, list] = {row: [] for row in rows}
+        trees = {"": ROOT, **({" (before)": Path(before).resolve()} if before is not None else {})}
+        for root in trees.values():
+            _start_process(run, warm, root)                        # fills the warm cache (and bytecode)
+        out: dict[str, list] = {row + tag: [] for row in rows for tag in trees}
         for i in range(runs):
             for row, (args, environ_i) in rows.items():
-                if environ_i is None:                              # a new empty FMU cache
-                    cold = Path(tmp) / f"cold{i}" / "sliding-mode-neuro-fmi"
-                    cold.mkdir(parents=True)
-                    for lib in stepper:
-                        (cold / lib.name).write_bytes(lib.read_bytes())
-                    environ_i = {**environ, "XDG_CACHE_HOME": str(cold.parent)}
-                out[row].append(_start_process(args, environ_i))
+                for tag, root in trees.items():
+                    env_i = environ_i
+                    if env_i is None:                              # a new empty FMU cache
+                        cold = Path(tmp) / f"cold{i}{tag.strip(' ()')}" / "sliding-mode-neuro-fmi"
+                        cold.mkdir(parents=True)
+                        for lib in stepper:
+                            (cold / lib.name).write_bytes(lib.read_bytes())
+                        env_i = {**environ, "XDG_CACHE_HOME": str(cold.parent)}
+                    out[row + tag].append(_start_process(args, env_i, root))
     return out
 
 
@@ -638,6 +649,9 @@ def main(argv=None):
     ap.add_argument("--c-reps", type=int, default=5,
                     help="repetitions of 2000 steps in each C-host run, one run a repetition (default 5)")
     ap.add_argument("--skip", action="append", default=[], choices=SECTIONS, help="leave a part out (repeatable)")
+    ap.add_argument("--before", metavar="DIR", default=None,
+                    help="start-up (s): also the checkout of an older tree in DIR, interleaved with this one "
+                         "(e.g. git clone -q -b main . /tmp/before)")
     ap.add_argument("--quick", action="store_true",
                     help="2 repetitions, 1 of each process, 3 C-host reps; no breakdown, instantiation or memory")
     ap.add_argument("--no-memory", action="store_true", help="skip the 60 s memory probe (as --skip memory)")
@@ -662,10 +676,15 @@ def main(argv=None):
               f"{same:.2f} ms with the same names (instances reused), {new:.2f} ms with new names")
     if "startup" not in args.skip:
         print(f"\nstart-up (s): `cosim run belt-sigmoid --stop-time 0.001` as a process, "
-              f"{max(args.cli_repeat, 3)} interleaved rounds: wall time and peak RSS, median [min, max]")
-        for row, xs in start_up(runs=max(args.cli_repeat, 3)).items():
-            walls, rss = [x[0] for x in xs], [x[1] for x in xs]
-            print(f"  {row:<32} {statistics.median(walls):6.3f} s [{min(walls):.3f}, {max(walls):.3f}]   "
+              f"{max(args.cli_repeat, 3)} interleaved rounds: wall time median [min, max], its ratio to the "
+              "tree's `cosim --version`, CPU time (user + system) and peak RSS, medians")
+        rows = start_up(runs=max(args.cli_repeat, 3), before=args.before)
+        for row, xs in rows.items():
+            tag = " (before)" if row.endswith(" (before)") else ""
+            version = statistics.median(x[0] for x in rows["cosim --version" + tag])
+            walls, rss, cpu = [x[0] for x in xs], [x[1] for x in xs], [x[2] for x in xs]
+            print(f"  {row:<41} {statistics.median(walls):6.3f} s [{min(walls):.3f}, {max(walls):.3f}]  "
+                  f"{statistics.median(walls) / version:4.1f}x its cosim --version   CPU {statistics.median(cpu):.3f} s   "
                   f"{statistics.median(rss):5.1f} MiB [{min(rss):.1f}, {max(rss):.1f}]")
     if "memory" not in args.skip:
         short, long = memory_probe()

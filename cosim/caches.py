@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import json
 import os
 import shutil
 from pathlib import Path
 
-__all__ = ["cache_dir", "Cache", "release", "SSP_CACHE", "FMU_CACHE"]
+__all__ = ["cache_dir", "Cache", "release", "SSP_CACHE", "FMU_CACHE", "JsonMemo"]
 
 
 def cache_dir() -> Path:
@@ -169,3 +170,37 @@ def release(folder: Path) -> None:
     fd = _HELD.pop(str(folder), None)
     if fd is not None:
         os.close(fd)
+
+
+class JsonMemo:
+    """A table of answers kept between processes in ``cache_dir()/NAME`` (JSON), read once per process,
+    written whole (:func:`cosim.files.replaced`) at each new answer; at most ``size`` entries, the oldest
+    dropped. A file that cannot be read is an empty table, one that cannot be written is skipped."""
+
+    def __init__(self, name: str, size: int):
+        self.name, self.size = name, size
+        self._table: dict | None = None
+
+    def table(self) -> dict:
+        if self._table is None:
+            try:
+                loaded = json.loads((cache_dir() / self.name).read_text())
+            except (OSError, ValueError):
+                loaded = None
+            self._table = loaded if isinstance(loaded, dict) else {}
+        return self._table
+
+    def get(self, key: str):
+        return self.table().get(key)
+
+    def put(self, key: str, value) -> None:
+        from cosim.files import replaced
+
+        table = self.table()
+        table[key] = value
+        while len(table) > self.size:
+            del table[next(iter(table))]
+        with contextlib.suppress(OSError):
+            cache_dir().mkdir(parents=True, exist_ok=True)
+            with replaced(cache_dir() / self.name, "w") as f:
+                json.dump(table, f)

@@ -68,12 +68,37 @@ def _run(tmp_path, *args, name="out"):
     return out, json.loads((out / "metrics.json").read_text())
 
 
+def test_the_versions_recorded_are_importlib_metadatas(tmp_path, monkeypatch):
+    """metrics.json's versions, read from the dist-info folders on sys.path, are what
+    importlib.metadata.version says: the first folder of the name on sys.path, its METADATA's Version."""
+    import sys
+    from importlib import metadata
+
+    from cosim.runs.provenance import installed_version
+
+    for folder, version in (("first", "1.0.post1+local"), ("second", "2.0")):
+        info = tmp_path / folder / "Demo_Pkg-1.0.dist-info"
+        info.mkdir(parents=True)
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: demo-pkg\nVersion: {version}\n\nText.\n")
+    monkeypatch.setattr(sys, "path", [str(tmp_path / "first"), str(tmp_path / "second"), *sys.path])
+    for name in ("demo-pkg", "demo_pkg", "Demo.Pkg", "fmpy", "numpy", "pythonfmu", "polars", "not-installed-here"):
+        try:
+            expected = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            expected = None
+        assert installed_version(name) == expected, name
+    assert installed_version("demo-pkg") == "1.0.post1+local"
+
+
 def test_metrics_json_carries_provenance_and_typed_parameters(fmus, tmp_path, capsys):
     out, summary = _run(tmp_path, "--set", "BeltDrive.m_load=10", "--set", "AdalineSmc.anti_windup=false",
                         "--set", "BeltDrive.substeps=4")
     prov = summary["provenance"]
     assert prov["software"]["version"] == __version__ and prov["software"]["package"] == "sliding-mode-neuro-fmi"
     assert prov["software"]["fmpy"] and prov["software"]["polars"]
+    from importlib import metadata
+    assert {lib: prov["software"][lib] for lib in ("fmpy", "pythonfmu", "numpy", "polars")} == \
+        {lib: metadata.version(lib) for lib in ("fmpy", "pythonfmu", "numpy", "polars")}
     assert prov["experiment_source"] == "built-in"
     assert set(prov["fmus"]) == {"AdalineSmc", "BeltDrive", "Trajectory"}
     for comp, record in prov["fmus"].items():

@@ -2,7 +2,11 @@
 
 * A short ``cosim run`` imports neither matplotlib (only ``--plot``), nor Dask (sweeps and
   studies), nor polars (a short run's result.csv is formatted in Python: the same bytes),
-  nor scipy or pandas.
+  nor scipy or pandas, nor importlib.metadata (the versions metrics.json records are read from
+  the dist-info folders: the same as importlib.metadata's), nor the modules of the other commands.
+* A ``cosim`` process starts numpy's OpenBLAS with one thread (unless OPENBLAS_NUM_THREADS is set).
+* Each FMU file's archive is tested once per version of the file (path, inode, size, times),
+  not at every start.
 * FMUs are extracted once into ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmus/SHA256`` and the
   folder is reused by the next process; a changed FMU file gets a folder of its own, an
   extracted copy whose files were changed is extracted again; processes extracting one FMU at
@@ -25,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim.caches import JsonMemo
 from cosim.fmus.build import ROOT
 
 PROBE = """
@@ -81,8 +86,11 @@ def test_a_short_run_imports_neither_plotting_nor_dask_nor_polars(fmus, tmp_path
                 if line.startswith("import time:") and "|" in line}
     assert {"numpy", "fmpy", "cosim.master.loop"} <= imported            # the probe sees the imports
     heavy = {m for m in imported if m.split(".")[0] in ("matplotlib", "dask", "distributed", "polars", "scipy",
-                                                           "pandas")}
+                                                           "pandas", "email")}
     assert heavy == set()
+    lazy = {"importlib.metadata", "cosim.cli.sweep_commands", "cosim.cli.other_commands", "cosim.runs.info",
+            "cosim.studies.swaps", "cosim.sweeps.sweep"}
+    assert imported & lazy == set()
     assert (tmp_path / "out" / "result.csv").read_text().startswith("time,")
 
 
@@ -201,3 +209,53 @@ def test_the_staleness_check_reads_a_modules_imports_once_per_content(tmp_path, 
     monkeypatch.setattr(build, "_REACHED", {})
     monkeypatch.setattr(build, "_IMPORTS_MEMO", [])
     assert set(build.closure(build.source_from_spec(f"{module}:Stage"))) == set(first) | {"helper"}
+
+
+THREADS = """
+import os, sys
+from cosim.cli import main
+main(["list"])
+import numpy
+print(os.environ.get("OPENBLAS_NUM_THREADS"), len(os.listdir("/proc/self/task")))
+"""
+
+
+@pytest.mark.parametrize("given, expected", [(None, "1"), ("2", "2")])
+def test_a_cosim_process_starts_openblas_on_one_thread_unless_told(tmp_path, given, expected):
+    environ = {k: v for k, v in env(tmp_path).items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        environ["OPENBLAS_NUM_THREADS"] = given
+    done = subprocess.run([sys.executable, "-c", THREADS], cwd=ROOT, capture_output=True, text=True, env=environ,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    value, threads = done.stdout.split()[-2:]
+    assert value == expected
+    if given is None:
+        assert int(threads) == 1                        # the main thread only: no OpenBLAS pool
+
+
+def test_an_fmu_archive_is_tested_once_per_version_of_its_file(fmus, tmp_path, monkeypatch):
+    import cosim.fmus.build as build
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    folder = tmp_path / "fmus"
+    folder.mkdir()
+    fmu = folder / "Trajectory.fmu"
+    fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes())
+    real_zip = build.zipfile.ZipFile
+    opened = []
+
+    def counted(*args, **kwargs):
+        opened.append(args[0])
+        return real_zip(*args, **kwargs)
+    monkeypatch.setattr(build.zipfile, "ZipFile", counted)
+    monkeypatch.setattr(build, "_IDENTITIES", JsonMemo("fmu_identities.json", 256))
+    assert not build.is_stale("Trajectory", folder) and len(opened) == 1
+    assert not build.is_stale("Trajectory", folder) and len(opened) == 2    # changed < 2 s ago: read again
+    monkeypatch.setattr(build, "_SETTLED_S", 0.0)                           # (as if it had settled)
+    assert not build.is_stale("Trajectory", folder) and len(opened) == 3
+    monkeypatch.setattr(build, "_IDENTITIES", JsonMemo("fmu_identities.json", 256))    # a new process
+    assert not build.is_stale("Trajectory", folder) and len(opened) == 3    # the memo file answers
+    assert (tmp_path / "cache" / "sliding-mode-neuro-fmi" / "fmu_identities.json").is_file()
+    fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes()[:1000])           # broken in place: read again
+    assert build.is_stale("Trajectory", folder) and len(opened) == 4

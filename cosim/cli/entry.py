@@ -38,7 +38,7 @@ from pathlib import Path
 
 from cosim.cli.errors import UsageError, missing_extra
 from cosim.cli.options import experiment_arg
-from cosim.cli.parser import build_parser, negative_values
+from cosim.cli.parser import build_parser, command_in, negative_values
 
 __all__ = ["main", "COMMANDS"]
 
@@ -96,9 +96,15 @@ def main(argv=None) -> int:
         return 128 + 13
 
 
+#: the threads of numpy's OpenBLAS in a ``cosim`` process (unless the user sets it): cosim does no
+#: large linear algebra, and starting a thread pool costs a start of numpy about 0.1 s on 2 cores
+OPENBLAS_THREADS = "1"
+
+
 def _main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(negative_values(sys.argv[1:] if argv is None else list(argv)))
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", OPENBLAS_THREADS)     # before numpy is first imported
+    argv = negative_values(sys.argv[1:] if argv is None else list(argv))
+    args = build_parser(only=command_in(argv)).parse_args(argv)
     from cosim.fmus.build import DEFAULT_OUT
     if getattr(args, "out", None) is None and args.command == "build":
         args.out = DEFAULT_OUT

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["build_parser", "negative_values", "LONE_FMU_HELP", "WORKERS_HELP"]
+__all__ = ["build_parser", "command_in", "negative_values", "LONE_FMU_HELP", "WORKERS_HELP"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,8 +33,23 @@ after it. Values are set at each communication point, before the step from it.""
 WORKERS_HELP = "worker processes of the local Dask cluster (default 2; 0 = serial, in this process, no Dask)"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``cosim`` and of every one of its commands."""
+class _Unused:
+    """The parser of a command that is not the one run: its options are not made (``cosim --help``
+    lists the commands by their help only)."""
+
+    def add_argument(self, *args, **kwargs) -> None:
+        pass
+
+
+def command_in(argv: list[str]) -> str | None:
+    """The command ``argv`` names: its first word not starting with ``-`` (the options before a command
+    take no value), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``cosim`` and of every one of its commands; with ``only``, of that command's options
+    only (every command is still a choice, with its help: making all the options costs a start 15 ms)."""
     parser = _Parser(prog="cosim", description="Sliding-mode neuro-controller co-simulation")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     from cosim import __version__
@@ -44,7 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    def command(name: str, **kw) -> argparse.ArgumentParser:
+    def command(name: str, **kw) -> argparse.ArgumentParser | _Unused:
+        if only is not None and name != only:
+            sub.add_parser(name, help=kw.get("help"))
+            return _Unused()
         return sub.add_parser(name, parents=[debug], **kw)
     p = command("build", help="build all FMUs")
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")

@@ -43,6 +43,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+import time
 import uuid
 import warnings
 import zipfile
@@ -52,7 +53,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import cosim
-from cosim.caches import cache_dir
+from cosim.caches import JsonMemo, cache_dir
 from cosim.files import replaced
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -642,8 +643,29 @@ def status_shim() -> bytes | None:
 _EARLIER_BUILD_MARK = "resources/cosim/fmu_base.py"
 
 
+#: (guid, ours) of the FMU files read, by file version (:func:`_read_identity`)
+_IDENTITIES = JsonMemo("fmu_identities.json", 256)
+_SETTLED_S = 2.0                        # a file changed more recently is read again at every check
+
+
 def _read_identity(path: Path) -> tuple[str, bool] | None:
-    """(guid, built by this project) of an FMU file; None if it is not a readable FMU."""
+    """(guid, built by this project) of an FMU file; None if it is not a readable FMU.
+
+    Reading it tests every entry's CRC (``zipfile.testzip``), about 10 ms an FMU; the answer for
+    a readable FMU is kept in ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmu_identities.json`` by
+    the file's path, device, inode, size, modification and change times [ns], so the next start
+    reads the archive again only once the file changed. A file changed in the last 2 s is read at
+    every check and not kept (a change within the clock's granularity would not show in its times).
+    """
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    key = "\0".join(map(str, (os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns,
+                               st.st_ctime_ns)))
+    known = _IDENTITIES.get(key)
+    if isinstance(known, list) and len(known) == 2 and isinstance(known[0], str) and isinstance(known[1], bool):
+        return known[0], known[1]
     try:
         with zipfile.ZipFile(path) as z:
             if z.testzip() is not None:
@@ -652,7 +674,10 @@ def _read_identity(path: Path) -> tuple[str, bool] | None:
             ours = root.get("generationTool", "").startswith(TOOL_NAME + " ") or _EARLIER_BUILD_MARK in z.namelist()
     except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError, EOFError, ValueError):
         return None
-    return root.get("guid", ""), ours
+    identity = root.get("guid", ""), ours
+    if time.time_ns() - st.st_ctime_ns > _SETTLED_S * 1e9:
+        _IDENTITIES.put(key, list(identity))
+    return identity
 
 
 def built_by_us(path: Path | str) -> bool:

@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import platform
+import re
 import subprocess
-from importlib import metadata
+import sys
 from pathlib import Path
 from typing import Any
 
 from cosim.master.result import DATATYPES
 
-__all__ = ["provenance", "software", "fmu_record", "parameters_in_effect", "column_info", "csv_metadata"]
+__all__ = ["provenance", "software", "installed_version", "fmu_record", "parameters_in_effect", "column_info", "csv_metadata"]
 
 _ROOT = Path(__file__).resolve().parents[2]
 
@@ -35,22 +37,73 @@ def software() -> dict[str, Any]:
                            "git_commit": None, "git_dirty": None}
     if (_ROOT / ".git").exists():
         try:
-            commit = subprocess.run(["git", "-C", str(_ROOT), "rev-parse", "HEAD"], capture_output=True,
-                                    text=True, timeout=10)
-            status = subprocess.run(["git", "-C", str(_ROOT), "status", "--porcelain", "--untracked-files=no"],
-                                    capture_output=True, text=True, timeout=10)
-            if commit.returncode == 0:
-                out["git_commit"] = commit.stdout.strip()
-                out["git_dirty"] = bool(status.stdout.strip()) if status.returncode == 0 else None
+            out["git_commit"], out["git_dirty"] = _git_state()
         except (OSError, subprocess.SubprocessError):
             pass
     out["python"] = platform.python_version()
     for lib in ("fmpy", "pythonfmu", "numpy", "polars"):
-        try:
-            out[lib] = metadata.version(lib)
-        except metadata.PackageNotFoundError:
-            out[lib] = None
+        out[lib] = installed_version(lib)
     return out
+
+
+def _git_state() -> tuple[str | None, bool | None]:
+    """(commit, whether tracked files differ from it) of the checkout, the two ``git`` calls at once."""
+    git = ["git", "-C", str(_ROOT)]
+    commit = subprocess.Popen([*git, "rev-parse", "HEAD"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                              text=True)
+    status = subprocess.Popen([*git, "status", "--porcelain", "--untracked-files=no"], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True)
+    try:
+        head, changes = commit.communicate(timeout=10)[0], status.communicate(timeout=10)[0]
+    finally:
+        for proc in (commit, status):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    if commit.returncode != 0:
+        return None, None
+    return head.strip(), bool(changes.strip()) if status.returncode == 0 else None
+
+
+def _normal(name: str) -> str:
+    return re.sub(r"[-_.]+", "_", name).lower()
+
+
+def installed_version(name: str) -> str | None:
+    """The version of the installed distribution ``name`` (None when it is not installed), as
+    ``importlib.metadata.version`` gives it: the ``Version`` of the first ``NAME-VERSION.dist-info``
+    on ``sys.path``, read without importing :mod:`importlib.metadata` (which costs a start 25-50 ms);
+    for a distribution installed any other way (an ``.egg-info``), importlib.metadata's answer."""
+    wanted = _normal(name)
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for n in names:
+            stem, dot, kind = n.rpartition(".")
+            if not dot or kind not in ("dist-info", "egg-info") or _normal(stem.split("-")[0]) != wanted:
+                continue
+            if kind == "dist-info":
+                try:
+                    with open(os.path.join(entry or ".", n, "METADATA"), encoding="utf-8") as f:
+                        for line in f:
+                            if not line.strip():
+                                break
+                            if line.startswith("Version:"):
+                                return line.partition(":")[2].strip()
+                except OSError:
+                    pass
+            return _metadata_version(name)
+    return _metadata_version(name)
+
+
+def _metadata_version(name: str) -> str | None:
+    from importlib import metadata
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
 
 
 def _sha256(path: Path) -> str:
