@@ -11,6 +11,7 @@ where the FMU gives none) and ``dc:description``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -23,7 +24,7 @@ from typing import Any
 
 from cosim.master.result import DATATYPES
 
-__all__ = ["provenance", "software", "installed_version", "fmu_record", "parameters_in_effect", "column_info", "csv_metadata"]
+__all__ = ["provenance", "software", "start_software", "installed_version", "fmu_record", "parameters_in_effect", "column_info", "csv_metadata"]
 
 _ROOT = Path(__file__).resolve().parents[2]
 
@@ -46,13 +47,31 @@ def software() -> dict[str, Any]:
     return out
 
 
-def _git_state() -> tuple[str | None, bool | None]:
-    """(commit, whether tracked files differ from it) of the checkout, the two ``git`` calls at once."""
+_GIT: list[tuple[subprocess.Popen, subprocess.Popen]] = []    # started by start_software, not yet read
+_READ: list[bool] = []                                         # software() has asked git (once a process)
+
+
+def start_software() -> None:
+    """Start the ``git`` calls :func:`software` reads in a checkout, so that they run while the run does."""
+    if _GIT or _READ or not (_ROOT / ".git").exists():
+        return
+    with contextlib.suppress(OSError):
+        _GIT.append(_git_calls())
+
+
+def _git_calls() -> tuple[subprocess.Popen, subprocess.Popen]:
     git = ["git", "-C", str(_ROOT)]
     commit = subprocess.Popen([*git, "rev-parse", "HEAD"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                               text=True)
     status = subprocess.Popen([*git, "status", "--porcelain", "--untracked-files=no"], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, text=True)
+    return commit, status
+
+
+def _git_state() -> tuple[str | None, bool | None]:
+    """(commit, whether tracked files differ from it) of the checkout, the two ``git`` calls at once."""
+    _READ.append(True)
+    commit, status = _GIT.pop() if _GIT else _git_calls()
     try:
         head, changes = commit.communicate(timeout=10)[0], status.communicate(timeout=10)[0]
     finally:

@@ -24,7 +24,7 @@ from cosim.runs.folders import (RUN_FILES, RUN_MARKER, OutputError, _target, che
                                 output_lock, run_folder_files)
 from cosim.runs.outputs import write_outputs  # noqa: F401
 from cosim.runs.progress import ProgressBar, profile_lines  # noqa: F401
-from cosim.runs.provenance import column_info, provenance
+from cosim.runs.provenance import column_info, provenance, start_software
 from cosim.runs.run import Run, RunFailed
 from cosim.runs.signals import Interrupted, RunInterrupted, StopSignals
 from cosim.systems.experiments import Experiment, get_experiment
@@ -118,6 +118,7 @@ def run_on(exp: Experiment, paths: dict[str, Path], *, record_every: int = 1,
     here, before anything runs) or any :class:`cosim.master.coupling.InputSignals`. An input file's values at
     the start time are set in initialisation mode too, as fmpy does.
     """
+    start_software()                                   # git's answers for provenance, while the run goes on
     checked = progress
     if interrupt is not None:
         def checked(t: float, stop: float) -> None:          # called by the master between steps
