@@ -15,6 +15,7 @@ __all__ = ["parse_sets", "experiment_arg", "writable", "holding", "check_workers
 
 
 def parse_sets(items) -> dict[str, str]:
+    """``--set COMPONENT.NAME=VALUE ...`` as ``{COMPONENT.NAME: VALUE text}``; a name given twice is refused."""
     overrides = {}
     for item in items or ():
         name, eq, value = item.partition("=")

@@ -15,6 +15,7 @@ __all__ = ["cmd_build", "cmd_list", "cmd_cache", "cmd_export_ssp", "cmd_info", "
 
 
 def cmd_build(args) -> int:
+    """``cosim build``: every project FMU into ``--out``; a signal stops it once the FMU being built is written."""
     from cosim.fmus.build import FMU_SOURCES, build_all
     from cosim.runs.signals import Interrupted, StopSignals
     built, kept = [], []
@@ -72,6 +73,7 @@ def cmd_cache(args) -> int:
 
 
 def cmd_export_ssp(args) -> int:
+    """``cosim export-ssp``: an experiment as an SSP 1.0 archive (cosim.hosts.ssp)."""
     from cosim.hosts.ssp import export_ssp_command
 
     experiment_arg(args.experiment, None)
@@ -81,6 +83,7 @@ def cmd_export_ssp(args) -> int:
 
 
 def cmd_info(args) -> int:
+    """``cosim info``: every parameter of an experiment or an FMU (cosim.runs.info)."""
     from cosim.runs.info import info_lines
     print("\n".join(info_lines(args.target, args.fmus)))
     return 0
@@ -132,5 +135,6 @@ def cmd_compare(args) -> int:
 
 
 def cmd_host_env(args) -> int:
+    """``cosim host-env``: the environment a C host needs for these FMUs (cosim.hosts.libcosim)."""
     from cosim.hosts.libcosim import host_env_command
     return host_env_command()

@@ -16,6 +16,8 @@ __all__ = ["cmd_sweep", "cmd_tune", "cmd_study"]
 
 
 def cmd_sweep(args) -> int:
+    """``cosim sweep``: the runs of a grid or a sample of parameters, their table (and figures); exit 1 when
+    every run failed."""
     from cosim.sweeps import sweep as sw
 
     exp = experiment_arg(args.experiment, args.controller)
@@ -182,6 +184,7 @@ def cmd_tune(args) -> int:
 
 
 def cmd_study(args) -> int:
+    """``cosim study``: a robustness, controllers or pareto study's runs and tables; exit 1 when runs failed."""
     from cosim.studies import swaps as studies
 
     check_workers(args)
