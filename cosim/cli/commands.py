@@ -1,7 +1,7 @@
 """``cosim``: build the FMUs, list and run the experiments.
 
-    cosim build [--out DIR]
-    cosim build-fmu PATH.py:CLASS [--out DIR]
+    cosim build [--fmi 2|3|2,3] [--out DIR]
+    cosim build-fmu PATH.py:CLASS [--fmi 2|3|2,3] [--out DIR]
     cosim list [FILE.toml ...]
     cosim run EXPERIMENT|FILE.toml|FILE.ssp|FILE.fmu [--set COMPONENT.NAME=VALUE ...] [--input FILE.csv]
               [--controller CHOICE] [--start-time T]
@@ -68,16 +68,28 @@ def _parse_sets(items) -> dict[str, str]:
     return overrides
 
 
+def _fmi_versions(args) -> tuple[int, ...]:
+    """``--fmi 2|3|2,3``: the FMI versions to build."""
+    from cosim.fmus.fmi3 import fmi_versions
+    try:
+        return fmi_versions(args.fmi)
+    except ValueError as exc:
+        raise UsageError(f"--fmi {exc}") from None
+
+
 def _cmd_build(args) -> int:
     from cosim.fmus.build import FMU_SOURCES, build_all
+    from cosim.fmus.fmi3 import build_all3
     from cosim.runs.runner import Interrupted, StopSignals
+    versions = _fmi_versions(args)
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
     with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
         for name in FMU_SOURCES:
-            b, k = build_all(args.out, [name])
-            built += b
-            kept += k
+            for version in versions:
+                b, k = build_all(args.out, [name]) if version == 2 else build_all3(Path(args.out) / "fmi3", [name])
+                built += b
+                kept += k
             if signals.pending():
                 raise Interrupted(signals.signum)
     for path in built:
@@ -639,15 +651,18 @@ def _cmd_identify(args) -> int:
 def _cmd_build_fmu(args) -> int:
     """``cosim build-fmu PATH.py:CLASS``: a user's FMU class (an fmu_runtime.FmuShell) as a self-contained FMU."""
     from cosim.fmus.build import build_fmu, source_from_spec
+    from cosim.fmus.fmi3 import build_fmu3
+    versions = _fmi_versions(args)
     try:
         source = source_from_spec(args.source)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    try:
-        path = build_fmu(source, args.out)
-    except (ValueError, RuntimeError, SyntaxError) as exc:
-        raise UsageError(f"{args.source}: {exc}") from None
-    print(path)
+    for version in versions:
+        try:
+            path = build_fmu(source, args.out) if version == 2 else build_fmu3(source, Path(args.out) / "fmi3")
+        except (ValueError, RuntimeError, SyntaxError) as exc:
+            raise UsageError(f"{args.source}: {exc}") from None
+        print(path)
     return 0
 
 
@@ -752,7 +767,9 @@ def _main(argv=None) -> int:
 
     def command(name: str, **kw) -> argparse.ArgumentParser:
         return sub.add_parser(name, parents=[debug], **kw)
+    fmi_help = "FMI versions to build: 2, 3 or 2,3 (default 2; FMI 3.0 FMUs go to OUT/fmi3/)"
     p = command("build", help="build all FMUs")
+    p.add_argument("--fmi", default="2", help=fmi_help)
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
     p = command("list", help="list the built-in experiments (and check experiment files)")
     p.add_argument("files", nargs="*", metavar="FILE.toml", help="experiment files to list after the built-in ones")
@@ -864,6 +881,7 @@ def _main(argv=None) -> int:
     command("host-env", help="print the environment a C host needs for these FMUs")
     p = command("build-fmu", help="build an FMU class of one's own (PATH.py:CLASS, an fmu_runtime.FmuShell)")
     p.add_argument("source", metavar="PATH.py:CLASS", help="the module file and the FMU class in it")
+    p.add_argument("--fmi", default="2", help=fmi_help)
     p.add_argument("--out", default=None, help="folder for the FMU (default ./fmus)")
     p = command("compare", help="compare two result CSV files column by column (exit 1 when they differ)")
     p.add_argument("actual", metavar="A.csv", help="a result (result.csv of a run)")

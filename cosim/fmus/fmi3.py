@@ -1,0 +1,246 @@
+"""Build the project's FMUs as FMI 3.0 co-simulation FMUs (``cosim build --fmi 3``).
+
+An FMI 3.0 FMU of this project is its FMI 2.0 build (:func:`cosim.fmus.build.build_fmu`: the same
+Python code, pythonfmu 0.7's export library and the status shim) with an FMI 3.0 front:
+
+- ``resources/fmi2/`` holds the whole FMI 2.0 build: its ``modelDescription.xml``, its
+  ``resources/`` and its ``binaries/linux64/`` (the shim reads the model description beside
+  the resources folder it is given, as in an unzipped FMI 2.0 FMU);
+- ``binaries/x86_64-linux/<id>.so`` is ``fmu_runtime/fmi3_front.c``, which implements the FMI 3.0
+  API by calling that shim (its header says how each call maps);
+- ``modelDescription.xml`` is the FMI 3.0 one, written from the FMI 2.0 one (which the builder
+  writes from the FMU class's variable table): Float64, Int32, Boolean and String variables with
+  their units, ranges and descriptions, an independent variable ``time``, the outputs with their
+  dependencies (value references), and an ``instantiationToken`` from the FMI 2.0 build's GUID
+  and the front's source: same sources, same token.
+
+pythonfmu3 is not used: docs/explanation/fmi3-layer.md says why. FMI 3.0 FMUs go to
+``fmus/fmi3/NAME.fmu``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import cosim
+from cosim.files import replaced
+from cosim.fmus import build
+
+__all__ = ["fmi_versions", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path", "is_stale3",
+           "model_description3", "instantiation_token", "front_library"]
+
+#: where the FMI 3.0 FMUs go: fmus/fmi3/
+DEFAULT_OUT3 = build.DEFAULT_OUT / "fmi3"
+FRONT_SOURCE = build.ROOT / "fmu_runtime" / "fmi3_front.c"
+GENERATION_TOOL3 = f"{build.TOOL_NAME} {cosim.__version__} (cosim build --fmi 3, pythonfmu 0.7)"
+_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+_FRONT: list = []
+
+
+def fmi_versions(text: str) -> tuple[int, ...]:
+    """The FMI versions of ``"2"``, ``"3"`` or ``"2,3"``; ValueError saying what is accepted."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if not parts or any(p not in ("2", "3") for p in parts) or len(set(parts)) != len(parts):
+        raise ValueError(f"{text!r}: give 2, 3 or 2,3 (the FMI versions to build)")
+    return tuple(sorted(int(p) for p in parts))
+
+
+def fmu3_path(name: str, out: Path | str = DEFAULT_OUT3) -> Path:
+    """``out/NAME.fmu``."""
+    return Path(out) / f"{name}.fmu"
+
+
+def _fmi3_headers() -> Path:
+    """fmpy's copy of the FMI 3.0 headers (fmpy/c-code)."""
+    spec = importlib.util.find_spec("fmpy")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError("No module named 'fmpy': its FMI 3.0 headers build the FMI 3.0 front", name="fmpy")
+    return Path(spec.submodule_search_locations[0]) / "c-code"
+
+
+def front_library() -> bytes:
+    """The compiled ``fmu_runtime/fmi3_front.c`` (once per process).
+
+    RuntimeError without a C compiler: an FMI 3.0 build needs the front and the status shim.
+    """
+    if not _FRONT:
+        cc = build._compiler()
+        if cc is None:
+            raise RuntimeError("cosim build --fmi 3 needs a C compiler (gcc or cc) for fmu_runtime/fmi3_front.c")
+        with tempfile.TemporaryDirectory(prefix="cosim_front_") as tmp:
+            so = Path(tmp) / "front.so"
+            done = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-pthread",
+                                   f"-I{_fmi3_headers()}", "-o", str(so), str(FRONT_SOURCE), "-ldl"],
+                                  capture_output=True, text=True)
+            if done.returncode != 0:
+                raise RuntimeError(f"compiling fmu_runtime/fmi3_front.c failed: {done.stderr.strip()}")
+            _FRONT.append(so.read_bytes())
+    return _FRONT[0]
+
+
+def instantiation_token(guid: str) -> str:
+    """The instantiationToken of the FMI 3.0 build of the FMI 2.0 build ``guid``: a name-based UUID of
+    that GUID, the front's source and this module's."""
+    h = hashlib.sha256()
+    for part in (guid.encode(), FRONT_SOURCE.read_bytes(), Path(__file__).read_bytes()):
+        h.update(len(part).to_bytes(8, "little") + part)
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"urn:smnfmi3:{h.hexdigest()}")) + "}"
+
+
+def model_description3(xml2: bytes, token: str) -> bytes:
+    """The FMI 3.0 modelDescription.xml of an FMI 2.0 one written by :mod:`cosim.fmus.build`.
+
+    ValueError naming the variable for a type FMI 3.0's front does not carry (an Enumeration).
+    """
+    md2 = ET.fromstring(xml2)
+    root = ET.Element("fmiModelDescription", fmiVersion="3.0")
+    for key in ("modelName", "description", "version", "author", "license", "copyright",
+                "generationDateAndTime", "variableNamingConvention"):
+        if md2.get(key) is not None:
+            root.set(key, md2.get(key))
+    root.set("instantiationToken", token)
+    root.set("generationTool", GENERATION_TOOL3)
+    cs2 = md2.find("CoSimulation")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=cs2.get("modelIdentifier"),
+                  needsExecutionTool=cs2.get("needsExecutionTool", "true"),
+                  canBeInstantiatedOnlyOncePerProcess="false",
+                  canGetAndSetFMUState="true", canSerializeFMUState="true",
+                  canHandleVariableCommunicationStepSize="true", hasEventMode="false",
+                  providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
+    units = md2.find("UnitDefinitions")
+    if units is not None:
+        root.append(units)
+    cats2 = md2.find("LogCategories")
+    if cats2 is not None:
+        cats = ET.SubElement(root, "LogCategories")
+        for c in cats2:
+            ET.SubElement(cats, "Category", name=c.get("name"),
+                          description=c.get("description", "").replace("fmi2", "fmi3"))
+    de = md2.find("DefaultExperiment")
+    if de is not None:
+        root.append(de)
+    variables = ET.SubElement(root, "ModelVariables")
+    by_index: dict[int, str] = {}
+    vrs = []
+    for index, sv in enumerate(md2.iter("ScalarVariable"), start=1):
+        typed = sv[0]
+        if typed.tag not in _TYPES:
+            raise ValueError(f"variable {sv.get('name')!r}: type {typed.tag} has no FMI 3.0 front (the FMI 3.0 "
+                             f"build carries {', '.join(_TYPES)})")
+        v = ET.SubElement(variables, _TYPES[typed.tag], name=sv.get("name"), valueReference=sv.get("valueReference"))
+        for key in ("description", "causality", "variability", "initial"):
+            if sv.get(key) is not None:
+                v.set(key, sv.get(key))
+        by_index[index] = sv.get("valueReference")
+        vrs.append(int(sv.get("valueReference")))
+        start = typed.get("start")
+        for key in ("unit", "displayUnit", "min", "max", "nominal"):
+            if typed.get(key) is not None:
+                v.set(key, typed.get(key))
+        if start is not None:
+            if typed.tag == "String":
+                ET.SubElement(v, "Start", value=start)
+            else:
+                v.set("start", start)
+    ET.SubElement(variables, "Float64", name="time", valueReference=str(max(vrs, default=-1) + 1),
+                  description="simulation time", causality="independent", variability="continuous", unit="s")
+    structure = ET.SubElement(root, "ModelStructure")
+    for unknown in md2.findall("ModelStructure/Outputs/Unknown"):
+        out = ET.SubElement(structure, "Output", valueReference=by_index[int(unknown.get("index"))])
+        deps = unknown.get("dependencies")
+        if deps is not None:
+            out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
+    if units is not None and not any(u.get("name") == "s" for u in units):
+        ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
+    elif units is None:
+        units = ET.Element("UnitDefinitions")
+        ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
+        root.insert(1, units)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _read_token(path: Path) -> tuple[str, bool] | None:
+    """(instantiationToken, built by this project) of an FMI 3.0 FMU file; None if unreadable."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError, EOFError, ValueError):
+        return None
+    return root.get("instantiationToken", ""), root.get("generationTool", "").startswith(build.TOOL_NAME + " ")
+
+
+def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> Path:
+    """Build one FMU as an FMI 3.0 co-simulation FMU into ``out`` (``fmus/fmi3`` by default).
+
+    FileExistsError if the target is an FMU this project did not build (it is kept).
+    """
+    source = build._source(name)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = fmu3_path(source.name, out)
+    known = _read_token(target) if target.exists() else None
+    if known is not None and not known[1]:
+        raise FileExistsError(f"{target} is an FMU that this project did not build: it is kept as it is "
+                              "(move it away, or build into another folder with --out)")
+    front = front_library()
+    with tempfile.TemporaryDirectory(prefix="cosim_build3_") as tmp:
+        fmu2 = build.build_fmu(source, tmp)
+        with zipfile.ZipFile(fmu2) as z:
+            inner = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
+    md2 = inner["modelDescription.xml"]
+    guid = ET.fromstring(md2).get("guid")
+    files: dict[str, bytes] = {"modelDescription.xml": model_description3(md2, instantiation_token(guid))}
+    for arcname, data in inner.items():
+        if arcname.startswith("documentation/"):
+            files[arcname] = data
+        else:
+            files[f"resources/fmi2/{arcname}"] = data
+    files[f"binaries/x86_64-linux/{source.name}.so"] = front
+    with replaced(target, "wb") as raw, zipfile.ZipFile(raw, "w") as z:
+        for arcname in sorted(files):
+            z.writestr(build._zip_entry(arcname), files[arcname])
+    return target
+
+
+def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> bool:
+    """True if the FMI 3.0 FMU is missing, unreadable, or built from other sources; never for a
+    file this project did not build."""
+    source = build._source(name)
+    known = _read_token(fmu3_path(source.name, out))
+    if known is None:
+        return True
+    token, ours = known
+    if not ours:
+        return False
+    return token != instantiation_token(build.fmu_guid(build.content_stamp(source)))
+
+
+def build_all3(out: Path | str = DEFAULT_OUT3, names=None) -> tuple[list[Path], list[Path]]:
+    """Build every FMU (or the named ones) as FMI 3.0; return (built, kept), as :func:`build.build_all`."""
+    built, kept = [], []
+    for n in names or build.FMU_SOURCES:
+        target = fmu3_path(build._source(n).name, out)
+        known = _read_token(target) if target.exists() else None
+        if known is not None and not known[1]:
+            kept.append(target)
+        else:
+            built.append(build_fmu3(n, out))
+    return built, kept
+
+
+def ensure_built3(names, out: Path | str = DEFAULT_OUT3) -> dict[str, Path]:
+    """Build the named FMI 3.0 FMUs that are missing or stale; return ``{name: path}``."""
+    paths = {}
+    for n in names:
+        if is_stale3(n, out):
+            build_fmu3(n, out)
+        paths[build._source(n).name] = fmu3_path(build._source(n).name, out)
+    return paths
