@@ -28,9 +28,9 @@
  *   stop time reach the model) and fmi2EnterInitializationMode; Float64 <-> Real, Int32 <->
  *   Integer, Boolean (C bool) <-> fmi2Boolean (int), String as it is (pythonfmu 0.7 has no
  *   Enumerations: Int64 is refused like the other types the FMU lacks); fmi3DoStep is
- *   fmi2DoStep and writes all four out-arguments (no event handling, no early return; terminateSimulation and lastSuccessfulTime from the shim's
- *   fmi2GetBooleanStatus/fmi2GetRealStatus after a discarded step); the FMU state functions
- *   are the shim's.
+ *   fmi2DoStep and writes all four out-arguments (no event handling, no early return;
+ *   terminateSimulation and lastSuccessfulTime from the shim's fmi2GetBooleanStatus and
+ *   fmi2GetRealStatus after a discarded step); the FMU state functions are the shim's.
  * - Messages: the shim's messages reach the host's logMessage with the FMI 2.0 names of
  *   functions, types and states replaced by their FMI 3.0 names ("fmi2SetReal" reads
  *   "fmi3SetFloat64", "stepComplete" reads "stepMode").
@@ -113,6 +113,8 @@ static const char *const FMI2_NAMES[] = {
 static const char *const RENAMED[][2] = {
     {"fmi2Instantiate", "fmi3InstantiateCoSimulation"},
     {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
+    {"fmi2GetRealStatus", "fmi3DoStep"},         /* the front asks for them after a discarded step */
+    {"fmi2GetBooleanStatus", "fmi3DoStep"},
     {"fmi2GetReal", "fmi3GetFloat64"},
     {"fmi2SetReal", "fmi3SetFloat64"},
     {"fmi2GetInteger", "fmi3GetInt32"},
@@ -293,8 +295,9 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
         return NULL;
     }
     if (!resourcePath || !resourcePath[0]) {
-        refuse_instance(logMessage, instanceEnvironment, "%s: resourcePath is %s: this FMU runs from its resources "
-                        "folder (give the path of the unzipped FMU's resources/)", call, resourcePath ? "empty" : "NULL");
+        refuse_instance(logMessage, instanceEnvironment, "%s: resourcePath is %s: this FMU runs from its "
+                        "resources folder (give the path of the unzipped FMU's resources/)", call,
+                        resourcePath ? "empty" : "NULL");
         return NULL;
     }
     char resources[PATH_MAX + 32], path[PATH_MAX + 128], why[PATH_MAX + 512], id[256];
@@ -303,7 +306,8 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
     while (len > 1 && resources[len - 1] == '/') resources[--len] = '\0';
     char token[256];
     snprintf(path, sizeof path, "%s/../modelDescription.xml", resources);
-    if (xml_attribute(path, "fmiModelDescription", "instantiationToken", token, sizeof token) && strcmp(token, instantiationToken) != 0) {
+    if (xml_attribute(path, "fmiModelDescription", "instantiationToken", token, sizeof token) &&
+        strcmp(token, instantiationToken) != 0) {
         refuse_instance(logMessage, instanceEnvironment, "%s: instantiationToken %.200s is not the token of this "
                         "FMU, %s", call, instantiationToken, token);
         return NULL;
@@ -312,8 +316,9 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
     snprintf(path, sizeof path, "%s/fmi2/modelDescription.xml", resources);
     if (!xml_attribute(path, "fmiModelDescription", "guid", guid, sizeof guid) ||
         !xml_attribute(path, "CoSimulation", "modelIdentifier", id, sizeof id)) {
-        refuse_instance(logMessage, instanceEnvironment, "%s: %s does not exist or names no guid or modelIdentifier: the resources "
-                        "folder '%.600s' is not this FMU's (is the FMU complete?)", call, path, resources);
+        refuse_instance(logMessage, instanceEnvironment, "%s: %s does not exist or names no guid or "
+                        "modelIdentifier: the resources folder '%.600s' is not this FMU's (is the FMU complete?)",
+                        call, path, resources);
         return NULL;
     }
     Front *fr = calloc(1, sizeof *fr);

@@ -87,7 +87,8 @@ def _cmd_build(args) -> int:
     with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
         for name in FMU_SOURCES:
             for version in versions:
-                b, k = build_all(args.out, [name]) if version == 2 else build_all3(Path(args.out) / "fmi3", [name])
+                b, k = build_all(args.out, [name]) if version == 2 else \
+                    build_all3(Path(args.out) / "fmi3", [name], args.out)
                 built += b
                 kept += k
             if signals.pending():
@@ -659,7 +660,8 @@ def _cmd_build_fmu(args) -> int:
         raise UsageError(str(exc)) from None
     for version in versions:
         try:
-            path = build_fmu(source, args.out) if version == 2 else build_fmu3(source, Path(args.out) / "fmi3")
+            path = build_fmu(source, args.out) if version == 2 else \
+                build_fmu3(source, Path(args.out) / "fmi3", args.out)
         except (ValueError, RuntimeError, SyntaxError) as exc:
             raise UsageError(f"{args.source}: {exc}") from None
         print(path)

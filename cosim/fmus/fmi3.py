@@ -33,8 +33,8 @@ import cosim
 from cosim.files import replaced
 from cosim.fmus import build
 
-__all__ = ["fmi_versions", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path", "is_stale3",
-           "model_description3", "instantiation_token", "front_library"]
+__all__ = ["fmi_versions", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path",
+           "is_stale3", "model_description3", "instantiation_token", "front_library"]
 
 #: where the FMI 3.0 FMUs go: fmus/fmi3/
 DEFAULT_OUT3 = build.DEFAULT_OUT / "fmi3"
@@ -177,10 +177,22 @@ def _read_token(path: Path) -> tuple[str, bool] | None:
     return root.get("instantiationToken", ""), root.get("generationTool", "").startswith(build.TOOL_NAME + " ")
 
 
-def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> Path:
+def _fmi2_build(source: build.FmuSource, fmi2_dir: Path | str | None, tmp: str) -> Path:
+    """The FMI 2.0 build of source: the one in ``fmi2_dir`` if this project built it from the same
+    sources, else a new one in ``tmp``."""
+    if fmi2_dir is not None:
+        there = build.fmu_path(source.name, fmi2_dir)
+        if build.built_by_us(there) and not build.is_stale(source, fmi2_dir):
+            return there
+    return build.build_fmu(source, tmp)
+
+
+def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3,
+               fmi2_dir: Path | str | None = None) -> Path:
     """Build one FMU as an FMI 3.0 co-simulation FMU into ``out`` (``fmus/fmi3`` by default).
 
-    FileExistsError if the target is an FMU this project did not build (it is kept).
+    ``fmi2_dir``: a folder whose FMI 2.0 build of the FMU is taken when it is up to date (it is
+    what goes inside). FileExistsError if the target is an FMU this project did not build (it is kept).
     """
     source = build._source(name)
     out = Path(out)
@@ -192,7 +204,7 @@ def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> P
                               "(move it away, or build into another folder with --out)")
     front = front_library()
     with tempfile.TemporaryDirectory(prefix="cosim_build3_") as tmp:
-        fmu2 = build.build_fmu(source, tmp)
+        fmu2 = _fmi2_build(source, fmi2_dir, tmp)
         with zipfile.ZipFile(fmu2) as z:
             inner = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
     md2 = inner["modelDescription.xml"]
@@ -223,8 +235,10 @@ def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> bo
     return token != instantiation_token(build.fmu_guid(build.content_stamp(source)))
 
 
-def build_all3(out: Path | str = DEFAULT_OUT3, names=None) -> tuple[list[Path], list[Path]]:
-    """Build every FMU (or the named ones) as FMI 3.0; return (built, kept), as :func:`build.build_all`."""
+def build_all3(out: Path | str = DEFAULT_OUT3, names=None, fmi2_dir: Path | str | None = None
+               ) -> tuple[list[Path], list[Path]]:
+    """Build every FMU (or the named ones) as FMI 3.0; return (built, kept), as :func:`build.build_all`
+    (``fmi2_dir``: see :func:`build_fmu3`)."""
     built, kept = [], []
     for n in names or build.FMU_SOURCES:
         target = fmu3_path(build._source(n).name, out)
@@ -232,15 +246,17 @@ def build_all3(out: Path | str = DEFAULT_OUT3, names=None) -> tuple[list[Path], 
         if known is not None and not known[1]:
             kept.append(target)
         else:
-            built.append(build_fmu3(n, out))
+            built.append(build_fmu3(n, out, fmi2_dir))
     return built, kept
 
 
-def ensure_built3(names, out: Path | str = DEFAULT_OUT3) -> dict[str, Path]:
-    """Build the named FMI 3.0 FMUs that are missing or stale; return ``{name: path}``."""
+def ensure_built3(names, out: Path | str = DEFAULT_OUT3, fmi2_dir: Path | str | None = build.DEFAULT_OUT
+                  ) -> dict[str, Path]:
+    """Build the named FMI 3.0 FMUs that are missing or stale; return ``{name: path}`` (``fmi2_dir``:
+    see :func:`build_fmu3`)."""
     paths = {}
     for n in names:
         if is_stale3(n, out):
-            build_fmu3(n, out)
+            build_fmu3(n, out, fmi2_dir)
         paths[build._source(n).name] = fmu3_path(build._source(n).name, out)
     return paths
