@@ -34,6 +34,8 @@
  * - Messages: the shim's messages reach the host's logMessage with the FMI 2.0 names of
  *   functions, types and states replaced by their FMI 3.0 names ("fmi2SetReal" reads
  *   "fmi3SetFloat64", "stepComplete" reads "stepMode").
+ * - time, the independent variable that FMI 3.0 asks the model description to declare, is not
+ *   served: fmi3GetFloat64 of its value reference is fmi3Error with a message.
  * - Every other function of fmi3Functions.h answers fmi3Error with a message naming what the
  *   model description rules out (no Float32 variables, no clocks, no model exchange, ...);
  *   get and set calls of a type the FMU does not have with no value references answer fmi3OK.
@@ -134,6 +136,7 @@ typedef struct Front {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
     fmi2CallbackFunctions callbacks;
+    long time_vr;        /* the value reference of the independent variable time, -1 if unknown */
     char name[256];
     struct Front *next;
 } Front;
@@ -214,24 +217,30 @@ static Front *live(fmi3Instance instance, const char *call) {
 static int xml_attribute(const char *path, const char *element, const char *attr, char *out, size_t cap) {
     FILE *f = fopen(path, "rb");
     if (!f) return 0;
-    char head[16384];
-    size_t n = fread(head, 1, sizeof head - 1, f);
+    long size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    char *head = size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 ? malloc((size_t)size + 1) : NULL;
+    size_t n = head ? fread(head, 1, (size_t)size, f) : 0;
     fclose(f);
+    if (!head) return 0;
     head[n] = '\0';
+    int found = 0;
     char pattern[128];
     snprintf(pattern, sizeof pattern, "<%s ", element);
     const char *start = strstr(head, pattern);
-    if (!start) return 0;
-    const char *end = strchr(start, '>');
+    const char *end = start ? strchr(start, '>') : NULL;
     snprintf(pattern, sizeof pattern, " %s=\"", attr);
-    const char *at = strstr(start, pattern);
-    if (!at || !end || at > end) return 0;
-    at += strlen(pattern);
-    const char *quote = strchr(at, '"');
-    if (!quote || (size_t)(quote - at) >= cap) return 0;
-    memcpy(out, at, (size_t)(quote - at));
-    out[quote - at] = '\0';
-    return 1;
+    const char *at = start ? strstr(start, pattern) : NULL;
+    if (at && end && at < end) {
+        at += strlen(pattern);
+        const char *quote = strchr(at, '"');
+        if (quote && (size_t)(quote - at) < cap) {
+            memcpy(out, at, (size_t)(quote - at));
+            out[quote - at] = '\0';
+            found = 1;
+        }
+    }
+    free(head);
+    return found;
 }
 
 static int load_fmi2(Fmi2 *f, const char *path, char *why, size_t cap) {
@@ -312,6 +321,8 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
                         "FMU, %s", call, instantiationToken, token);
         return NULL;
     }
+    char time_vr[32] = "";
+    xml_attribute(path, "Float64 name=\"time\"", "valueReference", time_vr, sizeof time_vr);
     char guid[256];
     snprintf(path, sizeof path, "%s/fmi2/modelDescription.xml", resources);
     if (!xml_attribute(path, "fmiModelDescription", "guid", guid, sizeof guid) ||
@@ -334,6 +345,7 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
     }
     fr->env = instanceEnvironment;
     fr->log = logMessage;
+    fr->time_vr = time_vr[0] ? strtol(time_vr, NULL, 10) : -1;
     snprintf(fr->name, sizeof fr->name, "%s", instanceName);
     fr->callbacks.logger = fmi2_logger;
     fr->callbacks.allocateMemory = calloc;
@@ -449,6 +461,13 @@ EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference
                                  fmi3Float64 values[], size_t nValues) {
     FRONT("fmi3GetFloat64");
     if (!scalars(fr, "fmi3GetFloat64", nvr, vr, values, nValues)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        if ((long)vr[k] == fr->time_vr) {
+            say(fr, "fmi3GetFloat64: value reference %u is time, the independent variable, which the FMU does "
+                "not serve: the host knows it (the end of the last step)", vr[k]);
+            return fmi3Error;
+        }
+    }
     return (fmi3Status)fr->f.GetReal(fr->c2, vr, nvr, values);
 }
 

@@ -157,6 +157,9 @@ def test_calls_out_of_order_unknown_instances_and_missing_functions_are_fmi3_err
     assert s.last() == "fmi3EnterEventMode: this FMU has no event mode (modelDescription.xml: hasEventMode is false)"
     assert s.raw("fmi3GetFloat64", vr1, 1, (ctypes.c_double * 2)(), 2) == 3
     assert "2 values for 1 value references" in s.last()
+    assert s.raw("fmi3GetFloat64", (ctypes.c_uint32 * 1)(s.vr["time"]), 1, value, 1) == 3
+    assert s.last() == (f"fmi3GetFloat64: value reference {s.vr['time']} is time, the independent variable, which "
+                        "the FMU does not serve: the host knows it (the end of the last step)")
     assert s.fmu.dll.fmi3Terminate(None) == 3
     assert s.fmu.dll.fmi3DoStep(ctypes.c_void_p(12345), 0.0, 0.01, True, *step_out()) == 3
     err = capfd.readouterr().err
