@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import ctypes
 import io
+import json
 import subprocess
 import zipfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -114,6 +116,21 @@ def test_the_belt_loop_of_fmi3_builds_equals_the_fmi2_builds_bit_for_bit(fmus, f
     assert fmi3.names == fmi2.names and len(fmi3.time) == 201
     assert np.array_equal(fmi3.time, fmi2.time) and np.array_equal(fmi3.data, fmi2.data)
     assert np.max(np.abs(fmi3["AdalineSmc.u"])) > 0                         # the controller acted
+
+
+@pytest.mark.parametrize("experiment, stop", [("belt-sigmoid", "0.02"), ("piezo-sine", "0.01")])
+def test_cosim_run_fmi3_writes_the_result_csv_of_fmi2(fmus, fmus3, experiment, stop, tmp_path, capsys):
+    runs = {}
+    for version in ("2", "3"):
+        assert main(["run", experiment, "--stop-time", stop, "--fmi", version, "--out", str(tmp_path / version)]) == 0
+        runs[version] = json.loads((tmp_path / version / "metrics.json").read_text())
+    capsys.readouterr()
+    assert (tmp_path / "3" / "result.csv").read_bytes() == (tmp_path / "2" / "result.csv").read_bytes()
+    assert {r["fmi_version"] for r in runs["3"]["provenance"]["fmus"].values()} == {"3.0"}
+    assert all(Path(r["path"]).parent == ROOT / "fmus" / "fmi3" for r in runs["3"]["provenance"]["fmus"].values())
+    # the parameters in effect, start values included, with their types (Float64 as float, Int32 as int)
+    assert runs["3"]["provenance"]["parameters_in_effect"] == runs["2"]["provenance"]["parameters_in_effect"]
+    assert runs["3"]["metrics"] == runs["2"]["metrics"]
 
 
 def test_a_model_exception_is_fmi3_error_with_its_message_and_the_instance_can_be_reset(faulty3):

@@ -6,7 +6,7 @@
     cosim run EXPERIMENT|FILE.toml|FILE.ssp|FILE.fmu [--set COMPONENT.NAME=VALUE ...] [--input FILE.csv]
               [--controller CHOICE] [--start-time T]
               [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
-              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--out DIR] [--plot]
+              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--fmi 2|3] [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]
@@ -151,6 +151,9 @@ def _cmd_run(args) -> int:
         exp = replace(exp, algorithm=args.algorithm)
     if args.order is not None:
         exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
+    if args.fmi == "3":                          # the project's FMUs as their FMI 3.0 builds (fmus/fmi3/)
+        from cosim.fmus.fmi3 import with_fmi3_builds
+        exp = replace(exp, fmus=with_fmi3_builds(exp.fmus, args.fmus))
     overrides = _parse_sets(args.set)
     inputs = _input_file(args.input)
     record_every = _record_every(args, exp)
@@ -795,6 +798,8 @@ def _main(argv=None) -> int:
     p.add_argument("--fmi-logging", action="store_true", help="print the FMUs' warnings and errors as they log them")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                    help="coupling (default the experiment's; an SSP archive's: gauss-seidel)")
+    p.add_argument("--fmi", choices=("2", "3"), default="2",
+                   help="run the project's FMUs as their FMI 2.0 or FMI 3.0 builds (default 2; FMU files as they are)")
     p.add_argument("--order", default=None, metavar="A,B,C",
                    help="Gauss-Seidel stepping order (default the experiment's; an SSP archive's: its components')")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")

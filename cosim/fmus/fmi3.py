@@ -33,7 +33,7 @@ import cosim
 from cosim.files import replaced
 from cosim.fmus import build
 
-__all__ = ["fmi_versions", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path",
+__all__ = ["fmi_versions", "with_fmi3_builds", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path",
            "is_stale3", "model_description3", "instantiation_token", "front_library"]
 
 #: where the FMI 3.0 FMUs go: fmus/fmi3/
@@ -260,3 +260,16 @@ def ensure_built3(names, out: Path | str = DEFAULT_OUT3, fmi2_dir: Path | str | 
             build_fmu3(n, out, fmi2_dir)
         paths[build._source(n).name] = fmu3_path(build._source(n).name, out)
     return paths
+
+
+def with_fmi3_builds(fmus: dict[str, str], fmi2_dir: Path | str = build.DEFAULT_OUT) -> dict[str, str]:
+    """An experiment's components (``{component: value}``) with each project FMU and each ``PATH.py:CLASS``
+    as its FMI 3.0 build in ``fmi2_dir/fmi3`` (built when missing or stale); FMU files stay as they are."""
+    out = {}
+    for component, value in fmus.items():
+        if value in build.FMU_SOURCES or build.is_source_spec(value):
+            source = build._source(value) if value in build.FMU_SOURCES else build.source_from_spec(value)
+            out[component] = str(ensure_built3([source], Path(fmi2_dir) / "fmi3", fmi2_dir)[source.name])
+        else:
+            out[component] = value
+    return out

@@ -73,9 +73,9 @@ def _start(var) -> Any:
     s = var.start
     if s is None:
         return None
-    if var.type == "Real":
+    if var.type in ("Real", "Float64", "Float32"):
         return float(s)
-    if var.type in ("Integer", "Enumeration"):
+    if var.type in ("Integer", "Enumeration") or var.type.startswith(("Int", "UInt")):      # FMI 3.0: Int32, UInt8, ...
         return int(s)
     if var.type == "Boolean":
         return str(s).strip().lower() in ("true", "1")
