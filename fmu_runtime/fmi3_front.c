@@ -21,9 +21,12 @@
  *   resources. earlyReturnAllowed is accepted: the FMU never returns early.
  *   fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution return NULL after a
  *   message.
- * - Live handles: the host's fmi3Instance is the front's record, looked up in the list of
- *   records in use before every call and never dereferenced when it is not there; NULL and
- *   unknown instances get fmi3Error and a line on stderr.
+ * - Live handles: the host's fmi3Instance is a number, new at every instantiation, looked up in
+ *   the list of instances in use before every call and never dereferenced; NULL, freed and
+ *   unknown instances get fmi3Error and a line on stderr (the library is linked with -z nodelete:
+ *   unloaded and loaded again, it still gives new handles). As FMI 3.0 allows, calls on one
+ *   instance are not guarded against each other: a host must not free an instance while
+ *   another thread is in a call on it.
  * - Translation: fmi3EnterInitializationMode is fmi2SetupExperiment (its tolerance, start and
  *   stop time reach the model) and fmi2EnterInitializationMode; Float64 <-> Real, Int32 <->
  *   Integer, Boolean (C bool) <-> fmi2Boolean (int), String as it is (pythonfmu 0.7 has no
@@ -137,12 +140,14 @@ typedef struct Front {
     fmi3LogMessageCallback log;
     fmi2CallbackFunctions callbacks;
     long time_vr;        /* the value reference of the independent variable time, -1 if unknown */
+    fmi3Instance handle; /* what the host holds: never the same for two instantiations */
     char name[256];
     struct Front *next;
 } Front;
 
 static Front *fronts = NULL;
 static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
+static uintptr_t handles_made = 0;   /* handles are numbers, never reused while the library is loaded */
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -197,7 +202,7 @@ static Front *live(fmi3Instance instance, const char *call) {
     Front *found = NULL;
     pthread_mutex_lock(&lock);
     for (Front *p = fronts; p; p = p->next)
-        if (p == instance) found = p;
+        if (instance && p->handle == instance) found = p;
     pthread_mutex_unlock(&lock);
     if (!found)
         fprintf(stderr, "%s: %s\n", call,
@@ -359,10 +364,11 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
         return NULL;                                   /* the shim said why */
     }
     pthread_mutex_lock(&lock);
+    fr->handle = (fmi3Instance)(16 * ++handles_made);
     fr->next = fronts;
     fronts = fr;
     pthread_mutex_unlock(&lock);
-    return fr;
+    return fr->handle;
 }
 
 EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -395,7 +401,7 @@ EXPORT void fmi3FreeInstance(fmi3Instance instance) {
     Front *fr = NULL;
     pthread_mutex_lock(&lock);
     for (Front **p = &fronts; *p; p = &(*p)->next) {
-        if (*p == instance) {
+        if ((*p)->handle == instance) {
             fr = *p;
             *p = fr->next;
             break;

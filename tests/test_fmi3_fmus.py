@@ -49,11 +49,12 @@ def faulty3(tmp_path_factory):
 class Slave:
     """An FMI 3.0 FMU in fmpy's FMU3Slave, its messages collected as (status, category, text)."""
 
-    def __init__(self, path, token=None):
+    def __init__(self, path, token=None, unzipdir=None):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages = []
-        self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=extract(str(path)),
+        self.unzipdir = unzipdir or extract(str(path))
+        self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="x")
 
     def log(self, env, status, category, message):
@@ -182,7 +183,15 @@ def test_calls_out_of_order_unknown_instances_and_missing_functions_are_fmi3_err
     err = capfd.readouterr().err
     assert "fmi3Terminate: the instance is NULL" in err
     assert "fmi3DoStep: the instance is not one of this FMU's instances in use" in err
+    freed = s.fmu.component
     s.fmu.freeInstance()
+    again = Slave(faulty3, unzipdir=s.unzipdir).instantiate()              # the same library, in use again
+    assert again.fmu.component != freed
+    assert s.fmu.dll.fmi3EnterInitializationMode(freed, False, 0.0, 0.0, False, 0.0) == 3
+    assert "fmi3EnterInitializationMode: the instance is not one of this FMU's instances in use" in \
+        capfd.readouterr().err
+    again.fmu.enterInitializationMode()                                     # the new one is untouched
+    again.fmu.freeInstance()
 
 
 def test_instantiation_refuses_another_token_and_event_mode(faulty3):

@@ -66,7 +66,8 @@ def _fmi3_headers() -> Path:
 
 
 def front_library() -> bytes:
-    """The compiled ``fmu_runtime/fmi3_front.c`` (once per process).
+    """The compiled ``fmu_runtime/fmi3_front.c`` (once per process), never unloaded once loaded
+    (``-z nodelete``: a host that unloads and loads it again gets new instance handles, never old ones).
 
     RuntimeError without a C compiler: an FMI 3.0 build needs the front and the status shim.
     """
@@ -77,7 +78,7 @@ def front_library() -> bytes:
         with tempfile.TemporaryDirectory(prefix="cosim_front_") as tmp:
             so = Path(tmp) / "front.so"
             done = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-pthread",
-                                   f"-I{_fmi3_headers()}", "-o", str(so), str(FRONT_SOURCE), "-ldl"],
+                                   f"-I{_fmi3_headers()}", "-Wl,-z,nodelete", "-o", str(so), str(FRONT_SOURCE), "-ldl"],
                                   capture_output=True, text=True)
             if done.returncode != 0:
                 raise RuntimeError(f"compiling fmu_runtime/fmi3_front.c failed: {done.stderr.strip()}")
