@@ -244,6 +244,22 @@ def test_fmu_state_get_set_and_serialisation_round_trip(fmus3):
     s.fmu.freeInstance()
 
 
+def test_int32_and_boolean_parameters_pass_through_the_front(fmus3):
+    s = Slave(fmus3["AdalineSmc"]).instantiate()
+    types = {v.name: v.type for v in s.md.modelVariables}
+    assert types["activation"] == "Int32" and types["adapt_e_weights"] == "Boolean"
+    s.fmu.setInt32([s.vr["activation"]], [1])
+    s.fmu.setBoolean([s.vr["adapt_e_weights"]], [False])
+    s.fmu.enterInitializationMode()
+    s.fmu.exitInitializationMode()
+    assert s.fmu.getInt32([s.vr["activation"]]) == [1]
+    assert s.fmu.getBoolean([s.vr["adapt_e_weights"], s.vr["anti_windup"]]) == [False, False]
+    assert s.raw("fmi3SetInt32", (ctypes.c_uint32 * 1)(s.vr["activation"]), 1, (ctypes.c_int32 * 1)(0), 1) == 3
+    assert s.last() == ("fmi3SetInt32: parameters activation are fixed after initialisation: set them before "
+                        "fmi3ExitInitializationMode")
+    s.fmu.freeInstance()
+
+
 def test_cli_build_fmu_writes_both_versions_and_refuses_another(tmp_path, capsys):
     assert main(["build-fmu", str(ROOT / "tests" / "faulty_fmu.py") + ":Faulty", "--fmi", "2,3",
                  "--out", str(tmp_path)]) == 0
