@@ -31,6 +31,8 @@ from cosim.fmus.fmi3 import build_fmu3, ensure_built3, fmi_versions, is_stale3
 from cosim.systems.experiments import get_experiment
 from tests.test_c_host_fmi3 import fmi3_host  # noqa: F401  (the module fixture that builds the C host)
 from tests.test_c_host_loop import _bare_env
+from tests.test_portability import LOOPS, _loop_spec, _master, _plain_fmpy, assert_plain_equals_ours
+from tests.test_portability import fmpy_python  # noqa: F401  (the venv with only fmpy)
 
 FAULTY = FmuSource("Faulty", "tests/faulty_fmu.py")
 
@@ -132,6 +134,21 @@ def test_cosim_run_fmi3_writes_the_result_csv_of_fmi2(fmus, fmus3, experiment, s
     # the parameters in effect, start values included, with their types (Float64 as float, Int32 as int)
     assert runs["3"]["provenance"]["parameters_in_effect"] == runs["2"]["provenance"]["parameters_in_effect"]
     assert runs["3"]["metrics"] == runs["2"]["metrics"]
+
+
+@pytest.mark.parametrize("experiment", sorted(LOOPS))
+def test_a_plain_fmpy_process_runs_the_fmi3_builds_exactly_as_our_master_runs_the_fmi2_builds(
+        fmus, fmus3, fmpy_python, tmp_path, experiment):  # noqa: F811
+    """A venv with only fmpy, its FMI 3.0 API, the loop a user writes (tests/hosts/plain_fmpy_loop.py)."""
+    _, outputs = LOOPS[experiment]
+    steps = 300
+    master = _master(experiment, fmus, outputs)
+    spec = _loop_spec(master, steps, outputs)
+    spec["fmus"] = {c: str(fmus3[Path(p).stem]) for c, p in spec["fmus"].items()}
+    spec["parameters"] = [[c, n, {"Real": "Float64", "Integer": "Int32"}.get(t, t), v]
+                          for c, n, t, v in spec["parameters"]]
+    assert_plain_equals_ours(_plain_fmpy(fmpy_python, spec, tmp_path), master.run(steps * master.step), steps,
+                             outputs)
 
 
 def test_a_model_exception_is_fmi3_error_with_its_message_and_the_instance_can_be_reset(faulty3):

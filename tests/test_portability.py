@@ -88,8 +88,12 @@ def test_a_plain_fmpy_process_runs_the_closed_loop_exactly_as_our_master(fmus, f
     steps, outputs = LOOPS[experiment]
     master = _master(experiment, fmus, outputs)
     spec = _loop_spec(master, steps, outputs)
-    plain = _plain_fmpy(fmpy_python, spec, tmp_path)
-    ours = master.run(steps * master.step)
+    assert_plain_equals_ours(_plain_fmpy(fmpy_python, spec, tmp_path), master.run(steps * master.step), steps,
+                             outputs)
+
+
+def assert_plain_equals_ours(plain: dict, ours, steps: int, outputs: list[str]) -> None:
+    """The plain fmpy loop's rows are our master's, bit for bit, and it ran only the FMUs' own code."""
     rows = np.array(plain["rows"])
     assert rows.shape == (steps + 1, len(outputs) + 1)
     for j, name in enumerate(outputs):

@@ -4,7 +4,8 @@ Run as ``python plain_fmpy_loop.py < spec.json``; prints a JSON object
 ``{"names": [...], "rows": [[t, v1, ...], ...], "modules": [...]}`` on stdout.
 
 The spec: ``fmus`` {component: FMU path}, ``parameters`` [[component, name, type, value]],
-``connections`` [["A.y", "B.u"]], ``order`` [component, ...] (Gauss–Seidel: each component's
+``connections`` [["A.y", "B.u"]] (FMI 2.0 and FMI 3.0 FMUs alike: Real values through
+getReal/setReal or getFloat64/setFloat64), ``order`` [component, ...] (Gauss–Seidel: each component's
 inputs come from the latest outputs), ``step`` [s], ``steps`` (count), ``outputs`` ["A.y", ...].
 Time is t = k·step. ``modules`` lists the top-level modules that came into this process while it
 ran, ``fmu_modules`` those of them loaded from the FMUs' folders.
@@ -15,6 +16,7 @@ import sys
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
 
 def main() -> int:
@@ -24,15 +26,21 @@ def main() -> int:
     for comp, path in spec["fmus"].items():
         md[comp] = read_model_description(path)
         folders.append(str(extract(path)))
-        slaves[comp] = FMU2Slave(guid=md[comp].guid, unzipDirectory=folders[-1],
-                                 modelIdentifier=md[comp].coSimulation.modelIdentifier, instanceName=comp)
+        slave = FMU3Slave if md[comp].fmiVersion == "3.0" else FMU2Slave
+        slaves[comp] = slave(guid=md[comp].guid, unzipDirectory=folders[-1],
+                             modelIdentifier=md[comp].coSimulation.modelIdentifier, instanceName=comp)
     vr = {(c, v.name): v.valueReference for c, m in md.items() for v in m.modelVariables}
+    fmi3 = {c for c, m in md.items() if m.fmiVersion == "3.0"}
     for comp, s in slaves.items():
         s.instantiate(loggingOn=True)
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
+        if comp in fmi3:
+            s.enterInitializationMode(startTime=0.0)
+        else:
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
     for comp, name, kind, value in spec["parameters"]:
-        setter = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean", "String": "setString"}[kind]
+        setter = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean", "String": "setString",
+                  "Float64": "setFloat64", "Int32": "setInt32"}[kind]
         getattr(slaves[comp], setter)([vr[comp, name]], [value])
     for s in slaves.values():
         s.exitInitializationMode()
@@ -41,7 +49,8 @@ def main() -> int:
 
     def read(comp):
         names = sorted(q for q in wanted if q.split(".", 1)[0] == comp)
-        for q, value in zip(names, slaves[comp].getReal([vr[comp, q.split(".", 1)[1]] for q in names])):
+        get = slaves[comp].getFloat64 if comp in fmi3 else slaves[comp].getReal
+        for q, value in zip(names, get([vr[comp, q.split(".", 1)[1]] for q in names])):
             latest[q] = value
 
     for comp in slaves:
@@ -54,7 +63,8 @@ def main() -> int:
             inputs = [(dst.split(".", 1)[1], latest[src]) for src, dst in spec["connections"]
                       if dst.split(".", 1)[0] == comp]
             if inputs:
-                slaves[comp].setReal([vr[comp, n] for n, _ in inputs], [v for _, v in inputs])
+                put = slaves[comp].setFloat64 if comp in fmi3 else slaves[comp].setReal
+                put([vr[comp, n] for n, _ in inputs], [v for _, v in inputs])
             slaves[comp].doStep(currentCommunicationPoint=t, communicationStepSize=h)
             read(comp)
         rows.append([(k + 1) * h] + [latest[q] for q in spec["outputs"]])
