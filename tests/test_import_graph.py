@@ -133,7 +133,7 @@ def test_imports_point_down_the_rooms():
 
 def test_an_import_from_a_room_above_is_found():
     graph = {"cosim.master.loop": {"cosim.systems.experiments"}, "cosim.systems.experiments": {"cosim.master.loop"},
-             "plant_models.x": {"cosim.errors"}, "cosim.cli.commands": {"cosim.master.loop"}}
+             "plant_models.x": {"cosim.errors"}, "cosim.cli.entry": {"cosim.master.loop"}}
     assert downward_violations(graph) == ["cosim.master.loop -> cosim.systems.experiments",
                                           "plant_models.x -> cosim.errors"]
 

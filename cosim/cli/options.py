@@ -105,3 +105,12 @@ def check_stop_time(stop_time: float | None) -> None:
     """``--stop-time``: None (the experiment's) or a time in seconds > 0."""
     if stop_time is not None and not (math.isfinite(stop_time) and stop_time > 0):
         raise UsageError(f"--stop-time {stop_time!r}: must be > 0 and finite (a time in seconds)")
+
+
+def fmi_versions_arg(args) -> tuple[int, ...]:
+    """``--fmi 2|3|2,3``: the FMI versions to build (UsageError naming what is accepted)."""
+    from cosim.fmus.fmi3 import fmi_versions
+    try:
+        return fmi_versions(args.fmi)
+    except ValueError as exc:
+        raise UsageError(f"--fmi {exc}") from None

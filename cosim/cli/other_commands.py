@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from cosim.cli.errors import UsageError
-from cosim.cli.options import check_stop_time, experiment_arg, parse_sets
+from cosim.cli.options import check_stop_time, experiment_arg, fmi_versions_arg, parse_sets
 
 __all__ = ["cmd_build", "cmd_list", "cmd_cache", "cmd_export_ssp", "cmd_info", "cmd_identify", "cmd_build_fmu",
            "cmd_compare", "cmd_host_env"]
@@ -17,15 +17,19 @@ __all__ = ["cmd_build", "cmd_list", "cmd_cache", "cmd_export_ssp", "cmd_info", "
 def cmd_build(args) -> int:
     """``cosim build``: every project FMU into ``--out``; a signal stops it once the FMU being built is written."""
     from cosim.fmus.build import build_all
+    from cosim.fmus.fmi3 import build_all3
     from cosim.fmus.sources import FMU_SOURCES
     from cosim.runs.signals import Interrupted, StopSignals
+    versions = fmi_versions_arg(args)
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
     with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
         for name in FMU_SOURCES:
-            b, k = build_all(args.out, [name])
-            built += b
-            kept += k
+            for version in versions:
+                b, k = build_all(args.out, [name]) if version == 2 else \
+                    build_all3(Path(args.out) / "fmi3", [name], args.out)
+                built += b
+                kept += k
             if signals.pending():
                 raise Interrupted(signals.signum)
     for path in built:
@@ -107,16 +111,20 @@ def cmd_identify(args) -> int:
 def cmd_build_fmu(args) -> int:
     """``cosim build-fmu PATH.py:CLASS``: a user's FMU class (an fmu_runtime.FmuShell) as a self-contained FMU."""
     from cosim.fmus.build import build_fmu
+    from cosim.fmus.fmi3 import build_fmu3
     from cosim.fmus.sources import source_from_spec
+    versions = fmi_versions_arg(args)
     try:
         source = source_from_spec(args.source)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    try:
-        path = build_fmu(source, args.out)
-    except (ValueError, RuntimeError, SyntaxError) as exc:
-        raise UsageError(f"{args.source}: {exc}") from None
-    print(path)
+    for version in versions:
+        try:
+            path = build_fmu(source, args.out) if version == 2 else \
+                build_fmu3(source, Path(args.out) / "fmi3", args.out)
+        except (ValueError, RuntimeError, SyntaxError) as exc:
+            raise UsageError(f"{args.source}: {exc}") from None
+        print(path)
     return 0
 
 

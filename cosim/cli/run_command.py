@@ -48,6 +48,9 @@ def cmd_run(args) -> int:
         exp = replace(exp, algorithm=args.algorithm)
     if args.order is not None:
         exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
+    if args.fmi == "3":                          # the project's FMUs as their FMI 3.0 builds (fmus/fmi3/)
+        from cosim.fmus.fmi3 import with_fmi3_builds
+        exp = replace(exp, fmus=with_fmi3_builds(exp.fmus, args.fmus))
     overrides = parse_sets(args.set)
     inputs = _input_file(args.input)
     record_every = record_every_arg(args, exp)
