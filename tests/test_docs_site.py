@@ -59,7 +59,7 @@ SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|class|mod|data|attr|meth|exc|obj|con
 
 def test_the_api_pages_turn_the_docstrings_roles_into_links(site):
     """No :func:`x` etc. left on the API page or a room's page, and a role to a documented name is a
-    link to its entry (run_experiment's :class:`RunFailed` to cosim.runs.runner.RunFailed, shown as
+    link to its entry (run_experiment's :class:`RunFailed` to cosim.runs.run.RunFailed, shown as
     written; the master room's :class:`~cosim.master.loop.Master` shown as Master)."""
     rooms = sorted((site / "reference" / "api-rooms").glob("*/index.html"))
     pages = [site / "reference" / "api" / "index.html", *rooms]
@@ -68,7 +68,7 @@ def test_the_api_pages_turn_the_docstrings_roles_into_links(site):
         found = SPHINX_ROLE.findall(page.read_text())
         assert not found, (page, found[:5])
     html = pages[0].read_text()
-    link = re.compile(r'<a class="autorefs autorefs-internal"[^>]* href="#cosim\.runs\.runner\.RunFailed">'
+    link = re.compile(r'<a class="autorefs autorefs-internal"[^>]* href="#cosim\.runs\.run\.RunFailed">'
                       r"<code>RunFailed</code></a>")
     assert link.search(html)
     master = (site / "reference" / "api-rooms" / "master" / "index.html").read_text()

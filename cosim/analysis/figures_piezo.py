@@ -80,7 +80,7 @@ def piezo_figures(run, out: Path | str) -> dict[str, Path]:
 
     Parameters
     ----------
-    run : cosim.runs.runner.Run
+    run : cosim.runs.run.Run
         A finished run of an experiment with figures kind ``"piezo"``.
     out : path
         Output folder (exists).

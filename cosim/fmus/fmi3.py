@@ -32,6 +32,7 @@ from xml.etree import ElementTree as ET
 import cosim
 from cosim.files import replaced
 from cosim.fmus import build
+from cosim.fmus.binaries import compiler
 
 __all__ = ["fmi_versions", "with_fmi3_builds", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path",
            "is_stale3", "model_description3", "instantiation_token", "front_library"]
@@ -72,7 +73,7 @@ def front_library() -> bytes:
     RuntimeError without a C compiler: an FMI 3.0 build needs the front and the status shim.
     """
     if not _FRONT:
-        cc = build._compiler()
+        cc = compiler()
         if cc is None:
             raise RuntimeError("cosim build --fmi 3 needs a C compiler (gcc or cc) for fmu_runtime/fmi3_front.c")
         with tempfile.TemporaryDirectory(prefix="cosim_front_") as tmp:

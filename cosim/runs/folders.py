@@ -189,7 +189,7 @@ def output_lock(out: Path | str, *, replaceable: bool = True) -> Iterator[Path]:
     """Hold ``.NAME.lock`` beside the output folder for a run; OutputError if another run holds it.
 
     With ``replaceable`` (a run's folder) it also refuses (OutputError) a folder
-    :func:`write_outputs` would not replace; a sweep or a study, which write their own files
+    :func:`~cosim.runs.outputs.write_outputs` would not replace; a sweep or a study, which write their own files
     into the folder, pass False. Yields the folder's resolved path. The lock file is removed
     when the run ends; one left by a killed run is harmless (the kernel drops a dead process's
     lock), and what a killed run left beside the folder is removed

@@ -40,7 +40,7 @@ def write_outputs(run: Run, out: Path | str, plot: bool = False,
     ``draw(run, folder)`` draws the figures (default :func:`cosim.analysis.figures.draw_figures`); a
     figure that cannot be drawn is no error: the run's other files are written, and
     ``run.figures`` (and ``metrics.json``'s ``figures``) gives the reason. Returns the files
-    written, by kind. Raises :class:`OutputError` if ``out`` holds files that no run wrote.
+    written, by kind. Raises :class:`~cosim.runs.folders.OutputError` if ``out`` holds files that no run wrote.
     """
     out = _target(out)
     check_replaceable(out)

@@ -91,7 +91,7 @@ def _normal(name: str) -> str:
 def installed_version(name: str) -> str | None:
     """The version of the installed distribution ``name`` (None when it is not installed), as
     ``importlib.metadata.version`` gives it: the ``Version`` of the first ``NAME-VERSION.dist-info``
-    on ``sys.path``, read without importing :mod:`importlib.metadata` (which costs a start 25-50 ms);
+    on ``sys.path``, read without importing ``importlib.metadata`` (which costs a start 25-50 ms);
     for a distribution installed any other way (an ``.egg-info``), importlib.metadata's answer."""
     wanted = _normal(name)
     for entry in sys.path:

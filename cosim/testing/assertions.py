@@ -27,7 +27,7 @@ __all__ = ["ColumnDifference", "Comparison", "compare_results", "assert_results_
 
 
 def load_result(source):
-    """A :class:`cosim.master.result.Result` from a Result, a finished :class:`cosim.runs.runner.Run`, or a CSV path."""
+    """A :class:`cosim.master.result.Result` from a Result, a finished :class:`cosim.runs.run.Run`, or a CSV path."""
     from cosim.master.result import Result
     if isinstance(source, Result):
         return source
@@ -211,7 +211,7 @@ _BOUNDS = {"lt": (operator.lt, "<"), "le": (operator.le, "<="), "gt": (operator.
 def assert_metric(run, name: str, *, lt: float | None = None, le: float | None = None, gt: float | None = None,
                   ge: float | None = None, approx: float | None = None, rel: float = 1e-6,
                   abs: float = 0.0) -> float:  # noqa: A002 - pytest.approx's names
-    """Check one metric of a finished run (a :class:`cosim.runs.runner.Run` or its metrics dict); returns it.
+    """Check one metric of a finished run (a :class:`cosim.runs.run.Run` or its metrics dict); returns it.
 
     ``lt``/``le``/``gt``/``ge`` are bounds, ``approx`` a value within ``rel`` (relative) or ``abs``.
     A run that failed is an AssertionError with its status, never a passing check.

@@ -8,7 +8,7 @@ Fixtures:
   built-in name, a TOML or SSP path, an :class:`cosim.systems.experiments.Experiment`) with
   :func:`cosim.run_experiment <cosim.runs.runner.run_experiment>` on those FMUs, once per session
   for the same arguments; a run that fails raises :class:`cosim.RunFailed
-  <cosim.runs.runner.RunFailed>` with the FMU's messages, so a test cannot pass on it.
+  <cosim.runs.run.RunFailed>` with the FMU's messages, so a test cannot pass on it.
 - ``cosim_reference``: ``cosim_reference(actual, path, columns=None, rtol=..., atol=...,
   every=None)`` asserts that a result matches the reference CSV at ``path``
   (:func:`cosim.testing.assert_results_close`); with ``--cosim-update-references`` it writes
@@ -54,7 +54,7 @@ def _key(experiment, overrides, options) -> tuple:
 
 @pytest.fixture(scope="session")
 def cosim_run(cosim_fmus):
-    """``run(experiment, overrides=None, **options)`` -> :class:`cosim.Run <cosim.runs.runner.Run>`,
+    """``run(experiment, overrides=None, **options)`` -> :class:`cosim.Run <cosim.runs.run.Run>`,
     cached per arguments."""
     from cosim.runs.runner import RunFailed, run_experiment
     cache: dict[tuple, object] = {}
