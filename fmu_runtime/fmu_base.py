@@ -26,8 +26,11 @@ thread id); the shim hands the one the export library has just made the array th
 :meth:`FmuShell._share_values`. From then on the inputs are pulled from the array at the start of
 doStep, exitInitializationMode, the FMU state calls and the sets that enter Python; inputs, outputs
 and locals are pushed into it at the end of doStep, and every value at the end of
-exitInitializationMode, fmi2SetFMUstate and such a set. Without the shim (pythonfmu's own export
-library) nobody calls ``_share_values`` and the attributes are the only store, as before.
+exitInitializationMode, fmi2SetFMUstate and such a set. The shim also steps such a slave itself
+(its section 12): it sets the inputs' attributes from the array, calls :meth:`FmuShell.do_step` and
+reads the inputs, outputs and locals back, so that do_step does no pulling or pushing then. Without
+the shim (pythonfmu's own export library) nobody calls ``_share_values`` and the attributes are the
+only store, as before.
 
 An exception in the model's code (:meth:`FmuShell.step`, :meth:`FmuShell.initialize`) never reaches
 pythonfmu: in a step it is logged with status error, its type, text and time, and the shim makes
@@ -263,20 +266,25 @@ class FmuShell(Fmi2Slave):
         self._get_inputs = _tuple_getter(self._inputs)
         self._get_outputs = _tuple_getter(self._outputs)
         self._values = None         # the status shim's shared values (see _share_values), if it gave them
+        self._step_values = None    # ... if do_step pulls and pushes them itself (None: the shim does, or none)
         self._n_stepped = 0         # ... how many of their first slots a doStep may change (inputs, outputs, locals)
         self._unpack_inputs = struct.Struct(f"{len(self._inputs)}d").unpack_from
         sys.__dict__.setdefault(NEW_SLAVES, {})[get_ident()] = weakref.ref(self)
 
     # --- values shared with the status shim ----------------------------------------------
-    def _share_values(self, values, vrs, kinds) -> bool:
+    def _share_values(self, values, vrs, kinds, direct=False):
         """Take the shim's shared values (bytes of doubles) laid out by ``vrs`` and ``kinds`` (bytes of
         value references, and of their types 'R', 'I', 'B').
 
         The layout (status_shim.c, make_slots): this FMU's Real inputs in the order of the variable
         table, then variables a doStep changes (outputs, locals), then others (parameters, ...), each
         a registered variable of that type. Taken, and filled with the current values, only if it is
-        such a layout; True if taken. Called by the status shim right after the export library made
-        this slave; never raises.
+        such a layout; True if taken, False if not. With ``direct`` the shim offers to make each
+        doStep itself (status_shim.c, 12.): set the inputs' attributes, call :meth:`do_step`, read
+        back the first slots' attributes. Accepted if this class's do_step is FmuShell's and each of
+        those slots is a row of the variable table: then the tuple (do_step, their attribute names,
+        the log queue) instead of True, and do_step leaves the shared values to the shim. Called by
+        the status shim right after the export library made this slave; never raises.
         """
         try:
             view = values.cast("d")
@@ -300,11 +308,16 @@ class FmuShell(Fmi2Slave):
             self._pack_all = struct.Struct(f"{len(variables)}d").pack_into
             self._slot_variables = variables
             self._n_stepped = n_stepped
-            self._values = view
+            self._values = self._step_values = view
             self._push(everything=True)
+            rows = {v.name for v in self.variables}
+            if direct and type(self).do_step is FmuShell.do_step and all(sv.name in rows for sv in
+                                                                          variables[:n_stepped]):
+                self._step_values = None
+                return self.do_step, tuple(sys.intern(sv.name) for sv in variables[:n_stepped]), self.log_queue
             return True
         except Exception:
-            self._values = None
+            self._values = self._step_values = None
             return False
 
     def _slot_getter(self, variables):
@@ -531,7 +544,7 @@ class FmuShell(Fmi2Slave):
         self._failed = "the instance was terminated (fmi2Terminate)"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        values = self._values
+        values = self._step_values
         if values is None:
             inputs = self._get_inputs(self)
         else:                                              # the pull, inlined: this is every step

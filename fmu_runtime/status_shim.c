@@ -134,6 +134,11 @@
  * 11. Status calls. The shim answers fmi2Get*Status itself (the export library answers fmi2Error
  *    to each, which would put the instance into state error), in the states the standard allows.
  *
+ * 12. The shim's own doStep. For an FmuShell that shares its values the shim calls the slave's
+ *    do_step itself and moves the shared values to and from its attributes in C, instead of
+ *    pythonfmu's fmi2DoStep and FmuShell's Python doing so (described where it does, before
+ *    before_new_slave() below).
+ *
  * Everything else is passed through unchanged. Built by cosim/build.py with the system C
  * compiler; binaries/linux64 only.
  */
@@ -144,6 +149,7 @@
 #include <link.h>
 #include <libgen.h>
 #include <limits.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -257,9 +263,14 @@ typedef struct Instance {
     fmi2ValueReference *value_vrs;   /* ... the value reference of each slot */
     char *value_kinds;   /* ... and its type: 'R'eal, 'I'nteger, 'B'oolean */
     size_t n_values, n_inputs;
+    size_t n_stepped;    /* ... the first n_stepped slots are those a doStep may change (Real inputs, outputs, locals) */
     int *slot_of[3];     /* by type (Real, Integer, Boolean): the slot of a value reference below n_slot_of, or -1 */
     size_t n_slot_of[3];
     int shared;          /* the Python slave shares the values: the shim serves them */
+    void *step_self;     /* 12. the Python slave, if the shim steps it itself (else NULL), */
+    void *step_fn;       /* ... its do_step, */
+    void **step_names;   /* ... the attribute name of each of the first n_stepped slots, */
+    void *step_log;      /* ... and its queue of log messages */
     fmi2Component handle; /* 2. what the host holds: never the same for two instantiations (new_handle) */
     int busy;            /* 10. calls in progress on it (atomic; raised under the lock while it is in use) */
     int time_known;      /* 11. last_time is the end of the last step that succeeded (or the start time) */
@@ -1053,7 +1064,7 @@ static void free_slots(Instance *inst) {
         inst->slot_of[k] = NULL;
         inst->n_slot_of[k] = 0;
     }
-    inst->n_values = inst->n_inputs = 0;
+    inst->n_values = inst->n_inputs = inst->n_stepped = 0;
 }
 
 /* The slots of inst's shared values from its variables: each Real input (not constant), then each
@@ -1067,7 +1078,7 @@ static void free_slots(Instance *inst) {
 static void make_slots(Instance *inst) {
     const char *mode = getenv("COSIM_SHIM_VALUES");
     int real_io_only = mode && strcmp(mode, "io") == 0;
-    size_t n = 0, n_in = 0, top[3] = {0, 0, 0};
+    size_t n = 0, n_in = 0, n_out = 0, top[3] = {0, 0, 0};
     for (size_t i = 0; i < inst->n_vars; i++) {          /* sorted by type and value reference */
         const Variable *v = &inst->vars[i];
         int k = kind_index(v->type), group = slot_group(v, real_io_only);
@@ -1076,6 +1087,7 @@ static void make_slots(Instance *inst) {
         if (v->vr + 1 > top[k]) top[k] = v->vr + 1;
         if (group < 0) continue;
         n_in += group == 0;
+        n_out += group == 1;
         n++;
     }
     if (!n) return;
@@ -1106,6 +1118,7 @@ static void make_slots(Instance *inst) {
     }
     inst->n_values = n;
     inst->n_inputs = n_in;
+    inst->n_stepped = n_in + n_out;
 }
 
 /* The slot of the variable of this type and value reference, -1 if it has none. */
@@ -1147,9 +1160,21 @@ static struct {
     const char *(*utf8)(PyRef);                    /* PyUnicode_AsUTF8: NULL (an exception) for no str */
     double (*as_double)(PyRef);                    /* PyFloat_AsDouble: -1.0 and an exception for no number */
     PyRef (*error)(void);                          /* PyErr_Occurred */
+    /* those of 12. (the shim's own doStep) */
+    void (*incref)(PyRef);                         /* Py_IncRef */
+    PyRef (*from_double)(double);                  /* PyFloat_FromDouble */
+    PyRef (*get_attr)(PyRef, PyRef);               /* PyObject_GetAttr */
+    int (*set_attr)(PyRef, PyRef, PyRef);          /* PyObject_SetAttr */
+    PyRef (*call_args)(PyRef, ...);                /* PyObject_CallFunctionObjArgs */
+    ssize_t (*size)(PyRef);                        /* PyObject_Size: -1 and an exception for no sized object */
+    ssize_t (*tuple_size)(PyRef);                  /* PyTuple_Size: -1 and an exception for no tuple */
+    PyRef (*tuple_item)(PyRef, ssize_t);           /* PyTuple_GetItem: borrowed */
+    void (*fetch)(PyRef *, PyRef *, PyRef *);      /* PyErr_Fetch */
+    PyRef (*repr)(PyRef);                          /* PyObject_Repr */
 } api;
 static pthread_once_t api_once = PTHREAD_ONCE_INIT;
 static int api_ok = 0;
+static int direct_ok = 0;                          /* the calls of 12. are there too */
 
 static void api_lookup(void) {
     pthread_once(&py_once, py_lookup);
@@ -1171,6 +1196,18 @@ static void api_lookup(void) {
     api_ok = py.ensure && api.sys_get && api.dict_get && api.dict_del && api.from_ulong && api.thread_id &&
              api.call && api.call_method && api.memory && api.is_true && api.decref && api.clear &&
              api.dict_get_string && api.utf8 && api.as_double && api.error;
+    *(void **)&api.incref = dlsym(RTLD_DEFAULT, "Py_IncRef");
+    *(void **)&api.from_double = dlsym(RTLD_DEFAULT, "PyFloat_FromDouble");
+    *(void **)&api.get_attr = dlsym(RTLD_DEFAULT, "PyObject_GetAttr");
+    *(void **)&api.set_attr = dlsym(RTLD_DEFAULT, "PyObject_SetAttr");
+    *(void **)&api.call_args = dlsym(RTLD_DEFAULT, "PyObject_CallFunctionObjArgs");
+    *(void **)&api.size = dlsym(RTLD_DEFAULT, "PyObject_Size");
+    *(void **)&api.tuple_size = dlsym(RTLD_DEFAULT, "PyTuple_Size");
+    *(void **)&api.tuple_item = dlsym(RTLD_DEFAULT, "PyTuple_GetItem");
+    *(void **)&api.fetch = dlsym(RTLD_DEFAULT, "PyErr_Fetch");
+    *(void **)&api.repr = dlsym(RTLD_DEFAULT, "PyObject_Repr");
+    direct_ok = api_ok && api.incref && api.from_double && api.get_attr && api.set_attr && api.call_args &&
+                api.size && api.tuple_size && api.tuple_item && api.fetch && api.repr;
 }
 
 /* True if the Python C API is there and Python is initialised: the GIL can be taken. */
@@ -1195,20 +1232,152 @@ static PyRef take_new_slave(void) {
     return slave;
 }
 
+/* 12. The shim's own doStep. pythonfmu's export library enters Python at every fmi2DoStep through
+ * PyObject_CallMethod with a format string, and then hands the slave's queued log messages to the
+ * logger, and FmuShell.do_step pulls the inputs from the shared values and pushes what a step changes
+ * back in Python. For a slave that accepts it (an FmuShell whose do_step is FmuShell's own, and whose
+ * first n_stepped slots are attributes of the variable table) the shim does all of that itself: the
+ * host's inputs into the slave's attributes, one call of its do_step(t, h) (True: fmi2OK, False:
+ * fmi2Discard, as the export library maps them), the inputs, outputs and locals back into the shared
+ * values (one that is no number as nan, as FmuShell._push does), under the GIL as the export library
+ * takes it. Queued messages, which FmuShell logs when it refuses a step or its model fails, are handed
+ * to the logger by the export library still: the shim then makes it an fmi2GetInteger of no variable,
+ * after which the export library passes on the queue as after every call of its own. An exception out
+ * of do_step (only a BaseException such as KeyboardInterrupt escapes FmuShell's) is fmi2Fatal with
+ * its repr, as in the export library. COSIM_SHIM_STEP=pythonfmu in the environment at fmi2Instantiate
+ * leaves every doStep to the export library (to measure the difference: benchmarks/bench.py). */
+
+/* Drop the shim's references to the slave of 12. (before a new slave, and with the record). */
+static void drop_direct(Instance *inst) {
+    if (!inst->step_fn) return;
+    if (python_ready()) {                          /* never after Python is finalised */
+        int gil = py.ensure();
+        for (size_t i = 0; i < inst->n_stepped; i++) api.decref(inst->step_names[i]);
+        api.decref(inst->step_fn);
+        api.decref(inst->step_log);
+        api.decref(inst->step_self);
+        py.release(gil);
+    }
+    free(inst->step_names);
+    inst->step_names = NULL;
+    inst->step_fn = inst->step_log = inst->step_self = NULL;
+}
+
+/* Keep what _share_values returned for 12.: (do_step, the attribute names of the first n_stepped
+ * slots, the log queue). 1 if kept; 0 if it is such a tuple the shim cannot use; -1 if it is no tuple
+ * (True or False: the slave steps through the export library). Called with the GIL. */
+static int take_direct(Instance *inst, PyRef slave, PyRef taken) {
+    if (api.tuple_size(taken) < 0) {
+        api.clear();
+        return -1;
+    }
+    PyRef fn = api.tuple_size(taken) == 3 ? api.tuple_item(taken, 0) : NULL;
+    PyRef names = fn ? api.tuple_item(taken, 1) : NULL, queue = fn ? api.tuple_item(taken, 2) : NULL;
+    void **held = names && api.tuple_size(names) == (ssize_t)inst->n_stepped ?
+                  calloc(inst->n_stepped ? inst->n_stepped : 1, sizeof *held) : NULL;
+    for (size_t i = 0; held && i < inst->n_stepped; i++) {
+        held[i] = api.tuple_item(names, (ssize_t)i);
+        if (!api.utf8(held[i])) {                  /* no str */
+            free(held);
+            held = NULL;
+        }
+    }
+    api.clear();
+    if (!held) return 0;
+    for (size_t i = 0; i < inst->n_stepped; i++) api.incref(held[i]);
+    api.incref(fn);
+    api.incref(queue);
+    api.incref(slave);
+    inst->step_names = held;
+    inst->step_fn = fn;
+    inst->step_log = queue;
+    inst->step_self = slave;
+    return 1;
+}
+
+/* The pending Python exception as "what raised REPR" into out (the exception is cleared). */
+static void exception_text(char *out, size_t cap, const char *what) {
+    PyRef type = NULL, value = NULL, trace = NULL;
+    api.fetch(&type, &value, &trace);
+    PyRef repr = value ? api.repr(value) : type ? api.repr(type) : NULL;
+    const char *text = repr ? api.utf8(repr) : NULL;
+    snprintf(out, cap, "%s raised %s", what, text ? text : "an exception that cannot be shown");
+    api.decref(repr);
+    api.decref(trace);
+    api.decref(value);
+    api.decref(type);
+    api.clear();
+}
+
+/* fmi2DoStep of 12. (the caller has begun the call). */
+static fmi2Status direct_step(Instance *inst, double t, double h) {
+    char problem[1024] = "";
+    int gil = py.ensure();
+    for (size_t i = 0; i < inst->n_inputs && !problem[0]; i++) {
+        PyRef x = api.from_double(inst->values[i]);
+        if (!x || api.set_attr(inst->step_self, inst->step_names[i], x) < 0)
+            exception_text(problem, sizeof problem, "setting an input");
+        api.decref(x);
+    }
+    fmi2Status status = fmi2OK;
+    if (!problem[0]) {
+        PyRef at = api.from_double(t), step = at ? api.from_double(h) : NULL;
+        PyRef result = step ? api.call_args(inst->step_fn, at, step, NULL) : NULL;
+        int ok = result ? api.is_true(result) : -1;
+        if (ok < 0) exception_text(problem, sizeof problem, "do_step");
+        status = ok > 0 ? fmi2OK : fmi2Discard;
+        api.decref(result);
+        api.decref(step);
+        api.decref(at);
+    }
+    for (size_t i = 0; i < inst->n_stepped; i++) {
+        PyRef x = api.get_attr(inst->step_self, inst->step_names[i]);
+        double value = x ? api.as_double(x) : 0.0;
+        if (!x || api.error()) {
+            api.clear();
+            value = NAN;
+        }
+        api.decref(x);
+        inst->values[i] = value;
+    }
+    ssize_t queued = api.size(inst->step_log);
+    if (queued < 0) api.clear();
+    py.release(gil);
+    if (queued && fmi2GetInteger_real()) fmi2GetInteger_real()(inst->real, NULL, 0, NULL);   /* the messages */
+    if (!problem[0]) return status;
+    char text[1200], at[32];
+    for (int digits = 1; digits <= 17; digits++) {   /* the shortest that reads back as t, as Python's repr */
+        snprintf(at, sizeof at, "%.*g", digits, t);
+        if (strtod(at, NULL) == t) break;
+    }
+    snprintf(text, sizeof text, "fmi2DoStep at t = %s s: the FMU's %s", at, problem);
+    if (inst->worst < fmi2Fatal) {
+        inst->worst = fmi2Fatal;
+        copy_text(inst->worst_text, sizeof inst->worst_text, text);
+    }
+    if (inst->host.logger)
+        inst->host.logger(inst->host.componentEnvironment, inst->name, fmi2Fatal, "logStatusFatal", "%s", text);
+    return fmi2Fatal;
+}
+
 /* Before the export library makes a new Python slave for inst (fmi2Instantiate, fmi2Reset): the
  * shim stops serving the old one's values and forgets any slave made earlier on this thread. */
 static void before_new_slave(Instance *inst) {
     inst->shared = 0;
+    drop_direct(inst);
     if (!inst->n_values || !python_ready()) return;
     int gil = py.ensure();
     api.decref(take_new_slave());
     py.release(gil);
 }
 
-/* After the export library made a new Python slave for inst: offer it the values (9. above). */
+/* After the export library made a new Python slave for inst: offer it the values (9. above), and
+ * to step it (12. above). */
 static void after_new_slave(Instance *inst) {
     inst->shared = 0;
     if (!inst->n_values || !python_ready()) return;
+    const char *mode = getenv("COSIM_SHIM_STEP");
+    int direct = direct_ok && !(mode && strcmp(mode, "pythonfmu") == 0);
     int gil = py.ensure();
     PyRef slave = take_new_slave();
     PyRef values = slave ? api.memory((char *)inst->values, (ssize_t)(inst->n_values * sizeof *inst->values),
@@ -1216,8 +1385,13 @@ static void after_new_slave(Instance *inst) {
     PyRef vrs = values ? api.memory((char *)inst->value_vrs, (ssize_t)(inst->n_values * sizeof *inst->value_vrs),
                                     PY_BUF_READ) : NULL;
     PyRef kinds = vrs ? api.memory(inst->value_kinds, (ssize_t)inst->n_values, PY_BUF_READ) : NULL;
-    PyRef taken = kinds ? api.call_method(slave, "_share_values", "OOO", values, vrs, kinds) : NULL;
-    inst->shared = taken && api.is_true(taken) == 1;
+    PyRef taken = kinds ? api.call_method(slave, "_share_values", "OOOi", values, vrs, kinds, direct) : NULL;
+    int kept = taken && direct ? take_direct(inst, slave, taken) : -1;
+    if (kept == 0) {                               /* a tuple the shim cannot use: Python pushes after all */
+        api.decref(taken);
+        taken = api.call_method(slave, "_share_values", "OOOi", values, vrs, kinds, 0);
+    }
+    inst->shared = kept == 1 || (taken && api.is_true(taken) == 1);
     api.decref(taken);
     api.decref(kinds);
     api.decref(vrs);
@@ -1307,6 +1481,7 @@ static void free_states(Instance *inst) {
 
 /* Free the shim's record of an instance (not the export library's). */
 static void free_record(Instance *inst) {
+    drop_direct(inst);
     set_categories(inst, 0, NULL);
     free_variables(inst);
     free_slots(inst);
@@ -1605,7 +1780,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     BEGIN(K_fmi2DoStep);
     fmi2DoStep_t f = fmi2DoStep_real();
     if (!f) return missing(inst, K_fmi2DoStep);
-    fmi2Status status = f(R, t, h, noSetPrior);
+    fmi2Status status = inst->step_fn ? direct_step(inst, t, h) : f(R, t, h, noSetPrior);   /* 12. above */
     if (status == fmi2Discard && inst->worst >= fmi2Error) status = fmi2Error;   /* the model's error: 1. above */
     status = finish(inst, K_fmi2DoStep, status, 0, STEP_COMPLETE);
     if (status <= fmi2Warning) set_time(inst, 1, t + h);

@@ -32,6 +32,21 @@ class Fatal(FmuShell):
         raise RuntimeError("raised into pythonfmu on purpose")
 '''
 
+#: a test FMU on FmuShell's own do_step whose model lets an exception escape it (no Exception: FmuShell
+#: turns those into fmi2Error), so that it reaches the shim, which steps such an FMU itself
+ESCAPING_FMU = '''"""An FMU whose model raises a KeyboardInterrupt out of FmuShell.do_step (test of the status shim)."""
+from fmu_runtime.fmu_base import FmuShell, input_, output
+
+
+class Escaping(FmuShell):
+    variables = (input_("u", 0.0, "", "input"), output("y", 0.0, "", "the input"))
+
+    def step(self, t, h):
+        if t > 0.0:
+            raise KeyboardInterrupt("pressed in the model on purpose")
+        self.y = self.u
+'''
+
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
@@ -43,7 +58,9 @@ def fmus(tmp_path_factory):
     (root / "shimtest").mkdir()
     (root / "shimtest" / "__init__.py").write_text("")
     (root / "shimtest" / "fatal_fmu.py").write_text(FATAL_FMU)
+    (root / "shimtest" / "escaping_fmu.py").write_text(ESCAPING_FMU)
     paths["Fatal"] = build_fmu(FmuSource("Fatal", "shimtest/fatal_fmu.py", root=root), out)
+    paths["Escaping"] = build_fmu(FmuSource("Escaping", "shimtest/escaping_fmu.py", root=root), out)
     return paths
 
 
@@ -88,6 +105,21 @@ def test_a_fatal_message_gets_the_standard_category_and_only_fmi2FreeInstance_is
         assert "; fmi2DoStep returned fmi2Fatal: Fatal py exception encountered" in message
     assert len(refused) == 5
     assert all(d[1:] == ["probe", "logStatusError"] for d in out["detail"][1:])
+
+
+def test_an_exception_escaping_the_do_step_the_shim_calls_is_fmi2fatal_naming_it_and_the_time(fmus):
+    """The shim calls FmuShell's do_step itself: an exception out of it (a KeyboardInterrupt in the model)
+    is fmi2Fatal with the exception's repr and the step's time, and only fmi2FreeInstance is allowed
+    after it."""
+    out = probe(fmus["Escaping"], {"steps": [{"h": 1e-3, "inputs": {"u": 2.5}, "repeat": 2}],
+                                   "calls": [["getReal", [1]], ["doStep"], ["freeInstance"]]},
+                env={"PYTHONMALLOC": "debug"})
+    assert out["steps"] == ["ok", "fatal"]
+    assert out["detail"][0] == ["fatal", "probe", "logStatusFatal"]
+    assert out["log"][0][1] == ("fmi2DoStep at t = 0.001 s: the FMU's do_step raised "
+                                "KeyboardInterrupt('pressed in the model on purpose')")
+    assert out["calls"] == ["error", "error", "ok"] and out["values"] == []
+    assert messages(out)[1].startswith("fmi2GetReal is not allowed in state fatal (")
 
 
 def test_every_message_has_an_instance_name_and_a_category(fmus):

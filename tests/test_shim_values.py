@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import gc
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
@@ -259,6 +261,45 @@ def test_gets_of_parameters_locals_integers_and_booleans_do_not_enter_python(sta
     sets = {"m_load": 3.0, "encoder_cpr": 4096, "quantize": False}
     got, stepped, entered = _not_entered(f, "belt_not_entered", sets, {"m_load": 3.0, "substeps": 1})
     assert got == sets and stepped == {"m_load": 3.0, "substeps": 1} and entered == []
+
+
+def _stepped(f: Fmu, name: str):
+    """One doStep of ``f`` (u = 0.5) by fmpy, profiled: the (file, function) of each Python call it made,
+    the Real and Integer values served after it, and those the slave holds."""
+    s, vr, _ = _instance(f, name)
+    py = _slave(name)
+    s.exitInitializationMode()
+    s.setReal([vr["u"]], [0.5])
+    calls = []
+    sys.setprofile(lambda frame, event, arg: event == "call" and calls.append(
+        (Path(frame.f_code.co_filename).name, frame.f_code.co_name)))
+    try:
+        s.doStep(0.0, H)
+    finally:
+        sys.setprofile(None)
+    served = s.getReal([vr[n] for n in ("u", "y", "v", "a")]) + s.getInteger([vr["steps"]])
+    held = [py.u, py.y, py.v, py.a, py.steps]
+    s.terminate()
+    s.fmi2FreeInstance(s.component)
+    return calls, served, held
+
+
+def test_the_shim_makes_the_dostep_and_python_runs_only_the_fmus_do_step(stage, tmp_path, monkeypatch):
+    """The shim steps an FmuShell itself (status_shim.c, 12.): fmi2DoStep calls its do_step once, and
+    neither FmuShell's push nor its pull of the shared values runs; the input set before the step is
+    the one the model stepped with, and what is served after it is what the model holds. With
+    COSIM_SHIM_STEP=pythonfmu pythonfmu's export library steps it and FmuShell pushes the values
+    itself: the same values."""
+    f = Fmu(stage, tmp_path / "stage")
+    calls, served, held = _stepped(f, "stepped_by_shim")
+    shell = [function for file, function in calls if file == "fmu_base.py"]
+    assert shell.count("do_step") == 1 and not {"_push", "_pull"} & set(shell), calls
+    assert ("tunable_stage_fmu.py", "step") in calls
+    assert served == held and held[0] == 0.5 and held[4] == 1 and held[1] != 0.0
+    monkeypatch.setenv("COSIM_SHIM_STEP", "pythonfmu")
+    calls, served_by_pythonfmu, _ = _stepped(f, "stepped_by_pythonfmu")
+    assert ("fmu_base.py", "_push") in calls
+    assert served_by_pythonfmu == served
 
 
 # --- an exception in the model's code is fmi2Error ------------------------------------------
