@@ -514,3 +514,23 @@ def test_an_unknown_name_says_what_kind_of_variable_was_wanted(fmus):
         Master({"BeltDrive": fmus["BeltDrive"]}, [("BeltDrive.yy", "BeltDrive.i_ref")])
     with pytest.raises(ConfigurationError, match=r"BeltDrive has no variable 'nothing'"):
         Master({"BeltDrive": fmus["BeltDrive"]}, record=["BeltDrive.nothing"])
+
+
+def test_the_masters_fmus_have_their_fmi_functions_typed_as_fmpy_types_them(fmus, tmp_path):
+    """The master's FMU2TypedSlave types each FMU's FMI functions from a table made once per process,
+    not from fmpy's signatures at every instantiation: the same names, argument names and types and
+    result types as fmpy's own FMU2Slave gives, for a first FMU and for every one after it."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.master.opening import FMU2TypedSlave
+
+    def typed(cls, name):
+        md = read_model_description(str(fmus[name]))
+        slave = cls(guid=md.guid, unzipDirectory=extract(str(fmus[name]), str(tmp_path / f"{cls.__name__}{name}")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        return {n: (f.argnames, f.argtypes, f.restype) for n, f in slave._functions.items()}
+
+    for name in ("Trajectory", "BeltDrive"):
+        fmpys = typed(FMU2Slave, name)
+        assert typed(FMU2TypedSlave, name) == fmpys and len(fmpys) >= 30

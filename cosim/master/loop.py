@@ -58,7 +58,7 @@ from cosim.master.initialisation import (
     INIT_ATOL, INIT_RTOL, INIT_SWEEPS, _change, _settled, _strongly_connected, initial_dependencies
 )
 from cosim.master.messages import _STATUS, _Logger, _callbacks
-from cosim.master.opening import _is_pythonfmu, _open_fmu
+from cosim.master.opening import FMU2TypedSlave, _is_pythonfmu, _open_fmu
 from cosim.master.result import Result
 from cosim.master.stepper import _CALLS, _DiscretePlan, _Failure, _Plan, _Strings, _TextPlan, native_stepper
 from cosim.master.variables import (
@@ -785,8 +785,8 @@ class Master:
         self._callbacks = cb = _callbacks(self._logger)
         for comp in self.components.values():
             md = comp.md
-            comp.slave = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
-                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+            comp.slave = FMU2TypedSlave(guid=md.guid, unzipDirectory=self._unzip[comp.path],
+                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
             self._call(comp, "fmi2Instantiate", start_time,
                        lambda s=comp.slave: s.instantiate(callbacks=cb, loggingOn=True))
             self._call(comp, "fmi2SetupExperiment", start_time,

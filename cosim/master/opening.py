@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
 
 from cosim.archives import check_archive
 from cosim.errors import ConfigurationError
@@ -50,6 +51,30 @@ def _skip_native_finalisers_at_exit() -> None:
 
 if sys.platform.startswith("linux"):
     _skip_native_finalisers_at_exit()
+
+class FMU2TypedSlave(FMU2Slave):
+    """fmpy's FMU2Slave, its FMI functions typed from a table made once per process.
+
+    fmpy types the functions of every new FMU2Slave from the signatures of its methods
+    (``inspect.signature`` of each, 3-4 ms an FMU, at every instantiation of a run); the types
+    are those of the class, the same for every FMU, so here they are read once and then given to
+    each FMU's functions as fmpy gives them (``argnames``, ``argtypes``, ``restype``). The class
+    name starts with FMU2: fmpy picks the FMI version's functions by it.
+    """
+
+    _types: list[tuple[str, list, list, Any]] = []
+
+    def _loadFunctions(self) -> None:
+        if not FMU2TypedSlave._types:
+            super()._loadFunctions()
+            FMU2TypedSlave._types = [(name, f.argnames, f.argtypes, f.restype)
+                                     for name, f in self._functions.items()]
+            return
+        for name, argnames, argtypes, restype in FMU2TypedSlave._types:
+            f = getattr(self.dll, name)
+            f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+            self._functions[name] = f
+
 
 _EXTRACTED: dict[tuple, tuple[str, Any]] = {}   # (path, mtime, size, inode) -> (unzip folder, model description)
 _EXTRACT_ROOT: list[str] = []                   # this process's own folder, where the FMU cache cannot be written
