@@ -7,6 +7,8 @@ each row's ratio to the model-code floor and its real-time factor. The whole loo
 
 (a)  our master over the built FMUs, recording every step as ``cosim run`` does;
 (a') the same recording every 10th step (``--output-interval 1e-3``);
+(a0) the same as (a) with ``COSIM_SHIM_STEP=pythonfmu``: each doStep through pythonfmu's export library,
+     FmuShell moving the shared values in Python (as before the status shim made doStep itself);
 (b)  the same FMU classes called directly in one Python loop, no FMI: the floor for this model
      code (their ``do_step`` and attributes, nothing recorded);
 (c)  the loop a user writes first: fmpy's FMU2Slave with list-based getReal/setReal per variable,
@@ -486,13 +488,18 @@ def experiment_table(name, args, oms_python):
     paths = ensure_built(sorted(set(exp.fmus.values())))
     n, h, comp = round(exp.stop_time / exp.step), exp.step, plant(exp)
     skip = set(args.skip)
-    keys = ("a", "a10", "b", "b1", "c", "d", "f1", "i", "p", "p0")
+    keys = ("a", "a0", "a10", "b", "b1", "c", "d", "f1", "i", "p", "p0")
     times = {k: [] for k in keys}
     work = tempfile.TemporaryDirectory(prefix="bench_c_hosts_")
     hosts = CHosts.make(Path(work.name), name) if "chost" not in skip or "pervar" not in skip else None
     c_runs, m_calls, m_alone = [], [], []
     for _ in range(args.repeat):                      # interleaved, so drifts in load hit all alike
         times["a"].append(run_master(exp, paths)[0])
+        os.environ["COSIM_SHIM_STEP"] = "pythonfmu"           # read by the status shim at fmi2Instantiate
+        try:
+            times["a0"].append(run_master(exp, paths)[0])
+        finally:
+            del os.environ["COSIM_SHIM_STEP"]
         m = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=10)
         t0 = time.perf_counter()
@@ -544,6 +551,7 @@ def experiment_table(name, args, oms_python):
     print(f"  {'':50s} {'us/step':>22s} {'/floor':>7s} {'x real':>9s}")
     print("  the whole loop (floor: (b))")
     print(_row("(a)  our master, recording every step", med["a"], n, floor, h))
+    print(_row("(a0) the same, doStep through pythonfmu", med["a0"], n, floor, h, "COSIM_SHIM_STEP=pythonfmu"))
     print(_row("(a') our master, recording every 10th step", med["a10"], n, floor, h, "--output-interval 1e-3"))
     print(_row("(b)  model code, no FMI", med["b"], n, floor, h))
     print(_row("(c)  fmpy, per-variable lists", med["c"], n, floor, h))
