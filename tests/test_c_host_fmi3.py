@@ -22,16 +22,20 @@ from tests.test_c_fmus3 import fmus3  # noqa: F401  (the module fixture that bui
 HERE = Path(__file__).resolve().parent
 
 
-@pytest.fixture(scope="module")
-def fmi3_host(tmp_path_factory):
+def compile_fmi3_host(source: str, exe: Path) -> Path:
+    """``tests/c_host/SOURCE``, written against fmpy's FMI 3.0 headers, compiled into ``exe``."""
     cc = compiler()
     if cc is None:
-        _cannot_build("no C compiler ($CC, gcc or cc) on PATH: the FMI 3.0 C host cannot be built")
-    exe = tmp_path_factory.mktemp("fmi3_host") / "fmi3_host"
+        _cannot_build(f"no C compiler ($CC, gcc or cc) on PATH: {source} cannot be built")
     done = subprocess.run([cc, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{fmi2_headers()}", "-o", str(exe),
-                           str(HERE / "c_host" / "fmi3_host.c"), "-ldl"], capture_output=True, text=True)
+                           str(HERE / "c_host" / source), "-ldl", "-lpthread"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return exe
+
+
+@pytest.fixture(scope="module")
+def fmi3_host(tmp_path_factory):
+    return compile_fmi3_host("fmi3_host.c", tmp_path_factory.mktemp("fmi3_host") / "fmi3_host")
 
 
 @pytest.fixture(scope="module")
