@@ -115,5 +115,6 @@ def test_freed_and_foreign_fmu_states_and_short_buffers_are_refused_and_the_inst
 def test_a_host_that_unloads_and_loads_the_library_again_gets_new_handles_and_the_old_one_is_refused(host, belt):
     out, err = run(host, belt, "reload", 4)
     assert out == [f"round {k} -> a handle 0 0 0" for k in range(4)] + [
-        "the first round's handle -> 3", "the first round's handle freed again"]
+        "loaded again -> a handle 0", "the first round's handle -> 3",
+        "the first round's handle freed again; the live one -> 0"]
     assert err == [f"fmi3DoStep: {NOT_IN_USE}", f"fmi3FreeInstance: {NOT_IN_USE}"]

@@ -12,7 +12,8 @@
  *   state IN OUT            a freed FMU state used again, the state of another instance, a short
  *                           serialisation buffer and truncated bytes: "WHAT -> S"
  *   reload N                N rounds of dlopen, instantiate, step, free and dlclose of the FMU's
- *                           library, then the first round's handle used: "round K -> S S S S"
+ *                           library, then the first round's handle used while a new instance is
+ *                           live: "round K -> S S S S"
  *
  * IN and OUT are value references of a Float64 input and output. Every line goes to stdout, each
  * message the logger gets as "log S MESSAGE". Exit 0 if the scenario ran to its end, 2 on bad usage.
@@ -288,9 +289,13 @@ static int reload(int rounds)
         dlclose(lib);
     }
     open_library();
+    fmi3Instance now = make("reloaded");
+    int s = initialise(now);
+    say("loaded again -> %s %d", now == first ? "the first handle" : "a handle", s);
     say("the first round's handle -> %d", step(first, 0.0, 1e-4));
     F.FreeInstance(first);
-    say("the first round's handle freed again");
+    say("the first round's handle freed again; the live one -> %d", step(now, 0.0, 1e-4));
+    F.FreeInstance(now);
     return 0;
 }
 
