@@ -9,6 +9,8 @@ each row's ratio to the model-code floor and its real-time factor. The whole loo
 (a') the same recording every 10th step (``--output-interval 1e-3``);
 (a0) the same as (a) with ``COSIM_SHIM_STEP=pythonfmu``: each doStep through pythonfmu's export library,
      FmuShell moving the shared values in Python (as before the status shim made doStep itself);
+(a3) the same as (a) over the FMI 3.0 builds (``cosim build --fmi 3``: the FMI 3.0 front over the FMI
+     2.0 build inside each FMU; our master steps them through its FMI 3.0 adapter);
 (b)  the same FMU classes called directly in one Python loop, no FMI: the floor for this model
      code (their ``do_step`` and attributes, nothing recorded);
 (c)  the loop a user writes first: fmpy's FMU2Slave with list-based getReal/setReal per variable,
@@ -63,6 +65,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cosim.fmus.build import ensure_built  # noqa: E402
+from cosim.fmus.fmi3 import ensure_built3  # noqa: E402
 from cosim.fmus.sources import FMU_SOURCES  # noqa: E402
 from cosim.systems.experiments import EXPERIMENTS, get_experiment  # noqa: E402
 from cosim.master.loop import Master
@@ -500,9 +503,10 @@ def experiment_table(name, args, oms_python):
     exp = replace(get_experiment(name), stop_time=args.stop_time)
     full = get_experiment(name).stop_time
     paths = ensure_built(sorted(set(exp.fmus.values())))
+    paths3 = ensure_built3(sorted(set(exp.fmus.values())))     # their FMI 3.0 builds, for row (a3)
     n, h, comp = round(exp.stop_time / exp.step), exp.step, plant(exp)
     skip = set(args.skip)
-    keys = ("a", "a0", "a10", "b", "b1", "c", "d", "f1", "i", "p", "p0")
+    keys = ("a", "a0", "a3", "a10", "b", "b1", "c", "d", "f1", "i", "p", "p0")
     times = {k: [] for k in keys}
     work = tempfile.TemporaryDirectory(prefix="bench_c_hosts_")
     hosts = CHosts.make(Path(work.name), name) if "chost" not in skip or "pervar" not in skip else None
@@ -514,6 +518,7 @@ def experiment_table(name, args, oms_python):
             times["a0"].append(run_master(exp, paths)[0])
         finally:
             del os.environ["COSIM_SHIM_STEP"]
+        times["a3"].append(run_master(exp, paths3)[0])
         m = Master({c: paths[f] for c, f in exp.fmus.items()}, exp.connections, parameters=exp.parameters,
                    step=exp.step, algorithm=exp.algorithm, order=exp.order, record_every=10)
         t0 = time.perf_counter()
@@ -566,6 +571,7 @@ def experiment_table(name, args, oms_python):
     print("  the whole loop (floor: (b))")
     print(_row("(a)  our master, recording every step", med["a"], n, floor, h))
     print(_row("(a0) the same, doStep through pythonfmu", med["a0"], n, floor, h, "COSIM_SHIM_STEP=pythonfmu"))
+    print(_row("(a3) the same, the FMI 3.0 builds", med["a3"], n, floor, h, "cosim build --fmi 3"))
     print(_row("(a') our master, recording every 10th step", med["a10"], n, floor, h, "--output-interval 1e-3"))
     print(_row("(b)  model code, no FMI", med["b"], n, floor, h))
     print(_row("(c)  fmpy, per-variable lists", med["c"], n, floor, h))
