@@ -145,7 +145,8 @@ _SETTLED_S = 2.0                        # a file changed more recently is read a
 
 
 def _read_identity(path: Path) -> tuple[str, bool] | None:
-    """(guid, built by this project) of an FMU file; None if it is not a readable FMU.
+    """(guid, built by this project) of an FMU file (an FMI 3.0 FMU's instantiationToken as its guid);
+    None if it is not a readable FMU.
 
     Reading it tests every entry's CRC (``zipfile.testzip``), about 10 ms an FMU; the answer for
     a readable FMU is kept in ``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmu_identities.json`` by
@@ -170,7 +171,7 @@ def _read_identity(path: Path) -> tuple[str, bool] | None:
             ours = root.get("generationTool", "").startswith(TOOL_NAME + " ") or _EARLIER_BUILD_MARK in z.namelist()
     except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError, EOFError, ValueError):
         return None
-    identity = root.get("guid", ""), ours
+    identity = root.get("guid") or root.get("instantiationToken", ""), ours
     if time.time_ns() - st.st_ctime_ns > _SETTLED_S * 1e9:
         _IDENTITIES.put(key, list(identity))
     return identity

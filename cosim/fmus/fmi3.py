@@ -169,16 +169,6 @@ def model_description3(xml2: bytes, token: str) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def _read_token(path: Path) -> tuple[str, bool] | None:
-    """(instantiationToken, built by this project) of an FMI 3.0 FMU file; None if unreadable."""
-    try:
-        with zipfile.ZipFile(path) as z:
-            root = ET.fromstring(z.read("modelDescription.xml"))
-    except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError, EOFError, ValueError):
-        return None
-    return root.get("instantiationToken", ""), root.get("generationTool", "").startswith(build.TOOL_NAME + " ")
-
-
 def _fmi2_build(source: build.FmuSource, fmi2_dir: Path | str | None, tmp: str) -> Path:
     """The FMI 2.0 build of source: the one in ``fmi2_dir`` if this project built it from the same
     sources, else a new one in ``tmp``."""
@@ -200,7 +190,7 @@ def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     target = fmu3_path(source.name, out)
-    known = _read_token(target) if target.exists() else None
+    known = build._read_identity(target) if target.exists() else None
     if known is not None and not known[1]:
         raise FileExistsError(f"{target} is an FMU that this project did not build: it is kept as it is "
                               "(move it away, or build into another folder with --out)")
@@ -228,7 +218,7 @@ def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> bo
     """True if the FMI 3.0 FMU is missing, unreadable, or built from other sources; never for a
     file this project did not build."""
     source = build._source(name)
-    known = _read_token(fmu3_path(source.name, out))
+    known = build._read_identity(fmu3_path(source.name, out))
     if known is None:
         return True
     token, ours = known
@@ -244,7 +234,7 @@ def build_all3(out: Path | str = DEFAULT_OUT3, names=None, fmi2_dir: Path | str 
     built, kept = [], []
     for n in names or build.FMU_SOURCES:
         target = fmu3_path(build._source(n).name, out)
-        known = _read_token(target) if target.exists() else None
+        known = build._read_identity(target) if target.exists() else None
         if known is not None and not known[1]:
             kept.append(target)
         else:

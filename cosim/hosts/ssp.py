@@ -32,7 +32,6 @@ import errno
 import json
 import re
 import zipfile
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -44,7 +43,7 @@ from cosim.errors import ConfigurationError
 from cosim.systems.experiments import Experiment, load_ssp
 from cosim.hosts.libcosim import libcosim_classes, record_libcosim, step_ns
 from cosim.hosts.system import HostError, System, load_system, value_text
-from cosim.master.fmi3 import LOOP_TYPE, is_fmi3, loop_variables, refusal
+from cosim.master.fmi3 import refusal
 from cosim.master.result import Result
 from cosim.systems.ssp_cache import (SSP_CACHE_LIMIT, clear_ssp_cache, ssp_cache_dir, ssp_cache_entries,
                                      ssp_cache_limit, trim_ssp_cache)
@@ -106,11 +105,7 @@ def _ssv(component: str, parameters: list) -> bytes:
     params = _el(root, "ssv", "Parameters")
     for sv, value in parameters:
         p = _el(params, "ssv", "Parameter", name=sv.name)
-        why = refusal(f"{component}.{sv.name}", sv) if hasattr(sv, "fmi3_type") else None
-        if why is not None or sv.type in ("Binary", "Clock", "Int64", "UInt32", "UInt64"):
-            raise ConfigurationError(why or f"{component}.{sv.name} is an FMI 3.0 {sv.type}: SSP 1.0 has no such "
-                                     "parameter type")
-        _el(p, "ssv", LOOP_TYPE.get(sv.type, sv.type), value=value_text(value))
+        _el(p, "ssv", sv.type, value=value_text(value))          # the loop's type (load_system)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -129,11 +124,10 @@ def _ssd(system: System, fmu_names: Mapping[str, str], names: Mapping[str, str])
                 source=f"resources/{fmu_names[comp]}.fmu",
                 description=f"{md.description or md.modelName} (FMI {md.fmiVersion})")
         connectors = _el(c, "ssd", "Connectors")
-        # an FMI 3.0 FMU's variables by the loop's types, which are SSP 1.0's (Float64 a Real, Int32 an
+        # the variables by the loop's types, which are SSP 1.0's (an FMI 3.0 Float64 a Real, Int32 an
         # Integer, ...); one SSP 1.0 cannot type (Int64, UInt32, UInt64, Binary, Clock) is no connector
-        # (a connection or parameter of it is refused before: cosim.master.fmi3.refusal)
-        variables = loop_variables(md).values() if is_fmi3(md) else md.modelVariables
-        for v in variables:
+        # (a connection or parameter of it is refused by load_system: cosim.master.fmi3.refusal)
+        for v in system.variables[comp].values():
             kind = _KINDS.get(v.causality)
             if kind is None or refusal(v.name, v) is not None:
                 continue

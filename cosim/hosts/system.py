@@ -58,6 +58,8 @@ class System:
     parameters: list
     connections: list
     outputs: list
+    #: component -> its variables by name, as the loop types them (an FMI 3.0 Float64 is a Real)
+    variables: dict
 
     @property
     def n_steps(self) -> int:
@@ -65,7 +67,7 @@ class System:
         return round(self.experiment.stop_time / self.experiment.step)
 
     def variable(self, component: str, name: str):
-        return {v.name: v for v in self.models[component].modelVariables}[name]
+        return self.variables[component][name]
 
 
 def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | None = None, *,
@@ -119,7 +121,7 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
         connections.append((s, d))
     outputs = [f"{c}.{v.name}" for c, table in tables.items() for v in table.values()
                if v.causality == "output" and v.type == "Real"]
-    return System(exp, paths, models, parameters, connections, outputs)
+    return System(exp, paths, models, parameters, connections, outputs, tables)
 
 
 def fmi2_only(system: System, host: str) -> None:

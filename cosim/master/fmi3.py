@@ -96,6 +96,36 @@ def refusal(qname: str, var) -> str | None:
             "Enumeration, Boolean and String variables")
 
 
+#: the C type of a value of each of the loop's types, in the adapter's access functions
+_ITEM = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "String": ctypes.c_char_p}
+
+
+def _adapter_functions(lib) -> dict:
+    """The adapter's functions of the native loop's library ``lib``, typed once per process: its access
+    functions and doStep under the FMI 2.0 names the loops call."""
+    known = vars(lib).get("cosim_fmi3_functions")       # kept on the library object itself
+    if known is not None:
+        return known
+    ptr, u32p, size = ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint32), ctypes.c_size_t
+    lib.cosim_fmi3_new.restype = ptr
+    lib.cosim_fmi3_new.argtypes = [ptr, ptr, ptr, ptr, u32p, ctypes.POINTER(ctypes.c_int32), size]
+    lib.cosim_fmi3_free.argtypes, lib.cosim_fmi3_free.restype = [ptr], None
+    lib.cosim_fmi3_terminated.argtypes, lib.cosim_fmi3_terminated.restype = [ptr], ctypes.c_int
+    lib.cosim_fmi3_last_time.argtypes, lib.cosim_fmi3_last_time.restype = [ptr], ctypes.c_double
+    lib.cosim_fmi3_message.argtypes, lib.cosim_fmi3_message.restype = [ptr], ctypes.c_char_p
+    functions = {}
+    for t, c in _ITEM.items():
+        for op in ("set", "get"):
+            fn = getattr(lib, f"cosim_fmi3_{op}_{t.lower()}")
+            fn.argtypes, fn.restype = [ptr, ctypes.POINTER(ctypes.c_uint), size, ctypes.POINTER(c)], ctypes.c_int
+            functions[f"fmi2{op.capitalize()}{t}"] = fn
+    step = lib.cosim_fmi3_do_step
+    step.argtypes, step.restype = [ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
+    functions["fmi2DoStep"] = step
+    lib.cosim_fmi3_functions = functions
+    return functions
+
+
 class Fmi3Slave:
     """One FMI 3.0 co-simulation instance, with the FMI 2.0 surface the master uses of fmpy's FMU2Slave.
 
@@ -115,26 +145,8 @@ class Fmi3Slave:
                               instanceName=name)
         self.component = None
         self._start = 0.0
-        lib = library
-        ptr, u32p, size = ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint32), ctypes.c_size_t
-        lib.cosim_fmi3_new.restype = ptr
-        lib.cosim_fmi3_new.argtypes = [ptr, ptr, ptr, ptr, u32p, ctypes.POINTER(ctypes.c_int32), size]
-        for f in ("cosim_fmi3_free",):
-            getattr(lib, f).argtypes, getattr(lib, f).restype = [ptr], None
-        lib.cosim_fmi3_terminated.argtypes, lib.cosim_fmi3_terminated.restype = [ptr], ctypes.c_int
-        lib.cosim_fmi3_last_time.argtypes, lib.cosim_fmi3_last_time.restype = [ptr], ctypes.c_double
-        lib.cosim_fmi3_message.argtypes, lib.cosim_fmi3_message.restype = [ptr], ctypes.c_char_p
-        item = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "String": ctypes.c_char_p}
-        self._functions = {}
-        for t, c in item.items():
-            for op in ("set", "get"):
-                fn = getattr(lib, f"cosim_fmi3_{op}_{t.lower()}")
-                fn.argtypes, fn.restype = [ptr, ctypes.POINTER(ctypes.c_uint), size, ctypes.POINTER(c)], ctypes.c_int
-                self._functions[f"fmi2{op.capitalize()}{t}"] = fn
-        step = lib.cosim_fmi3_do_step
-        step.argtypes, step.restype = [ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
-        self._functions["fmi2DoStep"] = step
-        self._item = item
+        self._functions = _adapter_functions(library)
+        self._item = _ITEM
 
     # --- the life of the instance ------------------------------------------------------
     def instantiate(self, callbacks=None, loggingOn: bool = True, logger=None) -> None:

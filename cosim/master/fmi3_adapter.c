@@ -42,6 +42,8 @@ typedef struct {
     uint32_t *vr;                 /* sorted */
     int32_t *kind;                /* of each vr */
     size_t n;
+    int mixed_real;               /* it has Float32 variables: a Real call may need more than Float64's */
+    int mixed_integer;            /* it has integers other than Int32: likewise for an Integer call */
     int terminated;
     double last_time;
     char message[256];
@@ -76,6 +78,10 @@ cosim_fmi3 *cosim_fmi3_new(void *instance, void *const *set, void *const *get, v
         a->kind[j] = kind[i];
     }
     a->n = n;
+    for (size_t i = 0; i < n; i++) {
+        a->mixed_real |= kind[i] == F32;
+        a->mixed_integer |= kind[i] == I8 || kind[i] == U8 || kind[i] == I16 || kind[i] == U16 || kind[i] == ENUM64;
+    }
     return a;
 }
 
@@ -108,7 +114,9 @@ static int refuse(cosim_fmi3 *a, const char *what, uint32_t vr, long long value)
     return 3;
 }
 
-/* true if every value reference is of kind k (then one batched call does) */
+/* true if every value reference is of kind k (then one batched call does); asked only of an FMU with
+ * variables of more than one kind in the group, so an FMU of Float64 and Int32 variables alone is never
+ * scanned per call */
 static int all_of(const cosim_fmi3 *a, const uint32_t *vr, size_t n, int k) {
     for (size_t i = 0; i < n; i++)
         if (kind_of(a, vr[i]) != k) return 0;
@@ -117,7 +125,7 @@ static int all_of(const cosim_fmi3 *a, const uint32_t *vr, size_t n, int k) {
 
 
 int cosim_fmi3_set_real(cosim_fmi3 *a, const uint32_t *vr, size_t n, const double *v) {
-    if (n == 0 || all_of(a, vr, n, F64)) return a->set[F64](a->instance, vr, n, v, n);
+    if (n == 0 || !a->mixed_real || all_of(a, vr, n, F64)) return a->set[F64](a->instance, vr, n, v, n);
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         int k = kind_of(a, vr[i]);
@@ -132,7 +140,7 @@ int cosim_fmi3_set_real(cosim_fmi3 *a, const uint32_t *vr, size_t n, const doubl
 }
 
 int cosim_fmi3_get_real(cosim_fmi3 *a, const uint32_t *vr, size_t n, double *v) {
-    if (n == 0 || all_of(a, vr, n, F64)) return a->get[F64](a->instance, vr, n, v, n);
+    if (n == 0 || !a->mixed_real || all_of(a, vr, n, F64)) return a->get[F64](a->instance, vr, n, v, n);
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         if (kind_of(a, vr[i]) == F32) {
@@ -150,7 +158,7 @@ static const char *const INT_SET[] = {[I8] = "fmi3SetInt8", [U8] = "fmi3SetUInt8
                                       [U16] = "fmi3SetUInt16"};
 
 int cosim_fmi3_set_integer(cosim_fmi3 *a, const uint32_t *vr, size_t n, const int *v) {
-    if (n == 0 || all_of(a, vr, n, I32)) return a->set[I32](a->instance, vr, n, v, n);
+    if (n == 0 || !a->mixed_integer || all_of(a, vr, n, I32)) return a->set[I32](a->instance, vr, n, v, n);
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         int k = kind_of(a, vr[i]);
@@ -178,7 +186,7 @@ int cosim_fmi3_set_integer(cosim_fmi3 *a, const uint32_t *vr, size_t n, const in
 }
 
 int cosim_fmi3_get_integer(cosim_fmi3 *a, const uint32_t *vr, size_t n, int *v) {
-    if (n == 0 || all_of(a, vr, n, I32)) return a->get[I32](a->instance, vr, n, v, n);
+    if (n == 0 || !a->mixed_integer || all_of(a, vr, n, I32)) return a->get[I32](a->instance, vr, n, v, n);
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         int k = kind_of(a, vr[i]);
