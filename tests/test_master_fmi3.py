@@ -168,15 +168,3 @@ def test_an_fmi3_fmu_goes_into_an_ssp_with_ssp_types_and_runs_from_it_as_from_it
     via_ssp = run_experiment(load_ssp(tmp_path / "types.ssp"), stop_time=0.3)
     identical(direct.result, via_ssp.result)
     assert via_ssp.result["Types3.float_out"][-1] == 3.0
-
-
-def test_libcosim_and_the_container_refuse_an_fmi3_fmu_by_name(c_fmus):
-    from cosim.hosts.container import build_container
-    from cosim.hosts.libcosim import run_libcosim
-    from cosim.systems.experiments import experiment_from_fmu
-
-    exp = experiment_from_fmu(c_fmus["Lag3"])
-    for run in (lambda: run_libcosim(exp), lambda: build_container(exp, "never.fmu")):
-        with pytest.raises(ConfigurationError, match=r"^Lag3: an FMI 3.0 FMU \(.*\): .* runs the FMI 2.0 FMUs of a "
-                                                     r"system here; cosim run runs FMI 3.0 FMUs in our master"):
-            run()

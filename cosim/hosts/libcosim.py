@@ -26,6 +26,11 @@ __all__ = ["run_libcosim", "record_libcosim", "libcosim_classes", "step_ns", "NS
 
 NS = 1_000_000_000          # libcosim counts time in integer nanoseconds
 
+#: why libcosim is given no FMI 3.0 FMU, and what runs one instead
+FMI3_REFUSAL = ("the libcosim of libcosimpy 0.0.6 loads FMI 1.0 and 2.0 FMUs only (it answers \"Unsupported FMI "
+                "version\" and makes no slave, which crashes the process once added): run it in our master "
+                "(cosim run), or as a container FMU in fmpy (cosim.hosts.container)")
+
 
 def step_ns(step: float) -> int:
     """The step [s] as whole nanoseconds; ConfigurationError if it is none."""
@@ -120,7 +125,8 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
     libcosim's fixed-step algorithm is Jacobi whatever ``experiment.algorithm``
     says: compare it with our master's ``algorithm="jacobi"``. It calls the
     FMUs from its worker threads (each call takes the GIL through pythonfmu's
-    PyGILState_Ensure), so the slaves run one at a time, not in parallel.
+    PyGILState_Ensure), so the slaves run one at a time, not in parallel. An
+    FMI 3.0 FMU is refused before libcosim sees it (:data:`FMI3_REFUSAL`).
 
     Parameters
     ----------
@@ -140,7 +146,7 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
         Row k is the state after k steps; times from libcosim's nanosecond clock [s].
     """
     system = load_system(experiment, overrides, stop_time=stop_time, fmu_dir=fmu_dir)
-    fmi2_only(system, "libcosim")
+    fmi2_only(system, "libcosim", FMI3_REFUSAL)
     exp = system.experiment
     Execution, LocalSlave, _, _ = libcosim_classes()
     h_ns = step_ns(exp.step)

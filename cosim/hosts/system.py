@@ -124,12 +124,13 @@ def load_system(experiment: Experiment | str, overrides: Mapping[str, Any] | Non
     return System(exp, paths, models, parameters, connections, outputs, tables)
 
 
-def fmi2_only(system: System, host: str) -> None:
-    """ConfigurationError naming the first FMI 3.0 component of ``system``: ``host`` runs FMI 2.0 FMUs."""
+def fmi2_only(system: System, host: str, why: str | None = None) -> None:
+    """ConfigurationError naming the first FMI 3.0 component of ``system``: ``host`` runs FMI 2.0 FMUs
+    (``why``: the message's reason and remedy instead of the general one)."""
     for comp, md in system.models.items():
         if is_fmi3(md):
-            raise ConfigurationError(f"{comp}: an FMI 3.0 FMU ({system.paths[comp]}): {host} runs the FMI 2.0 FMUs "
-                                     "of a system here; cosim run runs FMI 3.0 FMUs in our master")
+            raise ConfigurationError(f"{comp}: an FMI 3.0 FMU ({system.paths[comp]}): " + (
+                why or f"{host} runs the FMI 2.0 FMUs of a system here; cosim run runs FMI 3.0 FMUs in our master"))
 
 
 def value_text(value) -> str:
