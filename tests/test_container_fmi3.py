@@ -27,7 +27,7 @@ from tests.c_fmus3 import build_c_fmu3
 pytest.importorskip("fmu_manipulation_toolbox", reason="fmu-manipulation-toolbox is in the 'interop' extra")
 from cosim.hosts.container import build_container, run_container  # noqa: E402
 
-STOP = 0.05                                             # 500 steps of the belt loop
+STOP = 0.05                                             # 500 steps of the loop
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -43,37 +43,42 @@ def c_fmus3(tmp_path_factory):
     return {name: build_c_fmu3(name, folder) for name in ("Lag3", "Types3", "Counter3")}
 
 
-def belt(algorithm: str, fmi2_components=()):
-    """belt-sigmoid to STOP with the FMI 3.0 builds, but the FMI 2.0 build for ``fmi2_components``."""
-    exp = replace(get_experiment("belt-sigmoid"), algorithm=algorithm, stop_time=STOP)
+def with_fmi3(name: str, algorithm: str, fmi2_components=()):
+    """Experiment ``name`` to STOP with the FMI 3.0 builds, but the FMI 2.0 build for ``fmi2_components``."""
+    exp = replace(get_experiment(name), algorithm=algorithm, stop_time=STOP)
     fmus = with_fmi3_builds(exp.fmus)
     fmus.update({c: exp.fmus[c] for c in fmi2_components})
     return replace(exp, fmus=fmus)
 
 
 def same_as_our_master(exp, path):
-    """The container's run of ``exp``, after checking that each of its outputs is our master's, bit for bit."""
+    """The container's run of ``exp`` and our master's, after checking that each output of the container's is
+    our master's, bit for bit."""
     res = run_container(path, exp.stop_time, exp.step)
     ours = run_experiment(exp, stop_time=exp.stop_time).result
     assert res.names and set(res.names) <= set(ours.names)
     diff = max_abs_diff(res, ours)
     assert all(d == 0.0 for d in diff.values()), {n: d for n, d in diff.items() if d}
-    return res
+    return res, ours
 
 
-@pytest.mark.parametrize("algorithm, fmi_version", [("gauss-seidel", 2), ("gauss-seidel", 3), ("jacobi", 3)])
-def test_the_fmi3_builds_in_a_container_give_our_masters_result_bit_for_bit(tmp_path, algorithm, fmi_version):
-    exp = belt(algorithm)
-    path = build_container(exp, tmp_path / "BeltLoop.fmu", algorithm=algorithm, fmi_version=fmi_version)
+@pytest.mark.parametrize("name, algorithm, fmi_version, control", [
+    ("belt-sigmoid", "gauss-seidel", 2, "AdalineSmc.u"), ("belt-sigmoid", "gauss-seidel", 3, "AdalineSmc.u"),
+    ("belt-sigmoid", "jacobi", 3, "AdalineSmc.u"), ("piezo-sine", "gauss-seidel", 2, "MadalineSmc.V1")])
+def test_the_fmi3_builds_in_a_container_give_our_masters_result_bit_for_bit(tmp_path, name, algorithm, fmi_version,
+                                                                           control):
+    exp = with_fmi3(name, algorithm)
+    path = build_container(exp, tmp_path / "Loop.fmu", algorithm=algorithm, fmi_version=fmi_version)
     with zipfile.ZipFile(path) as z:
         assert f'fmiVersion="{fmi_version}.0"' in z.read("modelDescription.xml").decode()
     assert validate_fmu(str(path)) == []
-    res = same_as_our_master(exp, path)
-    assert len(res.names) == 20 and np.max(np.abs(res["AdalineSmc.u"])) > 0     # every Real output; control acted
+    res, ours = same_as_our_master(exp, path)
+    assert res.names == ours.names                                              # every Real output, in order
+    assert np.max(np.abs(res[control])) > 0                                     # the controller acted
 
 
 def test_a_system_of_fmi2_and_fmi3_fmus_runs_in_a_container_as_in_our_master(tmp_path):
-    exp = belt("gauss-seidel", fmi2_components=["BeltDrive"])
+    exp = with_fmi3("belt-sigmoid", "gauss-seidel", fmi2_components=["BeltDrive"])
     assert exp.fmus["BeltDrive"] == "BeltDrive" and exp.fmus["AdalineSmc"].endswith("fmi3/AdalineSmc.fmu")
     same_as_our_master(exp, build_container(exp, tmp_path / "Mixed.fmu"))
 
@@ -83,12 +88,12 @@ def test_fmi3_fmus_the_project_did_not_build_run_in_a_container_with_parameters_
     String and Enumeration start values from the container; Lag3 its tunable gain and its input."""
     lag = replace(experiment_from_fmu(c_fmus3["Lag3"]), stop_time=0.5,
                   parameters={"Lag3.k": 2.0, "Lag3.u": 1.5, "Lag3.tau": 0.2})
-    res = same_as_our_master(lag, build_container(lag, tmp_path / "Lag.fmu", fmi_version=3))
+    res, _ = same_as_our_master(lag, build_container(lag, tmp_path / "Lag.fmu", fmi_version=3))
     assert abs(res["Lag3.y"][-1] - 3.0 * (1 - np.exp(-0.5 / 0.2))) < 1e-12     # k u (1 - exp(-t / tau))
     types = replace(experiment_from_fmu(c_fmus3["Types3"]), stop_time=0.3, parameters={
         "Types3.gain": 2.0, "Types3.float_in": 1.5, "Types3.int_offset": 3, "Types3.int_in": 4,
         "Types3.bool_in": True, "Types3.prefix": "p:", "Types3.string_in": "x", "Types3.enum_in": "fast"})
-    res = same_as_our_master(types, build_container(types, tmp_path / "Types.fmu"))
+    res, _ = same_as_our_master(types, build_container(types, tmp_path / "Types.fmu"))
     assert res.names == ["Types3.float_out"] and list(res["Types3.float_out"]) == [3.0] * 4
 
 
