@@ -346,6 +346,10 @@ def peak():
         f.write(str(kib))
 atexit.register(peak)
 sys.argv = ['cosim', *sys.argv[1:]]
+if os.environ.get('BENCH_FLOOR'):                       # what any fmpy master imports: the floor of a start
+    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # as cosim sets it
+    import fmpy, fmpy.fmi2, numpy
+    sys.exit(0)
 if os.environ.get('BENCH_POLARS_FIRST'):
     os.environ.setdefault('POLARS_MAX_THREADS', '1')     # as cosim run sets it before importing polars
     import polars
@@ -376,6 +380,7 @@ def _start_process(args, environ, root=ROOT):
 
 def start_up(runs=5, name="belt-sigmoid", stop_time=0.001, before=None):
     """(s): ``cosim run NAME --stop-time 0.001`` as whole processes, interleaved: ``cosim --version``;
+    the floor (a process that imports what any master on fmpy imports: fmpy, fmpy.fmi2, numpy);
     the run with an empty FMU cache (every FMU extracted), with the cache warm, and warm with polars
     imported first (what a start cost before: a run of more than 1000 rows still imports it).
     With ``before`` (the folder of another checkout, an older tree, its FMUs built by it), each row
@@ -389,7 +394,9 @@ def start_up(runs=5, name="belt-sigmoid", stop_time=0.001, before=None):
     with tempfile.TemporaryDirectory(prefix="bench_start_") as tmp:
         run = ["run", name, "--stop-time", repr(stop_time), "--out", str(Path(tmp) / "out")]
         warm = {**environ, "XDG_CACHE_HOME": str(Path(tmp) / "warm")}
-        rows = {"cosim --version": (["--version"], warm), "run, FMU cache cold": (run, None),
+        rows = {"cosim --version": (["--version"], warm),
+                "floor: import fmpy, fmpy.fmi2, numpy": (["--version"], {**warm, "BENCH_FLOOR": "1"}),
+                "run, FMU cache cold": (run, None),
                 "run, FMU cache warm": (run, warm),
                 "run, warm, polars imported too": (run, {**warm, "BENCH_POLARS_FIRST": "1"})}
         trees = {"": ROOT, **({" (before)": Path(before).resolve()} if before is not None else {})}
@@ -694,14 +701,17 @@ def main(argv=None):
     if "startup" not in args.skip:
         print(f"\nstart-up (s): `cosim run belt-sigmoid --stop-time 0.001` as a process, "
               f"{max(args.cli_repeat, 3)} interleaved rounds: wall time median [min, max], its ratio to the "
-              "tree's `cosim --version`, CPU time (user + system) and peak RSS, medians")
+              "tree's `cosim --version`, its excess over the floor (a process importing fmpy, fmpy.fmi2 and "
+              "numpy), CPU time (user + system) and peak RSS, medians")
         rows = start_up(runs=max(args.cli_repeat, 3), before=args.before)
         for row, xs in rows.items():
             tag = " (before)" if row.endswith(" (before)") else ""
             version = statistics.median(x[0] for x in rows["cosim --version" + tag])
+            floor = statistics.median(x[0] for x in rows["floor: import fmpy, fmpy.fmi2, numpy" + tag])
             walls, rss, cpu = [x[0] for x in xs], [x[1] for x in xs], [x[2] for x in xs]
             print(f"  {row:<41} {statistics.median(walls):6.3f} s [{min(walls):.3f}, {max(walls):.3f}]  "
-                  f"{statistics.median(walls) / version:4.1f}x its cosim --version   CPU {statistics.median(cpu):.3f} s   "
+                  f"{statistics.median(walls) / version:4.1f}x its cosim --version   "
+                  f"{statistics.median(walls) - floor:+.3f} s over the floor   CPU {statistics.median(cpu):.3f} s   "
                   f"{statistics.median(rss):5.1f} MiB [{min(rss):.1f}, {max(rss):.1f}]")
     if "memory" not in args.skip:
         short, long = memory_probe()

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import pickle
 import random
 import struct
 import subprocess
@@ -137,6 +138,31 @@ def test_a_second_process_reuses_the_extracted_fmu_and_a_changed_one_is_extracte
     assert probe(fmu, environ).name == hashlib.sha256(fmu.read_bytes()).hexdigest() != first.name
 
 
+def test_a_reused_fmu_folder_keeps_fmpys_model_description_and_a_bad_copy_is_read_again(fmus, tmp_path):
+    from fmpy import read_model_description
+
+    from cosim.master.opening import _kept_model_description
+
+    def same(a, b):        # fmpy's classes compare by identity: the same object graph pickles to the same bytes
+        return pickle.dumps(a) == pickle.dumps(b)
+
+    fmu = tmp_path / "T.fmu"
+    fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes())
+    environ = env(tmp_path)
+    first = probe(fmu, environ)                                     # extracted, validated
+    assert not list(first.glob(".cosim-model-description-*"))
+    inode = (first / "modelDescription.xml").stat().st_ino
+    assert probe(fmu, environ) == first                             # reused: its description kept
+    kept = list(first.glob(".cosim-model-description-*.pickle"))
+    assert len(kept) == 1
+    assert probe(fmu, environ) == first and (first / "modelDescription.xml").stat().st_ino == inode   # no change
+    assert same(_kept_model_description("T", fmu, first), read_model_description(str(fmu), validate=False))
+    kept[0].write_bytes(b"not a pickle")                            # broken: read from the FMU again, kept again
+    assert probe(fmu, environ) == first and (first / "modelDescription.xml").stat().st_ino == inode
+    assert kept[0].read_bytes() != b"not a pickle"
+    assert same(_kept_model_description("T", fmu, first), read_model_description(str(fmu), validate=False))
+
+
 def test_processes_extracting_one_fmu_at_once_all_run_from_one_folder(fmus, tmp_path):
     fmu = tmp_path / "T.fmu"
     fmu.write_bytes(Path(fmus["Trajectory"]).read_bytes())
@@ -212,6 +238,56 @@ def test_the_staleness_check_reads_a_modules_imports_once_per_content(tmp_path, 
     monkeypatch.setattr(bundle, "_IMPORTS_MEMO", [])
     assert set(bundle.closure(source_from_spec(f"{module}:Stage"))) == set(first) | {"helper"}
 
+
+
+def test_a_content_stamp_is_kept_by_the_versions_of_its_files_and_an_edit_is_seen(tmp_path, monkeypatch):
+    import hashlib as _hashlib
+
+    import cosim.fmus.stamp as stamp
+    from cosim.fmus.sources import source_from_spec
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    memo_file = tmp_path / "cache" / "sliding-mode-neuro-fmi" / "fmu_stamps.json"
+    (tmp_path / "user").mkdir()
+    module = tmp_path / "user" / "stage_fmu.py"
+    module.write_text((ROOT / "examples" / "own-system" / "stage_fmu.py").read_text())
+    spec = source_from_spec(f"{module}:Stage")
+    computed = []
+    real_inputs = stamp.stamp_inputs
+
+    def counted(*args, **kwargs):
+        computed.append(1)
+        return real_inputs(*args, **kwargs)
+
+    def from_scratch():
+        h = _hashlib.sha256()
+        for label, data in real_inputs(spec, True):
+            h.update(f"{label}\0{len(data)}\0".encode())
+            h.update(data)
+        return h.hexdigest()
+
+    def new_process():
+        monkeypatch.setattr(stamp, "_STAMPS", JsonMemo("fmu_stamps.json", 256))
+
+    monkeypatch.setattr(stamp, "stamp_inputs", counted)
+    new_process()
+    first = stamp.content_stamp(spec, shim=True)
+    assert first == from_scratch() and len(computed) == 1
+    assert not memo_file.exists()                         # its module changed < 2 s ago: not kept
+    monkeypatch.setattr(stamp, "_SETTLED_S", 0)           # (as if it had settled)
+    assert stamp.content_stamp(spec, shim=True) == first and len(computed) == 2
+    assert memo_file.is_file()
+    new_process()
+    assert stamp.content_stamp(spec, shim=True) == first and len(computed) == 2     # the memo answers
+    text = module.read_text()
+    module.write_text(text.replace("Stage", "Stagf", 1))  # an edit of the same size
+    new_process()
+    edited = stamp.content_stamp(spec, shim=True)
+    assert edited != first and edited == from_scratch() and len(computed) == 3
+    (tmp_path / "user" / "helper.py").write_text("GAIN = 2.0\n")   # a new module where imports are searched
+    new_process()
+    assert stamp.content_stamp(spec, shim=True) == from_scratch() and len(computed) == 4
+    assert stamp.content_stamp(spec, shim=False) != stamp.content_stamp(spec, shim=True)   # the options are its key
 
 
 THREADS = """

@@ -73,7 +73,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p = command("run", help="run an experiment, or one FMU alone", epilog=LONE_FMU_HELP,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", help="a built-in experiment (cosim list), an experiment file FILE.toml, an SSP "
-                   "archive FILE.ssp or an FMI 2.0 co-simulation FMU FILE.fmu (run alone, as fmpy simulate does)")
+                   "archive FILE.ssp or an FMI 2.0 or 3.0 co-simulation FMU FILE.fmu (run alone, as fmpy simulate does)")
     p.add_argument("--set", action="append", metavar="COMPONENT.NAME=VALUE", help="override a parameter")
     p.add_argument("--input", default=None, metavar="FILE.csv",
                    help="values of unconnected inputs over time, in fmpy's input CSV format (see below)")

@@ -5,15 +5,24 @@ The stamp covers the FMU's modules (:func:`cosim.fmus.bundle.closure`), pythonfm
 library, the status shim's source (when the shim goes in), the entry module and the builder
 itself: every module of :mod:`cosim.fmus` (:func:`builder_files`), so a change to any part of the
 builder makes every FMU stale.
+
+Computing a stamp reads and hashes every one of those files (a few ms an FMU); the answer is kept in
+``$XDG_CACHE_HOME/sliding-mode-neuro-fmi/fmu_stamps.json`` with the times of each file it read and
+of the folders the module search looked in, so a start whose sources are as they were only stats
+them.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+import time
 import uuid
 from pathlib import Path
 
 import cosim
+from cosim.caches import JsonMemo
 from cosim.fmus.binaries import SHIM_SOURCE, compiler, export_library
 from cosim.fmus.bundle import closure, entry_file
 from cosim.fmus.sources import FmuSource
@@ -49,12 +58,47 @@ def stamp_inputs(source: FmuSource, shim: bool | None = None) -> list[tuple[str,
 
 def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     """SHA-256 (hex) of what makes the FMU (:func:`stamp_inputs`): its modules, the export library,
-    the shim, the builder's modules, the entry module."""
+    the shim, the builder's modules, the entry module.
+
+    Kept between processes by the files' versions (the module docstring says how): a file or a
+    searched folder changed in the last 2 s is not kept, so an edit is always seen.
+    """
+    if shim is None:
+        shim = compiler() is not None
+    fixed = [str(p) for p in (export_library(), SHIM_SOURCE, entry_file(), *builder_files())]
+    key = json.dumps([_STAMP_FORMAT, source.name, source.module, str(Path(source.root).resolve()),
+                      cosim.__version__, bool(shim), fixed])
+    known = _STAMPS.get(key)
+    if isinstance(known, dict) and isinstance(known.get("stamp"), str) and isinstance(known.get("watch"), dict) \
+            and all(_version(path) == seen for path, seen in known["watch"].items()):
+        return known["stamp"]
     h = hashlib.sha256()
     for label, data in stamp_inputs(source, shim):
         h.update(f"{label}\0{len(data)}\0".encode())
         h.update(data)
-    return h.hexdigest()
+    stamp = h.hexdigest()
+    modules = list(closure(source).values())
+    watched = {*fixed, *map(str, modules), *(str(p.parent) for p in modules), str(Path(source.root)),
+               *(str(Path(source.root) / top) for top in source.roots())}
+    watch = {path: _version(path) for path in sorted(watched)}
+    settled = time.time_ns() - _SETTLED_S * 10**9
+    if all(v is None or v[-1] < settled for v in watch.values()):
+        _STAMPS.put(key, {"stamp": stamp, "watch": watch})
+    return stamp
+
+
+#: content stamps by the versions of the files and folders they were computed from (:func:`content_stamp`)
+_STAMPS = JsonMemo("fmu_stamps.json", 256)
+_SETTLED_S = 2
+
+
+def _version(path: str) -> list[int] | None:
+    """[device, inode, size, modification, change time (ns)] of a file or folder; None if there is none."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
 
 
 def fmu_guid(stamp: str) -> str:

@@ -23,6 +23,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.archives import check_archive
 from cosim.errors import ConfigurationError
+from cosim.files import replaced
 from cosim.leftovers import owned_tempdir, remove_dead_tempdirs
 
 _LOG = logging.getLogger(__name__)
@@ -79,6 +80,7 @@ class FMU2TypedSlave(FMU2Slave):
 _EXTRACTED: dict[tuple, tuple[str, Any]] = {}   # (path, mtime, size, inode) -> (unzip folder, model description)
 _EXTRACT_ROOT: list[str] = []                   # this process's own folder, where the FMU cache cannot be written
 _MANIFEST = ".cosim-extracted.json"             # in a cache folder: its files' sizes and times, its library's sha256
+_KEPT_MD = ".cosim-model-description-{}.pickle"  # in a cache folder: fmpy's model description, by fmpy version
 
 
 def _open_fmu(name: str, path: Path):
@@ -112,7 +114,7 @@ def _open_fmu(name: str, path: Path):
         cached = _cached_folder(digest)
         if cached is not None:                  # validated when it was extracted: the same bytes
             unzip, library = cached
-            md = _model_description(name, path, validate=False)
+            md = _kept_model_description(name, path, Path(unzip))
             _share_library(_library(Path(unzip), md.coSimulation.modelIdentifier), library, own=False)
         else:
             check_archive(path, kind="FMU", label=f"{name}: ")   # no '..', absolute or link entries
@@ -146,16 +148,49 @@ def _model_description(name: str, path: Path, validate: bool = True):
     return md
 
 
+def _kept_model_description(name: str, path: Path, folder: Path):
+    """The model description of an FMU whose cache folder ``folder`` holds it: read from the file once
+    (:func:`_model_description`, validated when it was extracted) and kept in the folder as a pickle
+    for the fmpy version that read it (a millisecond to load, against 5-10 ms to parse the XML)."""
+    import pickle
+
+    import fmpy
+    from fmpy.model_description import ModelDescription
+
+    kept = folder / _KEPT_MD.format(fmpy.__version__)
+    try:
+        with open(kept, "rb") as f:
+            md = pickle.load(f)
+        if isinstance(md, ModelDescription) and md.coSimulation is not None:
+            return md
+    except Exception:                   # none yet, or unreadable: read the FMU's own
+        pass
+    md = _model_description(name, path, validate=False)
+    try:
+        with replaced(kept, "wb") as f:
+            pickle.dump(md, f, protocol=pickle.HIGHEST_PROTOCOL)
+    except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        pass
+    return md
+
+
+def _kept_file(rel: str) -> bool:
+    """True for a kept model description in a cache folder, or one being written (the folder's own)."""
+    return "/" not in rel and rel.lstrip(".").startswith("cosim-model-description-") \
+        and rel.endswith((".pickle", ".partial"))
+
+
 def _files_of(folder: Path) -> dict[str, list[int]]:
     """``{relative path: [size, mtime_ns]}`` of every file and link in ``folder``, but Python's
-    ``__pycache__`` folders (written there by the FMU's imports) and the manifest."""
+    ``__pycache__`` folders (written there by the FMU's imports), the manifest and the kept model
+    description."""
     out = {}
     for parent, dirs, files in os.walk(folder):
         dirs[:] = [d for d in dirs if d != "__pycache__"]
         for f in files + [d for d in dirs if os.path.islink(os.path.join(parent, d))]:
             full = os.path.join(parent, f)
             rel = os.path.relpath(full, folder)
-            if rel != _MANIFEST:
+            if rel != _MANIFEST and not _kept_file(rel):
                 st = os.lstat(full)
                 out[rel] = [st.st_size, st.st_mtime_ns]
     return out

@@ -17,6 +17,7 @@ import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 if sys.version_info >= (3, 11):
@@ -313,20 +314,59 @@ def load_experiment(path: str | Path, *, source: str | None = None) -> Experimen
                                 source=source or str(path.resolve()), default_name=path.stem)
 
 
-def _built_ins() -> dict[str, Experiment]:
-    exps = [load_experiment(f, source="built-in") for f in sorted(BUILT_IN_DIR.glob("*.toml"))]
-    if not exps:
-        raise RuntimeError(f"the built-in experiment files are missing from {BUILT_IN_DIR}: the package is "
-                           "installed without its data files (reinstall it)")
-    order = ("belt-sigmoid", "belt-pulse", "piezo-sigmoid", "piezo-sine")     # the paper's order first
-    exps.sort(key=lambda e: (order.index(e.name) if e.name in order else len(order), e.name))
-    return {e.name: e for e in exps}
+class BuiltInExperiments(Mapping):
+    """The built-in experiments by name, the paper's first: each file of :data:`BUILT_IN_DIR` read
+    when it is first asked for (a run of one reads one file); its ``name`` must be its file's stem."""
+
+    _ORDER = ("belt-sigmoid", "belt-pulse", "piezo-sigmoid", "piezo-sine")     # the paper's order first
+
+    def __init__(self, folder: Path):
+        self._folder = folder
+        self._files: dict[str, Path] | None = None
+        self._loaded: dict[str, Experiment] = {}
+
+    def _names(self) -> dict[str, Path]:
+        if self._files is None:
+            files = {f.stem: f for f in self._folder.glob("*.toml")}
+            if not files:
+                raise RuntimeError(f"the built-in experiment files are missing from {self._folder}: the package is "
+                                   "installed without its data files (reinstall it)")
+            order = self._ORDER
+            self._files = {n: files[n] for n in sorted(files, key=lambda n: (order.index(n) if n in order
+                                                                              else len(order), n))}
+        return self._files
+
+    def __getitem__(self, name: str) -> Experiment:
+        if name not in self._loaded:
+            path = self._names()[name]                    # KeyError for a name that is none of them
+            exp = load_experiment(path, source="built-in")
+            if exp.name != name:
+                raise RuntimeError(f"built-in experiment file {path}: its name {exp.name!r} is not its file's "
+                                   f"stem {name!r}")
+            self._loaded[name] = exp
+        return self._loaded[name]
+
+    def __iter__(self):
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, str) and name in self._names()
+
+    def __repr__(self) -> str:
+        return f"BuiltInExperiments({', '.join(self._names())})"
 
 
-EXPERIMENTS: dict[str, Experiment] = _built_ins()
+#: the built-in experiments, name -> :class:`Experiment` (a read-only mapping; each file read on first use)
+EXPERIMENTS: Mapping[str, Experiment] = BuiltInExperiments(BUILT_IN_DIR)
 
-#: s, the piezo experiments' contact phase: both references hold their offsets until then
-PIEZO_HOLD = EXPERIMENTS["piezo-sine"].t_metrics
+
+def __getattr__(name: str):
+    if name == "PIEZO_HOLD":            # s, the piezo experiments' contact phase: both references hold their offsets until then
+        return EXPERIMENTS["piezo-sine"].t_metrics
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def fmpy_auto_step(duration: float) -> float:
