@@ -8,7 +8,7 @@ state machine, FMU states and statuses) and the FMI 3.0 headers that fmpy ships.
 reused as tests/c_fmus keeps its own. Without a C compiler the calling test is skipped
 (tests/ci_skips.py makes that a failure in CI).
 
-Models (C_FMUS3; each folder's C file says the equations, its modelDescription.xml the variables):
+Models (C_FMUS3, then CLOCKED_C_FMUS3; each folder's C file says the equations, its modelDescription.xml the variables):
 
 - Lag3: tau dy/dt = k u - y (Float64 u in V, y in m), integrated exactly per step with u held;
   k [m/V] tunable, tau [s] > 0 and y0 [m] (y at the start time) fixed.
@@ -16,6 +16,12 @@ Models (C_FMUS3; each folder's C file says the equations, its modelDescription.x
   (type Mode: off = 1, slow = 2, fast = 3; accessed with fmi3Get/SetInt64), outputs from inputs.
 - Counter3: Int32 count = start_count + floor((t - t_start) / period); the step that reaches
   t_end ends the simulation (terminateSimulation = true, lastSuccessfulTime = t_end).
+- Sampler3: a discrete controller at the periodic input Clock "tick" (intervalVariability constant,
+  interval 0.1 s): at each tick k, u = K x and count = k + 1 (x, u and count clocked by "tick"), held
+  between ticks; event mode (hasEventMode true), and eventModeUsed = true required.
+- Sampler3Fixed: Sampler3 with intervalVariability fixed, the interval the fixed parameter period [s]
+  and the shift the fixed parameter delay [s] (read with fmi3GetIntervalDecimal and
+  fmi3GetShiftDecimal in initialisation mode).
 """
 
 from __future__ import annotations
@@ -32,17 +38,21 @@ from tests.c_fmus import CACHE, CFLAGS, _cannot_build, _key, compiler, fmi2_head
 
 HERE = Path(__file__).parent
 C_FMUS3 = ("Lag3", "Types3", "Counter3")
+CLOCKED_C_FMUS3 = ("Sampler3", "Sampler3Fixed")             # with a Clock: instantiated with eventModeUsed = true
 PLATFORM = "x86_64-linux"                                  # the FMI 3.0 platform tuple of the binaries
 FLAGS3 = (*CFLAGS, "-Wno-unused-parameter")                 # the API has many arguments these FMUs ignore
 
 
 def build_c_fmu3(name: str, out_dir) -> Path:
-    """Compile the FMI 3.0 C FMU ``name`` (one of C_FMUS3) into ``out_dir/NAME.fmu``; returns its path."""
-    if name not in C_FMUS3:
-        raise ValueError(f"unknown FMI 3.0 C FMU {name!r}: the FMI 3.0 C FMUs are {', '.join(C_FMUS3)}")
+    """Compile the FMI 3.0 C FMU ``name`` (one of C_FMUS3, CLOCKED_C_FMUS3) into ``out_dir/NAME.fmu``; returns
+    its path."""
+    if name not in C_FMUS3 + CLOCKED_C_FMUS3:
+        raise ValueError(f"unknown FMI 3.0 C FMU {name!r}: the FMI 3.0 C FMUs are "
+                         f"{', '.join(C_FMUS3 + CLOCKED_C_FMUS3)}")
     model = HERE / name
+    shared = [HERE / "Sampler3" / "sampler3.c"] if name == "Sampler3Fixed" else []   # which it includes
     return compile_fmu3(model / "modelDescription.xml", sorted(model.glob("*.c")) + [HERE / "slave3.c"], out_dir,
-                        headers=[HERE / "slave3.h"], include=[HERE])
+                        headers=[HERE / "slave3.h", *shared], include=[HERE])
 
 
 def compile_fmu3(model_description: Path, sources, out_dir, headers=(), include=()) -> Path:

@@ -35,17 +35,18 @@
 #include <string.h>
 
 static const char *STATE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated",
-                                     "terminated after an fmi3Error"};
+                                     "terminated after an fmi3Error", "event mode"};
 static const char *CAUSALITY_NAMES[] = {"parameter", "input", "output", "local", "independent"};
 static const char *VARIABILITY_NAMES[] = {"constant", "fixed", "tunable", "discrete", "continuous"};
-static const char *TYPE_NAMES[] = {"Float64", "Int32", "Enumeration", "Boolean", "String"};
-static const char *TYPE_FUNCTIONS[] = {"Float64", "Int32", "Int64", "Boolean", "String"};
+static const char *TYPE_NAMES[] = {"Float64", "Int32", "Enumeration", "Boolean", "String", "Clock"};
+static const char *TYPE_FUNCTIONS[] = {"Float64", "Int32", "Int64", "Boolean", "String", "Clock"};
 
 #define IN(state, mask) (((mask) >> (state)) & 1u)
 #define S(state) (1u << (state))
-#define ANY_STATE (S(INSTANTIATED) | S(INITIALIZATION_MODE) | S(STEP_MODE) | S(TERMINATED) | S(ERROR_STATE))
-#define GET_STATES (S(INITIALIZATION_MODE) | S(STEP_MODE) | S(TERMINATED) | S(ERROR_STATE))
-#define SET_STATES (S(INSTANTIATED) | S(INITIALIZATION_MODE) | S(STEP_MODE))
+#define ANY_STATE (S(INSTANTIATED) | S(INITIALIZATION_MODE) | S(STEP_MODE) | S(TERMINATED) | S(ERROR_STATE) | \
+                   S(EVENT_MODE))
+#define GET_STATES (S(INITIALIZATION_MODE) | S(STEP_MODE) | S(TERMINATED) | S(ERROR_STATE) | S(EVENT_MODE))
+#define SET_STATES (S(INSTANTIATED) | S(INITIALIZATION_MODE) | S(STEP_MODE) | S(EVENT_MODE))
 
 static void vlog(Instance *c, fmi3Status status, const char *category, const char *fmt, va_list ap) {
     char msg[1024];
@@ -93,7 +94,9 @@ static const char *ALLOWED_IN[] = {
     "the getters and setters, fmi3ExitInitializationMode, fmi3Reset and the FMU state functions",
     "the getters and setters, fmi3DoStep, fmi3Terminate, fmi3Reset and the FMU state functions",
     "the getters, fmi3Reset, fmi3FreeInstance and the FMU state functions",
-    "the getters, fmi3SetFMUState, fmi3Reset and fmi3FreeInstance"};
+    "the getters, fmi3SetFMUState, fmi3Reset and fmi3FreeInstance",
+    "the getters and setters, fmi3SetClock, fmi3UpdateDiscreteStates, fmi3EnterStepMode, fmi3Terminate, fmi3Reset "
+    "and the FMU state functions"};
 
 /* The call is allowed in this state; otherwise logged and the instance goes to the error state. */
 static int allowed(Instance *c, const char *function, unsigned states) {
@@ -149,6 +152,7 @@ static int settable(const Instance *c, const Variable *v) {
     case INITIALIZATION_MODE:
         return v->variability != CONSTANT && (v->initial == EXACT || v->causality == INPUT);
     case STEP_MODE:
+    case EVENT_MODE:
         return v->causality == INPUT || (v->causality == PARAMETER && v->variability == TUNABLE);
     default:
         return 0;
@@ -158,12 +162,28 @@ static int settable(const Instance *c, const Variable *v) {
 static const char *WHAT_IS_SETTABLE[] = {
     "before initialisation a host may set variables with initial exact or approx",
     "in initialisation mode a host may set inputs and variables with initial exact",
-    "in step mode a host may set inputs and tunable parameters", "", ""};
+    "in step mode a host may set inputs and tunable parameters", "", "",
+    "in event mode a host may set inputs and tunable parameters"};
+
+/* A clocked variable is set or got only while its clock is active, or in initialisation mode
+   (FMI 3.0, clocked variables); 0 (logged, error state) if not. */
+static int clock_allows(Instance *c, const char *function, const Variable *v) {
+    if (!v->clocked || c->state == INITIALIZATION_MODE || c->state == TERMINATED || c->state == ERROR_STATE ||
+        (c->state == EVENT_MODE && c->clock_active))
+        return 1;
+    slave_error(c, "%s: %s is clocked by %s, which is not active in state %s: a clocked variable is set and got "
+                "only in event mode while its clock is active (after fmi3SetClock, before "
+                "fmi3UpdateDiscreteStates), or in initialisation mode", function, v->name,
+                c->model->variables[c->model->clock->vr].name, STATE_NAMES[c->state]);
+    fail(c);
+    return 0;
+}
 
 /* The variable of this type and value reference that the host may set now, or NULL (logged). */
 static const Variable *to_set(Instance *c, const char *function, Type type, fmi3ValueReference vr) {
     const Variable *v = of_type(c, function, (int)type, TYPE_NAMES[type], vr);
-    if (!v) return NULL;
+    if (!v || !clock_allows(c, function, v)) return NULL;
+    if (v->clocked && c->state == EVENT_MODE) c->outputs_current = 0;
     if (!settable(c, v)) {
         slave_error(c, "%s: %s (causality %s, variability %s) cannot be set in state %s: %s", function, v->name,
                     CAUSALITY_NAMES[v->causality], VARIABILITY_NAMES[v->variability], STATE_NAMES[c->state],
@@ -183,6 +203,19 @@ static int ready_to_get(Instance *c, const char *function, size_t n, const void 
         return 0;
     }
     return 1;
+}
+
+/* The variable of this type and value reference that the host may get now, or NULL (logged); a clocked
+   output got while its clock is active is computed first. */
+static const Variable *to_get(Instance *c, const char *function, Type type, const char *type_name,
+                              fmi3ValueReference vr) {
+    const Variable *v = of_type(c, function, (int)type, type_name, vr);
+    if (!v || !clock_allows(c, function, v)) return NULL;
+    if (v->clocked && c->state == EVENT_MODE && !c->outputs_current) {
+        c->model->clock->outputs(c);
+        c->outputs_current = 1;
+    }
+    return v;
 }
 
 static void free_values(Instance *c) {
@@ -219,6 +252,8 @@ static int start_values(Instance *c) {
     c->state = INSTANTIATED;
     c->start_time = c->time = 0.0;
     c->terminated = 0;
+    c->clock_active = c->clock_done = c->outputs_current = c->interval_told = 0;
+    c->ticks = 0;
     return 1;
 }
 
@@ -226,6 +261,8 @@ static int start_values(Instance *c) {
 struct FmuState {
     State state;
     int terminated;
+    int clock_active, clock_done, outputs_current, interval_told;
+    int64_t ticks;
     double start_time, time;
     double *f;
     int32_t *i32;
@@ -277,6 +314,11 @@ static int capture(const Instance *c, FmuState *st) {
     memcpy(st->b, c->b, m->n * sizeof *st->b);
     st->state = c->state;
     st->terminated = c->terminated;
+    st->clock_active = c->clock_active;
+    st->clock_done = c->clock_done;
+    st->outputs_current = c->outputs_current;
+    st->interval_told = c->interval_told;
+    st->ticks = c->ticks;
     st->start_time = c->start_time;
     st->time = c->time;
     return 1;
@@ -370,9 +412,15 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                         token ? token : "(null)", MODEL.token);
         return NULL;
     }
-    if (event_mode_used) {
+    if (event_mode_used && !MODEL.clock) {
         refuse_instance(logger, env, "%s: eventModeUsed = true, but %s has no event mode (hasEventMode=\"false\")",
                         f, MODEL.identifier);
+        return NULL;
+    }
+    if (!event_mode_used && MODEL.clock) {
+        refuse_instance(logger, env, "%s: eventModeUsed = false, but %s has the Clock %s: FMI 3.0 requires "
+                        "eventModeUsed = true for an FMU with clocks", f, MODEL.identifier,
+                        MODEL.variables[MODEL.clock->vr].name);
         return NULL;
     }
     if (n_intermediate > 0) {
@@ -394,6 +442,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     c->logger = logger;
     c->log_events = c->log_errors = logging;
     c->early_return_allowed = early_return_allowed;
+    c->event_mode_used = event_mode_used;
     if (!start_values(c)) {
         free_values(c);
         free(c->name);
@@ -451,14 +500,15 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     if (!c) return fmi3Error;
     if (!allowed(c, "fmi3ExitInitializationMode", S(INITIALIZATION_MODE))) return fmi3Error;
     if ((c->model->check && !c->model->check(c)) || !c->model->initial_outputs(c)) return fail(c);
-    c->state = STEP_MODE;
+    c->state = c->event_mode_used ? EVENT_MODE : STEP_MODE;    /* FMI 3.0: event mode first, if used */
+    c->clock_active = c->clock_done = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     Instance *c = instance;
     if (!c) return fmi3Error;
-    if (!allowed(c, "fmi3Terminate", S(STEP_MODE))) return fmi3Error;
+    if (!allowed(c, "fmi3Terminate", S(STEP_MODE) | S(EVENT_MODE))) return fmi3Error;
     c->state = TERMINATED;
     return fmi3OK;
 }
@@ -477,7 +527,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
         if (!c) return fmi3Error;                                                                          \
         if (!ready_to_get(c, "fmi3Get" #NAME, n, vr, value, n_values)) return fmi3Error;                  \
         for (size_t k = 0; k < n; k++) {                                                                   \
-            if (!of_type(c, "fmi3Get" #NAME, TYPE, #NAME, vr[k])) return fmi3Error;                        \
+            if (!to_get(c, "fmi3Get" #NAME, TYPE, #NAME, vr[k])) return fmi3Error;                         \
             value[k] = c->ARRAY[vr[k]];                                                                    \
         }                                                                                                  \
         return fmi3OK;                                                                                     \
@@ -493,7 +543,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (!c) return fmi3Error;
     if (!ready_to_get(c, "fmi3GetFloat64", n, vr, value, n_values)) return fmi3Error;
     for (size_t k = 0; k < n; k++) {
-        const Variable *v = of_type(c, "fmi3GetFloat64", FLOAT64, "Float64", vr[k]);
+        const Variable *v = to_get(c, "fmi3GetFloat64", FLOAT64, "Float64", vr[k]);
         if (!v) return fmi3Error;
         value[k] = v->causality == INDEPENDENT ? c->time : c->f[vr[k]];
     }
@@ -506,7 +556,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     if (!c) return fmi3Error;
     if (!ready_to_get(c, "fmi3GetString", n, vr, value, n_values)) return fmi3Error;
     for (size_t k = 0; k < n; k++) {
-        if (!of_type(c, "fmi3GetString", STRING, "String", vr[k])) return fmi3Error;
+        if (!to_get(c, "fmi3GetString", STRING, "String", vr[k])) return fmi3Error;
         value[k] = c->s[vr[k]];
     }
     return fmi3OK;
@@ -607,12 +657,55 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
     return no_such_type(instance, "fmi3SetBinary", SET_STATES, "Binary", n, vr, value, n_values);
 }
 
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Clock value[]) {
-    return no_such_type(instance, "fmi3GetClock", GET_STATES, "Clock", n, vr, value, n);
+/* ---- the clock (a model with one; see ClockInfo) ------------------------------------------ */
+static double tick_time(const Instance *c, int64_t k) {
+    const ClockInfo *k_ = c->model->clock;
+    return c->start_time + k_->shift(c) + (double)k * k_->interval(c);
 }
 
+static int same_time(double a, double b) { return fabs(a - b) <= 1e-9 * fmax(1.0, fabs(b)); }
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Clock value[]) {
+    Instance *c = instance;
+    if (!c || !c->model->clock) return no_such_type(instance, "fmi3GetClock", GET_STATES, "Clock", n, vr, value, n);
+    if (!allowed(c, "fmi3GetClock", GET_STATES) || !arrays_given(c, "fmi3GetClock", n, vr, value, n))
+        return fmi3Error;
+    for (size_t k = 0; k < n; k++) {
+        if (!of_type(c, "fmi3GetClock", CLOCK, "Clock", vr[k])) return fmi3Error;
+        value[k] = c->clock_active ? fmi3ClockActive : fmi3ClockInactive;
+    }
+    return fmi3OK;
+}
+
+/* An input clock is set active in event mode at its tick instants only, once per event mode. */
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3Clock value[]) {
-    return no_such_type(instance, "fmi3SetClock", SET_STATES, "Clock", n, vr, value, n);
+    Instance *c = instance;
+    const char *f = "fmi3SetClock";
+    if (!c || !c->model->clock) return no_such_type(instance, f, SET_STATES, "Clock", n, vr, value, n);
+    if (!allowed(c, f, S(EVENT_MODE)) || !arrays_given(c, f, n, vr, value, n)) return fmi3Error;
+    for (size_t k = 0; k < n; k++) {
+        const Variable *v = of_type(c, f, CLOCK, "Clock", vr[k]);
+        if (!v) return fmi3Error;
+        if (!value[k]) {
+            c->clock_active = 0;
+            continue;
+        }
+        if (c->clock_done) {
+            slave_error(c, "%s: %s was already active in this event mode (a time-based clock is active for one "
+                        "fmi3UpdateDiscreteStates per event mode)", f, v->name);
+            return fail(c);
+        }
+        double due = tick_time(c, c->ticks);
+        if (!same_time(c->time, due)) {
+            slave_error(c, "%s: %s set active at t = %.17g s, but its next tick is at t = %.17g s (start %.17g s + "
+                        "shift %.17g s + %lld intervals of %.17g s)", f, v->name, c->time, due, c->start_time,
+                        c->model->clock->shift(c), (long long)c->ticks, c->model->clock->interval(c));
+            return fail(c);
+        }
+        c->clock_active = 1;
+        c->outputs_current = 0;
+    }
+    return fmi3OK;
 }
 
 /* ---- FMU state functions ------------------------------------------------------------------ */
@@ -649,6 +742,11 @@ static int restore(Instance *c, const FmuState *st) {
     memcpy(c->b, st->b, m->n * sizeof *c->b);
     c->state = st->state;
     c->terminated = st->terminated;
+    c->clock_active = st->clock_active;
+    c->clock_done = st->clock_done;
+    c->outputs_current = st->outputs_current;
+    c->interval_told = st->interval_told;
+    c->ticks = st->ticks;
     c->start_time = st->start_time;
     c->time = st->time;
     return 1;
@@ -711,13 +809,19 @@ static size_t serialise(const Model *m, const FmuState *st, fmi3Byte *out) {
     put(&b, &terminated, sizeof terminated);
     put(&b, &st->start_time, sizeof st->start_time);
     put(&b, &st->time, sizeof st->time);
+    if (m->clock) {
+        int32_t flags[4] = {st->clock_active, st->clock_done, st->outputs_current, st->interval_told};
+        put(&b, flags, sizeof flags);
+        put(&b, &st->ticks, sizeof st->ticks);
+    }
     put(&b, &n, sizeof n);
     for (size_t k = 0; k < m->n; k++) {
         switch (m->variables[k].type) {
         case FLOAT64: put(&b, &st->f[k], sizeof st->f[k]); break;
         case INT32: put(&b, &st->i32[k], sizeof st->i32[k]); break;
         case ENUMERATION: put(&b, &st->i64[k], sizeof st->i64[k]); break;
-        case BOOLEAN: {
+        case BOOLEAN:
+        case CLOCK: {
             uint8_t v = st->b[k];
             put(&b, &v, 1);
             break;
@@ -761,6 +865,19 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3
     return fmi3OK;
 }
 
+/* The clock's part of a state (a model with a clock); 0 if cut off or not flags. */
+static int take_clock(Bytes *b, FmuState *st) {
+    int32_t flags[4];
+    if (!take(b, flags, sizeof flags) || !take(b, &st->ticks, sizeof st->ticks) || st->ticks < 0) return 0;
+    for (int k = 0; k < 4; k++)
+        if (flags[k] != 0 && flags[k] != 1) return 0;
+    st->clock_active = flags[0];
+    st->clock_done = flags[1];
+    st->outputs_current = flags[2];
+    st->interval_told = flags[3];
+    return 1;
+}
+
 /* st from the bytes; NULL with the reason in `why` when they are no state of this model. */
 static int deserialise(const Model *m, Bytes *b, FmuState *st, char *why, size_t n_why) {
     char tag[sizeof TAG];
@@ -778,11 +895,12 @@ static int deserialise(const Model *m, Bytes *b, FmuState *st, char *why, size_t
     b->at += token_length;
     if (!take(b, &state, sizeof state) || !take(b, &terminated, sizeof terminated) ||
         !take(b, &st->start_time, sizeof st->start_time) || !take(b, &st->time, sizeof st->time) ||
-        !take(b, &n, sizeof n)) {
+        (m->clock && !take_clock(b, st)) || !take(b, &n, sizeof n)) {
         snprintf(why, n_why, "they end after %zu bytes, inside the header", b->at);
         return 0;
     }
-    if (state < INSTANTIATED || state > TERMINATED || (terminated != 0 && terminated != 1) ||
+    if (state < INSTANTIATED || (state > TERMINATED && !(m->clock && state == EVENT_MODE)) ||
+        (terminated != 0 && terminated != 1) ||
         !isfinite(st->start_time) || !isfinite(st->time) || n != m->n) {
         snprintf(why, n_why, "their header is not that of a state of %s (state %d, terminated %d, times %g s and "
                  "%g s, %llu variables of %zu)", m->identifier, (int)state, (int)terminated, st->start_time,
@@ -798,7 +916,8 @@ static int deserialise(const Model *m, Bytes *b, FmuState *st, char *why, size_t
         case FLOAT64: ok = take(b, &st->f[k], sizeof st->f[k]) && isfinite(st->f[k]); break;
         case INT32: ok = take(b, &st->i32[k], sizeof st->i32[k]); break;
         case ENUMERATION: ok = take(b, &st->i64[k], sizeof st->i64[k]); break;
-        case BOOLEAN: {
+        case BOOLEAN:
+        case CLOCK: {
             uint8_t x;
             ok = take(b, &x, 1) && x <= 1;
             st->b[k] = x;
@@ -862,6 +981,94 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
     return fmi3OK;
 }
 
+/* ---- event mode (a model with a clock) ------------------------------------------------------ */
+#define NO_EVENT_MODE "hasEventMode=\"false\""
+
+static fmi3Status unsupported(fmi3Instance instance, const char *function, const char *flag);
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    Instance *c = instance;
+    if (!c || !c->event_mode_used) return unsupported(instance, "fmi3EnterEventMode", NO_EVENT_MODE);
+    if (!allowed(c, "fmi3EnterEventMode", S(STEP_MODE))) return fmi3Error;
+    c->state = EVENT_MODE;
+    c->clock_active = c->clock_done = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    Instance *c = instance;
+    if (!c || !c->event_mode_used) return unsupported(instance, "fmi3EnterStepMode (after event mode)", NO_EVENT_MODE);
+    if (!allowed(c, "fmi3EnterStepMode", S(EVENT_MODE))) return fmi3Error;
+    if (c->clock_active) {
+        slave_error(c, "fmi3EnterStepMode: %s is still active: its tick ends with fmi3UpdateDiscreteStates",
+                    c->model->variables[c->model->clock->vr].name);
+        return fail(c);
+    }
+    c->state = STEP_MODE;
+    return fmi3OK;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *need_update, fmi3Boolean *terminate,
+                                    fmi3Boolean *nominals_changed, fmi3Boolean *values_changed,
+                                    fmi3Boolean *next_defined, fmi3Float64 *next_time) {
+    Instance *c = instance;
+    if (!c || !c->event_mode_used) return unsupported(instance, "fmi3UpdateDiscreteStates", NO_EVENT_MODE);
+    if (!allowed(c, "fmi3UpdateDiscreteStates", S(EVENT_MODE))) return fmi3Error;
+    if (!need_update || !terminate || !nominals_changed || !values_changed || !next_defined || !next_time) {
+        slave_error(c, "fmi3UpdateDiscreteStates: NULL pointer for one of its six results");
+        return fail(c);
+    }
+    if (c->clock_active) {                       /* the tick: its outputs, then the clock is deactivated */
+        if (!c->outputs_current) c->model->clock->outputs(c);
+        slave_info(c, "tick %lld of %s at t = %.17g s", (long long)c->ticks,
+                   c->model->variables[c->model->clock->vr].name, c->time);
+        c->ticks++;
+        c->clock_active = 0;
+        c->clock_done = 1;
+        c->outputs_current = 0;
+    }
+    *need_update = *terminate = *nominals_changed = *values_changed = *next_defined = fmi3False;
+    *next_time = 0.0;
+    return fmi3OK;
+}
+
+/* The clock's interval or shift, in initialisation mode or event mode. */
+static int clock_query(Instance *c, const char *function, const fmi3ValueReference vr[], size_t n,
+                       const void *values) {
+    if (!allowed(c, function, S(INITIALIZATION_MODE) | S(EVENT_MODE)) || !arrays_given(c, function, n, vr, values, n))
+        return 0;
+    for (size_t k = 0; k < n; k++)
+        if (!of_type(c, function, CLOCK, "Clock", vr[k])) return 0;
+    return 1;
+}
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t n,
+                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
+    Instance *c = instance;
+    if (!c || !c->model->clock) return unsupported(instance, "fmi3GetIntervalDecimal", "no Clock variables");
+    if (!clock_query(c, "fmi3GetIntervalDecimal", vr, n, intervals)) return fmi3Error;
+    if (n > 0 && !qualifiers) {
+        slave_error(c, "fmi3GetIntervalDecimal with %zu value references but a NULL qualifiers array", n);
+        return fail(c);
+    }
+    for (size_t k = 0; k < n; k++) {
+        intervals[k] = c->model->clock->interval(c);
+        /* a fixed clock's interval is new to the host in initialisation mode, once */
+        qualifiers[k] = c->model->clock->fixed && c->state == INITIALIZATION_MODE && !c->interval_told
+                            ? fmi3IntervalChanged : fmi3IntervalUnchanged;
+    }
+    if (c->state == INITIALIZATION_MODE) c->interval_told = 1;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Float64 shifts[]) {
+    Instance *c = instance;
+    if (!c || !c->model->clock) return unsupported(instance, "fmi3GetShiftDecimal", "no Clock variables");
+    if (!clock_query(c, "fmi3GetShiftDecimal", vr, n, shifts)) return fmi3Error;
+    for (size_t k = 0; k < n; k++) shifts[k] = c->model->clock->shift(c);
+    return fmi3OK;
+}
+
 /* ---- stepping ----------------------------------------------------------------------------- */
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean no_prior,
                       fmi3Boolean *event_handling_needed, fmi3Boolean *terminate_simulation, fmi3Boolean *early_return,
@@ -888,6 +1095,15 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
                     c->time);
         return fail(c);
     }
+    if (c->model->clock) {                       /* a tick inside the step would have needed event mode */
+        double due = tick_time(c, c->ticks);
+        if (due < t + h && !same_time(due, t + h)) {
+            slave_error(c, "fmi3DoStep from t = %.17g s to %.17g s passes tick %lld of %s at t = %.17g s, which "
+                        "was not set active in event mode", t, t + h, (long long)c->ticks,
+                        c->model->variables[c->model->clock->vr].name, due);
+            return fail(c);
+        }
+    }
     if (!c->model->step(c, t, h)) return fail(c);
     if (!c->terminated) c->time = t + h;
     *event_handling_needed = fmi3False;
@@ -905,19 +1121,10 @@ static fmi3Status unsupported(fmi3Instance instance, const char *function, const
     return fail(c);
 }
 
-#define NO_EVENT_MODE "hasEventMode=\"false\""
 #define NO_ME "no <ModelExchange>"
 
-fmi3Status fmi3EnterEventMode(fmi3Instance c) { return unsupported(c, "fmi3EnterEventMode", NO_EVENT_MODE); }
-fmi3Status fmi3EnterStepMode(fmi3Instance c) {
-    return unsupported(c, "fmi3EnterStepMode (after event mode)", NO_EVENT_MODE);
-}
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) {
     return unsupported(c, "fmi3EvaluateDiscreteStates", NO_EVENT_MODE);
-}
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *a, fmi3Boolean *b, fmi3Boolean *d, fmi3Boolean *e,
-                                    fmi3Boolean *f, fmi3Float64 *g) {
-    return unsupported(c, "fmi3UpdateDiscreteStates", NO_EVENT_MODE);
 }
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference vr, size_t *n) {
     return unsupported(c, "fmi3GetNumberOfVariableDependencies", "providesPerElementDependencies=\"false\"; "
@@ -944,16 +1151,9 @@ fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) {
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
     return unsupported(c, "fmi3ExitConfigurationMode", "no structural parameters");
 }
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 a[],
-                                  fmi3IntervalQualifier q[]) {
-    return unsupported(c, "fmi3GetIntervalDecimal", "no Clock variables");
-}
 fmi3Status fmi3GetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 a[],
                                    fmi3UInt64 b[], fmi3IntervalQualifier q[]) {
     return unsupported(c, "fmi3GetIntervalFraction", "no Clock variables");
-}
-fmi3Status fmi3GetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 a[]) {
-    return unsupported(c, "fmi3GetShiftDecimal", "no Clock variables");
 }
 fmi3Status fmi3GetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 a[],
                                 fmi3UInt64 b[]) {

@@ -16,7 +16,7 @@
 
 #include "fmi3Functions.h"
 
-typedef enum { FLOAT64, INT32, ENUMERATION, BOOLEAN, STRING } Type;   /* Enumerations: fmi3Get/SetInt64 */
+typedef enum { FLOAT64, INT32, ENUMERATION, BOOLEAN, STRING, CLOCK } Type;   /* Enumerations: fmi3Get/SetInt64 */
 typedef enum { PARAMETER, INPUT, OUTPUT, LOCAL, INDEPENDENT } Causality;   /* INDEPENDENT: time */
 typedef enum { CONSTANT, FIXED, TUNABLE, DISCRETE, CONTINUOUS } Variability;
 typedef enum { EXACT, APPROX, CALCULATED } Initial;                  /* inputs: EXACT (they have a start) */
@@ -28,12 +28,26 @@ typedef struct {
     Causality causality;
     Variability variability;
     Initial initial;
+    int clocked;                     /* 1: a clocked variable of the model's clock (ClockInfo) */
 } Variable;
 
-typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_MODE, TERMINATED, ERROR_STATE } State;
+typedef enum { INSTANTIATED, INITIALIZATION_MODE, STEP_MODE, TERMINATED, ERROR_STATE, EVENT_MODE } State;
 
 typedef struct Instance Instance;
 typedef struct FmuState FmuState;
+
+/* A model's one periodic input Clock (time-based): its ticks are at start + shift + k * interval. */
+typedef struct {
+    size_t vr;                       /* the Clock variable */
+    int fixed;                       /* 1: intervalVariability fixed (no intervalDecimal: the host reads the
+                                        interval with fmi3GetIntervalDecimal); 0: constant */
+    double (*interval)(const Instance *);   /* s, from the parameters */
+    double (*shift)(const Instance *);      /* s */
+    /* the clocked outputs from the clocked inputs while the clock is active (f_event; on the first
+       get or fmi3UpdateDiscreteStates after the clock or a clocked input was set); `ticks` is the
+       number of ticks before this one */
+    void (*outputs)(Instance *);
+} ClockInfo;
 
 typedef struct {
     const char *identifier;
@@ -50,6 +64,8 @@ typedef struct {
     /* one communication step from t to t + h; 0 (after slave_error) on an error. A model that ends
        the simulation inside the step sets `terminated` and `time` (the time it reached) */
     int (*step)(Instance *, double t, double h);
+    /* the model's periodic input clock; NULL: none (then the FMU has no event mode) */
+    const ClockInfo *clock;
 } Model;
 
 struct Instance {
@@ -62,6 +78,12 @@ struct Instance {
     State state;
     double start_time, time;         /* s */
     int terminated;                  /* the model ended the simulation (terminateSimulation) */
+    int event_mode_used;             /* instantiated with eventModeUsed = true (a model with a clock) */
+    int clock_active;                /* its clock was set active in this event mode */
+    int clock_done;                  /* it was active in an fmi3UpdateDiscreteStates of this event mode */
+    int outputs_current;             /* the clocked outputs follow the clocked inputs of this tick */
+    int interval_told;               /* fmi3GetIntervalDecimal has given the interval */
+    int64_t ticks;                   /* the clock's ticks so far (completed by fmi3UpdateDiscreteStates) */
     double *f;
     int32_t *i32;
     int64_t *i64;

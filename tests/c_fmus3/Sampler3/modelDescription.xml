@@ -1,0 +1,36 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Sampler3" instantiationToken="{ffe60e69-e4a4-4988-b4c2-e9a3bcfe1d2b}"
+    description="Discrete controller at a constant periodic input clock: u = K x and a tick count at each tick"
+    generationTool="hand-written (tests/c_fmus3)" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="Sampler3" canHandleVariableCommunicationStepSize="true"
+      canGetAndSetFMUState="true" canSerializeFMUState="true" hasEventMode="true"/>
+  <UnitDefinitions>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="V/m"><BaseUnit kg="1" m="1" s="-3" A="-1"/></Unit>
+  </UnitDefinitions>
+  <LogCategories>
+    <Category name="logEvents" description="Each tick of the clock."/>
+    <Category name="logStatusError" description="Messages with fmi3Error status."/>
+  </LogCategories>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.1"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" unit="s"
+        description="simulation time"/>
+    <Clock name="tick" valueReference="1" causality="input" variability="discrete" intervalVariability="constant"
+        intervalDecimal="0.1" description="the sample clock: ticks at start + k * 0.1 s"/>
+    <Float64 name="x" valueReference="2" causality="input" variability="discrete" clocks="1" start="0.0" unit="m"
+        description="measurement, sampled at each tick"/>
+    <Float64 name="u" valueReference="3" causality="output" variability="discrete" clocks="1" initial="exact"
+        start="0.0" unit="V" description="control: K x at the last tick (its start value before the first)"/>
+    <Int32 name="count" valueReference="4" causality="output" variability="discrete" clocks="1" initial="exact"
+        start="0" description="number of ticks so far"/>
+    <Float64 name="K" valueReference="5" causality="parameter" variability="fixed" start="1.0" unit="V/m"
+        description="gain"/>
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="3" dependencies="2"/>
+    <Output valueReference="4" dependencies=""/>
+  </ModelStructure>
+</fmiModelDescription>

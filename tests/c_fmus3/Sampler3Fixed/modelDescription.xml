@@ -1,0 +1,40 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Sampler3Fixed" instantiationToken="{5b74a9c4-7607-4053-9e58-aec4e3d6a219}"
+    description="Discrete controller at a fixed periodic input clock (interval: the parameter period): u = K x and a tick count at each tick"
+    generationTool="hand-written (tests/c_fmus3)" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="Sampler3Fixed" canHandleVariableCommunicationStepSize="true"
+      canGetAndSetFMUState="true" canSerializeFMUState="true" hasEventMode="true"/>
+  <UnitDefinitions>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="V/m"><BaseUnit kg="1" m="1" s="-3" A="-1"/></Unit>
+  </UnitDefinitions>
+  <LogCategories>
+    <Category name="logEvents" description="Each tick of the clock."/>
+    <Category name="logStatusError" description="Messages with fmi3Error status."/>
+  </LogCategories>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.1"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" unit="s"
+        description="simulation time"/>
+    <Clock name="tick" valueReference="1" causality="input" variability="discrete" intervalVariability="fixed"
+        description="the sample clock: ticks at start + delay + k * period"/>
+    <Float64 name="x" valueReference="2" causality="input" variability="discrete" clocks="1" start="0.0" unit="m"
+        description="measurement, sampled at each tick"/>
+    <Float64 name="u" valueReference="3" causality="output" variability="discrete" clocks="1" initial="exact"
+        start="0.0" unit="V" description="control: K x at the last tick (its start value before the first)"/>
+    <Int32 name="count" valueReference="4" causality="output" variability="discrete" clocks="1" initial="exact"
+        start="0" description="number of ticks so far"/>
+    <Float64 name="K" valueReference="5" causality="parameter" variability="fixed" start="1.0" unit="V/m"
+        description="gain"/>
+    <Float64 name="period" valueReference="6" causality="parameter" variability="fixed" start="0.1" unit="s"
+        min="0.0" description="interval of tick (> 0)"/>
+    <Float64 name="delay" valueReference="7" causality="parameter" variability="fixed" start="0.0" unit="s"
+        min="0.0" description="shift of tick: its first tick is at the start time + delay"/>
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="3" dependencies="2"/>
+    <Output valueReference="4" dependencies=""/>
+  </ModelStructure>
+</fmiModelDescription>
