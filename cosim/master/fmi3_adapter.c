@@ -22,6 +22,7 @@
  * (out of its type's range) is fmi3Error with its reason in cosim_fmi3_message. The value references
  * of every type are one table (FMI 3.0 value references are unique over all types), sorted.
  */
+#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -33,6 +34,11 @@ enum kind { F64, F32, I8, U8, I16, U16, I32, ENUM64, BOOL, STR, N_KINDS };
 typedef int (*set_fn)(void *, const uint32_t *, size_t, const void *, size_t);
 typedef int (*get_fn)(void *, const uint32_t *, size_t, void *, size_t);
 typedef int (*do_step_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*mode_fn)(void *);        /* fmi3ExitInitializationMode, fmi3EnterEventMode, fmi3EnterStepMode */
+typedef int (*set_clock_fn)(void *, const uint32_t *, size_t, const bool *);
+typedef int (*update_fn)(void *, bool *, bool *, bool *, bool *, bool *, double *);
+
+typedef struct cosim_clock cosim_clock;
 
 typedef struct {
     void *instance;
@@ -47,6 +53,7 @@ typedef struct {
     int terminated;
     double last_time;
     char message[256];
+    cosim_clock *clock;           /* its periodic input clock; NULL: none (eventModeUsed false) */
 } cosim_fmi3;
 
 /* A new record for `instance`: the FMU's functions (set[k], get[k] for each kind: an FMI 3.0 library
@@ -85,8 +92,11 @@ cosim_fmi3 *cosim_fmi3_new(void *instance, void *const *set, void *const *get, v
     return a;
 }
 
+static void free_clock(cosim_fmi3 *a);
+
 void cosim_fmi3_free(cosim_fmi3 *a) {
     if (!a) return;
+    free_clock(a);
     free(a->vr);
     free(a->kind);
     free(a);
@@ -252,6 +262,309 @@ int cosim_fmi3_do_step(cosim_fmi3 *a, double t, double h, int no_set_prior) {
         a->terminated = 1;
         a->last_time = last;
         return 2;                                   /* as FMI 2.0: discard, and terminated says why */
+    }
+    return status;
+}
+
+/* ---- an FMU with a periodic input clock ------------------------------------------------------
+ *
+ * Instantiated with eventModeUsed = true. Its clocked variables are set and got only in event mode
+ * while the clock is active (FMI 3.0), so the record's own access functions (the *_clocked ones)
+ * keep the loop's values of clocked inputs and answer the loop's gets of the other clocked
+ * variables from the values read at the last tick; every other variable goes to the FMU as above.
+ * The communication step is split into m sub-steps of equal length (m > 1 when it is a whole
+ * multiple of the interval); a tick is at the start of sub-step s (counted from the start time) when
+ * s >= q and (s - q) is a multiple of p. At a tick, in this order: fmi3EnterEventMode, fmi3SetClock
+ * (active), the clocked inputs the loop has set (their last values), the gets of the other clocked
+ * variables (kept), fmi3UpdateDiscreteStates (which deactivates the clock) until
+ * discreteStatesNeedUpdate is false (at most MAX_ITERATIONS calls), fmi3EnterStepMode, then
+ * fmi3DoStep of the sub-step. The tick at the start time (q = 0) is made in the event mode that
+ * fmi3ExitInitializationMode enters. An FMU that asks for event mode itself (eventHandlingNeeded
+ * from fmi3DoStep, or a nextEventTime at a sub-step's start) gets one, without a tick, at the start
+ * of the next sub-step; a nextEventTime inside a sub-step is refused. terminateSimulation from
+ * fmi3UpdateDiscreteStates ends the simulation as fmi3DoStep's does. */
+
+enum { G_REAL, G_INTEGER, G_BOOLEAN };
+enum { MAX_ITERATIONS = 100 };
+
+typedef struct {
+    uint32_t vr;
+    int32_t group;                /* G_REAL, G_INTEGER (and Enumeration), G_BOOLEAN: the loop's type */
+    int32_t input;                /* 1: a clocked input, set at each tick; 0: got at each tick */
+    int given;                    /* an input the loop has set */
+    double real;                  /* its value: a Real, */
+    int integer;                  /* or an Integer, Enumeration or Boolean (0 or 1) */
+} clocked;
+
+struct cosim_clock {
+    uint32_t vr;                  /* the Clock variable */
+    int64_t m, p, q;              /* sub-steps per communication step, per interval; the first tick's */
+    int64_t done;                 /* sub-steps done since the start time */
+    int step_mode;                /* 1 once initialised: the loop's clocked sets are kept, its gets answered */
+    int pending;                  /* the FMU asked for event mode */
+    double next_event;            /* its nextEventTime, INFINITY when it defines none */
+    clocked *var;
+    size_t n_var;
+    mode_fn exit_init, enter_event, enter_step;
+    set_clock_fn set_clock;
+    update_fn update;
+};
+
+static void free_clock(cosim_fmi3 *a) {
+    if (!a->clock) return;
+    free(a->clock->var);
+    free(a->clock);
+    a->clock = NULL;
+}
+
+/* Give record a its clock: the Clock's value reference, the clocked variables (group and input of
+ * each) and the FMU's event-mode functions; 0, or 1 without memory. */
+int cosim_fmi3_clock_new(cosim_fmi3 *a, uint32_t clock_vr, const uint32_t *vr, const int32_t *group,
+                         const int32_t *input, size_t n, void *exit_init, void *enter_event, void *enter_step,
+                         void *set_clock, void *update) {
+    cosim_clock *k = calloc(1, sizeof *k);
+    if (!k || !(k->var = calloc(n ? n : 1, sizeof *k->var))) {
+        free(k);
+        return 1;
+    }
+    k->vr = clock_vr;
+    for (size_t i = 0; i < n; i++) {
+        k->var[i].vr = vr[i];
+        k->var[i].group = group[i];
+        k->var[i].input = input[i];
+    }
+    k->n_var = n;
+    k->m = k->p = 1;
+    k->next_event = INFINITY;
+    k->exit_init = (mode_fn)exit_init;
+    k->enter_event = (mode_fn)enter_event;
+    k->enter_step = (mode_fn)enter_step;
+    k->set_clock = (set_clock_fn)set_clock;
+    k->update = (update_fn)update;
+    free_clock(a);
+    a->clock = k;
+    return 0;
+}
+
+/* The ticks in sub-steps: m per communication step, a tick every p from sub-step q on. */
+void cosim_fmi3_clock_plan(cosim_fmi3 *a, int64_t m, int64_t p, int64_t q) {
+    a->clock->m = m;
+    a->clock->p = p;
+    a->clock->q = q;
+}
+
+static clocked *clocked_var(const cosim_clock *k, uint32_t vr) {
+    for (size_t i = 0; i < k->n_var; i++)
+        if (k->var[i].vr == vr) return &k->var[i];
+    return NULL;
+}
+
+static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal"};
+
+static int failed(cosim_fmi3 *a, const char *call, uint32_t vr, double t, int status) {
+    char what[48] = "";
+    if (vr != UINT32_MAX) snprintf(what, sizeof what, " (value reference %u)", (unsigned)vr);
+    snprintf(a->message, sizeof a->message, "%s%s in event mode at t = %.17g s returned fmi3%s", call, what, t,
+             STATUS[status >= 0 && status <= 4 ? status : 4]);
+    return status;
+}
+
+int cosim_fmi3_set_real_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, const double *v) {
+    int status = 0;
+    for (size_t i = 0; i < n && status <= 1; i++) {
+        clocked *c = clocked_var(a->clock, vr[i]);
+        if (c && c->input) {
+            c->real = v[i];
+            c->given = 1;
+        }
+        if (!c || !a->clock->step_mode) status = worst(status, cosim_fmi3_set_real(a, &vr[i], 1, &v[i]));
+    }
+    return status;
+}
+
+int cosim_fmi3_get_real_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, double *v) {
+    int status = 0;
+    for (size_t i = 0; i < n && status <= 1; i++) {
+        clocked *c = clocked_var(a->clock, vr[i]);
+        if (c && a->clock->step_mode) v[i] = c->real;
+        else status = worst(status, cosim_fmi3_get_real(a, &vr[i], 1, &v[i]));
+    }
+    return status;
+}
+
+/* Integer (group G_INTEGER) and Boolean (G_BOOLEAN) values, both C ints in the loop. */
+static int set_int(cosim_fmi3 *a, int group, const uint32_t *vr, size_t n, const int *v) {
+    return group == G_BOOLEAN ? cosim_fmi3_set_boolean(a, vr, n, v) : cosim_fmi3_set_integer(a, vr, n, v);
+}
+
+static int get_int(cosim_fmi3 *a, int group, const uint32_t *vr, size_t n, int *v) {
+    return group == G_BOOLEAN ? cosim_fmi3_get_boolean(a, vr, n, v) : cosim_fmi3_get_integer(a, vr, n, v);
+}
+
+static int set_int_clocked(cosim_fmi3 *a, int group, const uint32_t *vr, size_t n, const int *v) {
+    int status = 0;
+    for (size_t i = 0; i < n && status <= 1; i++) {
+        clocked *c = clocked_var(a->clock, vr[i]);
+        if (c && c->input) {
+            c->integer = v[i];
+            c->given = 1;
+        }
+        if (!c || !a->clock->step_mode) status = worst(status, set_int(a, group, &vr[i], 1, &v[i]));
+    }
+    return status;
+}
+
+static int get_int_clocked(cosim_fmi3 *a, int group, const uint32_t *vr, size_t n, int *v) {
+    int status = 0;
+    for (size_t i = 0; i < n && status <= 1; i++) {
+        clocked *c = clocked_var(a->clock, vr[i]);
+        if (c && a->clock->step_mode) v[i] = c->integer;
+        else status = worst(status, get_int(a, group, &vr[i], 1, &v[i]));
+    }
+    return status;
+}
+
+int cosim_fmi3_set_integer_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, const int *v) {
+    return set_int_clocked(a, G_INTEGER, vr, n, v);
+}
+
+int cosim_fmi3_get_integer_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, int *v) {
+    return get_int_clocked(a, G_INTEGER, vr, n, v);
+}
+
+int cosim_fmi3_set_boolean_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, const int *v) {
+    return set_int_clocked(a, G_BOOLEAN, vr, n, v);
+}
+
+int cosim_fmi3_get_boolean_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, int *v) {
+    return get_int_clocked(a, G_BOOLEAN, vr, n, v);
+}
+
+/* Get every clocked variable that is not an input into the record (in initialisation mode, or at a tick). */
+static int read_clocked(cosim_fmi3 *a, double t) {
+    cosim_clock *k = a->clock;
+    int status = 0;
+    for (size_t i = 0; i < k->n_var; i++) {
+        clocked *c = &k->var[i];
+        if (c->input) continue;
+        int s = c->group == G_REAL ? cosim_fmi3_get_real(a, &c->vr, 1, &c->real)
+                                   : get_int(a, c->group, &c->vr, 1, &c->integer);
+        if (s > 1) return failed(a, c->group == G_REAL ? "the get of a clocked Real" : "the get of a clocked "
+                                 "Integer or Boolean", c->vr, t, s);
+        status = worst(status, s);
+    }
+    return status;
+}
+
+/* The tick at t, in event mode: the clock active, the clocked inputs set, the clocked outputs read. */
+static int tick(cosim_fmi3 *a, double t) {
+    cosim_clock *k = a->clock;
+    const bool active = true;
+    int status = k->set_clock(a->instance, &k->vr, 1, &active);
+    if (status > 1) return failed(a, "fmi3SetClock", k->vr, t, status);
+    for (size_t i = 0; i < k->n_var; i++) {
+        clocked *c = &k->var[i];
+        if (!c->input || !c->given) continue;
+        int s = c->group == G_REAL ? cosim_fmi3_set_real(a, &c->vr, 1, &c->real)
+                                   : set_int(a, c->group, &c->vr, 1, &c->integer);
+        if (s > 1) return failed(a, "the set of a clocked input", c->vr, t, s);
+        status = worst(status, s);
+    }
+    return worst(status, read_clocked(a, t));
+}
+
+/* fmi3UpdateDiscreteStates until no further event iteration is needed. */
+static int update(cosim_fmi3 *a, double t) {
+    cosim_clock *k = a->clock;
+    int status = 0;
+    for (int i = 0; i < MAX_ITERATIONS; i++) {
+        bool again = false, terminate = false, nominals = false, values = false, defined = false;
+        double next = 0.0;
+        int s = k->update(a->instance, &again, &terminate, &nominals, &values, &defined, &next);
+        if (s > 1) return failed(a, "fmi3UpdateDiscreteStates", UINT32_MAX, t, s);
+        status = worst(status, s);
+        k->next_event = defined ? next : INFINITY;
+        if (terminate) {
+            a->terminated = 1;
+            a->last_time = t;
+            return status;
+        }
+        if (!again) return status;
+    }
+    snprintf(a->message, sizeof a->message, "fmi3UpdateDiscreteStates at t = %.17g s still asked for another event "
+             "iteration (discreteStatesNeedUpdate) after %d calls: an event iteration must end", t, MAX_ITERATIONS);
+    return 3;
+}
+
+/* One event mode at t (entered here if `enter`), with a tick of the clock if `with_tick`. */
+static int event(cosim_fmi3 *a, double t, int with_tick, int enter) {
+    cosim_clock *k = a->clock;
+    int status = 0, s;
+    if (enter && (status = k->enter_event(a->instance)) > 1) return failed(a, "fmi3EnterEventMode", UINT32_MAX, t,
+                                                                          status);
+    k->pending = 0;
+    if (with_tick && (s = tick(a, t)) > 1) return s;
+    status = with_tick ? worst(status, s) : status;
+    if ((s = update(a, t)) > 1 || a->terminated) return s > 1 ? s : worst(status, s);
+    status = worst(status, s);
+    if ((s = k->enter_step(a->instance)) > 1) return failed(a, "fmi3EnterStepMode", UINT32_MAX, t, s);
+    return worst(status, s);
+}
+
+/* fmi3ExitInitializationMode of an FMU with a clock: the clocked outputs read before it, then the
+ * event mode it enters (with the tick at the start time if q = 0), then step mode. */
+int cosim_fmi3_exit_initialization(cosim_fmi3 *a, double start) {
+    cosim_clock *k = a->clock;
+    a->message[0] = 0;
+    int status = read_clocked(a, start), s;
+    if (status > 1) return status;
+    if ((s = k->exit_init(a->instance)) > 1) return s;
+    status = worst(status, s);
+    if ((s = event(a, start, k->q == 0, 0)) > 1) return s;
+    if (a->terminated) {
+        snprintf(a->message, sizeof a->message, "fmi3UpdateDiscreteStates ended the simulation "
+                 "(terminateSimulation) at the start time %.17g s", start);
+        return 3;
+    }
+    k->step_mode = 1;
+    return worst(status, s);
+}
+
+int cosim_fmi3_do_step_clocked(cosim_fmi3 *a, double t, double h, int no_set_prior) {
+    cosim_clock *k = a->clock;
+    const double end = t + h, d = h / (double)k->m;
+    int status = 0;
+    for (int64_t j = 0; j < k->m; j++) {
+        const double tj = j ? t + (double)j * d : t;
+        const double hj_end = j + 1 < k->m ? t + (double)(j + 1) * d : end, hj = hj_end - tj;
+        const double tol = 1e-9 * (fabs(tj) > 1.0 ? fabs(tj) : 1.0);
+        const int64_t s = k->done;
+        const int ticks = s > 0 && s >= k->q && (s - k->q) % k->p == 0;
+        if (k->next_event <= tj + tol) k->pending = 1;
+        if (ticks || k->pending) {
+            int e = event(a, tj, ticks, 1);
+            if (e > 1) return e;
+            if (a->terminated) return 2;                    /* as FMI 2.0: discard, and terminated says why */
+            status = worst(status, e);
+        }
+        if (k->next_event < hj_end - tol) {
+            snprintf(a->message, sizeof a->message, "fmi3UpdateDiscreteStates gave nextEventTime = %.17g s, inside "
+                     "the step from %.17g s to %.17g s: the master enters event mode at the ticks of the FMU's clock "
+                     "and at communication points", k->next_event, tj, hj_end);
+            return 3;
+        }
+        bool need = false, terminate = false, early = false;
+        double last = tj + hj;
+        int r = a->do_step(a->instance, tj, hj, no_set_prior != 0, &need, &terminate, &early, &last);
+        if (r <= 2 && terminate) {
+            a->terminated = 1;
+            a->last_time = last;
+            return 2;
+        }
+        if (r > 1) return r;
+        status = worst(status, r);
+        k->done++;
+        if (need) k->pending = 1;
     }
     return status;
 }

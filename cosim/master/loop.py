@@ -55,7 +55,7 @@ from fmpy.fmi2 import FMU2Slave
 from cosim.errors import ConfigurationError
 from cosim.master.budget import _bytes, record_every_for, recording_budget
 from cosim.master.coupling import InputSignals, ValueMap
-from cosim.master.fmi3 import Fmi3Slave, call_name, is_fmi3, loop_variables, refusal
+from cosim.master.fmi3 import Fmi3Slave, call_name, clock_of, is_fmi3, loop_variables, refusal, tick_plan
 from cosim.master.initialisation import (
     INIT_ATOL, INIT_RTOL, INIT_SWEEPS, _change, _settled, _strongly_connected, initial_dependencies
 )
@@ -139,6 +139,8 @@ class _Component:
     groups: Any = None                    # _wire's list of each group's inputs and outputs, while it wires
     #: initialised and no call answered fmi2Error or fmi2Fatal: fmi2Terminate is allowed (FMI 2.0 call order)
     terminable: bool = False
+    #: an FMI 3.0 FMU's periodic input clock (cosim.master.fmi3.Clock), which the adapter ticks; None: none
+    clock: Any = None
 
 
 #: the loop's groups of variables: Real, Integer (and Enumeration), Boolean, String
@@ -296,6 +298,10 @@ class Master:
                                          f"its FMI 3.0 adapter, compiled with the native loop: {native_stepper()[1]}")
             variables = loop_variables(md) if is_fmi3(md) else {v.name: v for v in md.modelVariables}
             self.components[name] = _Component(name, path, md, variables)
+            if is_fmi3(md):                                # its clock, refused here unless it fits the step
+                clock = self.components[name].clock = clock_of(name, md, unzip)
+                if clock is not None and clock.interval is not None:
+                    tick_plan(name, clock, clock.interval, clock.shift, self.step)
         self.order = list(order) if order is not None else list(self.components)
         if sorted(self.order) != sorted(self.components):
             raise ConfigurationError(f"order {self.order} must name every component exactly once: "
@@ -798,7 +804,8 @@ class Master:
         for comp in self.components.values():
             md = comp.md
             if is_fmi3(md):
-                comp.slave = Fmi3Slave(md, self._unzip[comp.path], comp.name, native_stepper()[0].library)
+                comp.slave = Fmi3Slave(md, self._unzip[comp.path], comp.name, native_stepper()[0].library,
+                                       clock=comp.clock, step=self.step)
                 self._call(comp, "fmi2Instantiate", start_time,
                            lambda s=comp.slave: s.instantiate(loggingOn=True, logger=self._logger))
             else:
@@ -919,6 +926,8 @@ class Master:
     def _call(self, comp, call, t, fn):
         try:
             return fn()
+        except ConfigurationError:                          # refused by name (an FMI 3.0 clock's interval)
+            raise
         except FMICallException as exc:
             if exc.status >= 3:
                 comp.terminable = False
