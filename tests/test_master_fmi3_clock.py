@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu
 import cosim.master.stepper as stepping
 from cosim.cli import main
 from cosim.errors import ConfigurationError
-from cosim.master.loop import Master
+from cosim.master.loop import CoSimulationError, Master
 from tests.c_fmus3 import build_c_fmu3
 
 LOOPS = ("python", "native")
@@ -73,6 +73,12 @@ def reference(step, n_steps, algorithm, interval=0.1, shift=0.0):
         y -= ((u_held if algorithm == "jacobi" else u) - y) * math.expm1(-step / TAU)
         rows.append((y, u, count))
     return np.array(rows)
+
+
+def same_as_reference(r, want):
+    assert np.max(np.abs(r["Plant.y"] - want[:, 0])) < 1e-12
+    assert np.max(np.abs(r["Ctrl.u"] - want[:, 1])) < 1e-12
+    assert np.array_equal(r["Ctrl.count"], want[:, 2])
 
 
 def identical(a, b):
@@ -164,12 +170,10 @@ def test_a_sampled_loop_follows_its_reference_in_both_loops_bit_for_bit(fmus, st
     runs = {loop: loop_system(fmus, loop, step, algorithm).run(1.2) for loop in LOOPS}
     identical(runs["python"], runs["native"])
     r = runs["native"]
-    assert r.status == "ok" and r.names == ["Ctrl.u", "Ctrl.count", "Plant.y"]
-    want = reference(step, round(1.2 / step), algorithm)
-    assert np.max(np.abs(r["Plant.y"] - want[:, 0])) < 1e-12
-    assert np.max(np.abs(r["Ctrl.u"] - want[:, 1])) < 1e-12
-    assert np.array_equal(r["Ctrl.count"], want[:, 2])
+    assert r.status == "ok" and r.names == ["Ctrl.u", "Ctrl.count", "Ctrl.events", "Plant.y"]
+    same_as_reference(r, reference(step, round(1.2 / step), algorithm))
     assert r["Ctrl.count"][-1] == 12                                    # ticks at 0, 0.1, ..., 1.1 s
+    assert np.array_equal(r["Ctrl.events"], r["Ctrl.count"])           # an event mode at each tick, no other
     if step == 0.05:                                                     # held between ticks
         assert np.array_equal(r["Ctrl.u"][1::2], r["Ctrl.u"][2::2])
 
@@ -179,10 +183,39 @@ def test_a_fixed_clock_takes_its_interval_and_shift_from_the_fmu_after_its_param
             .run(1.0) for loop in LOOPS}
     identical(runs["python"], runs["native"])
     r = runs["native"]
-    want = reference(0.1, 10, "jacobi", interval=0.2, shift=0.3)
-    assert np.array_equal(r["Ctrl.count"], want[:, 2])
+    same_as_reference(r, reference(0.1, 10, "jacobi", interval=0.2, shift=0.3))
     assert list(r["Ctrl.count"]) == [0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4]   # ticks at 0.3, 0.5, 0.7, 0.9 s
-    assert np.max(np.abs(r["Plant.y"] - want[:, 0])) < 1e-12
+    assert np.array_equal(r["Ctrl.events"], 1 + r["Ctrl.count"])       # and the one after initialisation
+
+
+@pytest.mark.parametrize("asked, step, events", [
+    ({"Ctrl.iterations": 3}, 0.1, lambda count, n: count),
+    ({"Ctrl.event_after": 0.05}, 0.05, lambda count, n: np.maximum(np.arange(n + 1), 1)),   # one per step
+    ({"Ctrl.event_after": 0.1}, 0.1, lambda count, n: count),
+    ({"Ctrl.step_events": True}, 0.05, lambda count, n: np.maximum(np.arange(n + 1), 1)),
+], ids=["event iterations", "time event at a communication point", "time event at the next tick",
+        "eventHandlingNeeded"])
+def test_the_master_gives_an_fmu_the_event_modes_it_asks_for(fmus, asked, step, events):
+    runs = {loop: loop_system(fmus, loop, step, **asked).run(1.2) for loop in LOOPS}
+    identical(runs["python"], runs["native"])
+    r = runs["native"]
+    same_as_reference(r, reference(step, round(1.2 / step), "jacobi"))
+    n = round(1.2 / step)
+    assert np.array_equal(r["Ctrl.events"], events(r["Ctrl.count"], n))
+
+
+@pytest.mark.parametrize("asked, message", [
+    ({"Ctrl.iterations": 101}, "fmi3UpdateDiscreteStates at t = 0 s still asked for another event iteration "
+                               "(discreteStatesNeedUpdate) after 100 calls: an event iteration must end"),
+    ({"Ctrl.event_after": 0.05}, "fmi3UpdateDiscreteStates gave nextEventTime = 0.050000000000000003 s, inside the "
+                                 "step from 0 s to 0.10000000000000001 s: the master enters event mode at the ticks "
+                                 "of the FMU's clock and at communication points"),
+], ids=["an event iteration that does not end", "a time event inside a step"])
+@pytest.mark.parametrize("loop", LOOPS)
+def test_event_handling_the_master_cannot_give_is_an_error_naming_the_fmu(fmus, loop, asked, message):
+    with pytest.raises(CoSimulationError) as error:
+        loop_system(fmus, loop, 0.1, **asked).run(1.0)
+    assert error.value.component == "Ctrl" and message in str(error.value)
 
 
 def test_cosim_run_runs_a_system_with_a_clocked_fmu_from_a_folder_outside_the_checkout(fmus, tmp_path,
@@ -228,7 +261,7 @@ ACCEPTED = ("the master runs an FMI 3.0 FMU with one time-based periodic input c
     (lambda md: md.replace('causality="input" variability="discrete" ' + CONSTANT,
                            'causality="output" variability="discrete" intervalVariability="triggered"'),
      f"C: its clock tick is an output clock (intervalVariability triggered): {ACCEPTED}"),
-    (lambda md: md.replace("  </ModelVariables>", '    <Clock name="tock" valueReference="9" causality="input" '
+    (lambda md: md.replace("  </ModelVariables>", '    <Clock name="tock" valueReference="19" causality="input" '
                            'variability="discrete" intervalVariability="constant" intervalDecimal="0.2"/>\n'
                            "  </ModelVariables>"),
      f"C: it has 2 clocks (tick, tock): {ACCEPTED}"),
@@ -244,7 +277,7 @@ def test_a_clock_the_master_does_not_run_is_refused_by_name(fmus, tmp_path, edit
 
 def test_a_clocked_string_and_the_clock_itself_are_refused_where_the_system_uses_them(fmus, tmp_path):
     fmu = _edited(fmus["Sampler3"], tmp_path / "Sampler3.fmu", lambda md: md.replace(
-        "  </ModelVariables>", '    <String name="label" valueReference="8" causality="output" '
+        "  </ModelVariables>", '    <String name="label" valueReference="18" causality="output" '
         'variability="discrete" clocks="1" initial="exact"><Start value=""/></String>\n  </ModelVariables>'))
     with pytest.raises(ConfigurationError, match=r"^C\.label is a clocked String: the master exchanges clocked "
                                                  r"Float64, Float32, Int8, UInt8, Int16, UInt16, Int32, Enumeration "

@@ -503,10 +503,13 @@ static int event(cosim_fmi3 *a, double t, int with_tick, int enter) {
     if (enter && (status = k->enter_event(a->instance)) > 1) return failed(a, "fmi3EnterEventMode", UINT32_MAX, t,
                                                                           status);
     k->pending = 0;
-    if (with_tick && (s = tick(a, t)) > 1) return s;
-    status = with_tick ? worst(status, s) : status;
-    if ((s = update(a, t)) > 1 || a->terminated) return s > 1 ? s : worst(status, s);
+    if (with_tick) {
+        if ((s = tick(a, t)) > 1) return s;
+        status = worst(status, s);
+    }
+    if ((s = update(a, t)) > 1) return s;
     status = worst(status, s);
+    if (a->terminated) return status;
     if ((s = k->enter_step(a->instance)) > 1) return failed(a, "fmi3EnterStepMode", UINT32_MAX, t, s);
     return worst(status, s);
 }

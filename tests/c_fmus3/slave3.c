@@ -254,6 +254,8 @@ static int start_values(Instance *c) {
     c->terminated = 0;
     c->clock_active = c->clock_done = c->outputs_current = c->interval_told = 0;
     c->ticks = 0;
+    c->iteration = c->event_asked = 0;
+    c->next_event = INFINITY;
     return 1;
 }
 
@@ -261,8 +263,9 @@ static int start_values(Instance *c) {
 struct FmuState {
     State state;
     int terminated;
-    int clock_active, clock_done, outputs_current, interval_told;
+    int clock_active, clock_done, outputs_current, interval_told, iteration, event_asked;
     int64_t ticks;
+    double next_event;
     double start_time, time;
     double *f;
     int32_t *i32;
@@ -319,6 +322,9 @@ static int capture(const Instance *c, FmuState *st) {
     st->outputs_current = c->outputs_current;
     st->interval_told = c->interval_told;
     st->ticks = c->ticks;
+    st->iteration = c->iteration;
+    st->event_asked = c->event_asked;
+    st->next_event = c->next_event;
     st->start_time = c->start_time;
     st->time = c->time;
     return 1;
@@ -747,6 +753,9 @@ static int restore(Instance *c, const FmuState *st) {
     c->outputs_current = st->outputs_current;
     c->interval_told = st->interval_told;
     c->ticks = st->ticks;
+    c->iteration = st->iteration;
+    c->event_asked = st->event_asked;
+    c->next_event = st->next_event;
     c->start_time = st->start_time;
     c->time = st->time;
     return 1;
@@ -810,9 +819,11 @@ static size_t serialise(const Model *m, const FmuState *st, fmi3Byte *out) {
     put(&b, &st->start_time, sizeof st->start_time);
     put(&b, &st->time, sizeof st->time);
     if (m->clock) {
-        int32_t flags[4] = {st->clock_active, st->clock_done, st->outputs_current, st->interval_told};
+        int32_t flags[6] = {st->clock_active, st->clock_done, st->outputs_current, st->interval_told,
+                            st->event_asked, st->iteration};
         put(&b, flags, sizeof flags);
         put(&b, &st->ticks, sizeof st->ticks);
+        put(&b, &st->next_event, sizeof st->next_event);
     }
     put(&b, &n, sizeof n);
     for (size_t k = 0; k < m->n; k++) {
@@ -867,10 +878,14 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3
 
 /* The clock's part of a state (a model with a clock); 0 if cut off or not flags. */
 static int take_clock(Bytes *b, FmuState *st) {
-    int32_t flags[4];
-    if (!take(b, flags, sizeof flags) || !take(b, &st->ticks, sizeof st->ticks) || st->ticks < 0) return 0;
-    for (int k = 0; k < 4; k++)
+    int32_t flags[6];
+    if (!take(b, flags, sizeof flags) || !take(b, &st->ticks, sizeof st->ticks) || st->ticks < 0 ||
+        !take(b, &st->next_event, sizeof st->next_event) || isnan(st->next_event) || flags[5] < 0)
+        return 0;
+    for (int k = 0; k < 5; k++)
         if (flags[k] != 0 && flags[k] != 1) return 0;
+    st->event_asked = flags[4];
+    st->iteration = flags[5];
     st->clock_active = flags[0];
     st->clock_done = flags[1];
     st->outputs_current = flags[2];
@@ -1004,6 +1019,11 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
                     c->model->variables[c->model->clock->vr].name);
         return fail(c);
     }
+    if (c->iteration) {
+        slave_error(c, "fmi3EnterStepMode: the last fmi3UpdateDiscreteStates said discreteStatesNeedUpdate: another "
+                    "event iteration is needed first");
+        return fail(c);
+    }
     c->state = STEP_MODE;
     return fmi3OK;
 }
@@ -1018,17 +1038,30 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *need_upd
         slave_error(c, "fmi3UpdateDiscreteStates: NULL pointer for one of its six results");
         return fail(c);
     }
+    const ClockInfo *k = c->model->clock;
     if (c->clock_active) {                       /* the tick: its outputs, then the clock is deactivated */
-        if (!c->outputs_current) c->model->clock->outputs(c);
-        slave_info(c, "tick %lld of %s at t = %.17g s", (long long)c->ticks,
-                   c->model->variables[c->model->clock->vr].name, c->time);
+        if (!c->outputs_current) k->outputs(c);
+        slave_info(c, "tick %lld of %s at t = %.17g s", (long long)c->ticks, c->model->variables[k->vr].name, c->time);
         c->ticks++;
         c->clock_active = 0;
         c->clock_done = 1;
         c->outputs_current = 0;
+        double after = k->event_after ? k->event_after(c) : 0.0;
+        c->next_event = after > 0 ? c->time + after : INFINITY;
+    } else if (isfinite(c->next_event) && (c->next_event <= c->time || same_time(c->time, c->next_event))) {
+        slave_info(c, "time event at t = %.17g s", c->time);
+        c->next_event = INFINITY;
     }
-    *need_update = *terminate = *nominals_changed = *values_changed = *next_defined = fmi3False;
-    *next_time = 0.0;
+    c->iteration++;
+    *need_update = c->iteration < (k->iterations ? k->iterations(c) : 1) ? fmi3True : fmi3False;
+    if (!*need_update) {                        /* the event mode is complete */
+        c->iteration = 0;
+        c->event_asked = 0;
+        if (k->events_vr) c->i32[k->events_vr]++;
+    }
+    *terminate = *nominals_changed = *values_changed = fmi3False;
+    *next_defined = isfinite(c->next_event) ? fmi3True : fmi3False;
+    *next_time = isfinite(c->next_event) ? c->next_event : 0.0;
     return fmi3OK;
 }
 
@@ -1095,18 +1128,30 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
                     c->time);
         return fail(c);
     }
-    if (c->model->clock) {                       /* a tick inside the step would have needed event mode */
+    const ClockInfo *k = c->model->clock;
+    if (k) {                                     /* a tick or time event inside the step needed event mode */
         double due = tick_time(c, c->ticks);
         if (due < t + h && !same_time(due, t + h)) {
             slave_error(c, "fmi3DoStep from t = %.17g s to %.17g s passes tick %lld of %s at t = %.17g s, which "
                         "was not set active in event mode", t, t + h, (long long)c->ticks,
-                        c->model->variables[c->model->clock->vr].name, due);
+                        c->model->variables[k->vr].name, due);
+            return fail(c);
+        }
+        if (isfinite(c->next_event) && c->next_event < t + h && !same_time(c->next_event, t + h)) {
+            slave_error(c, "fmi3DoStep from t = %.17g s to %.17g s passes the time event at t = %.17g s "
+                        "(nextEventTime) without event mode", t, t + h, c->next_event);
+            return fail(c);
+        }
+        if (c->event_asked) {
+            slave_error(c, "fmi3DoStep at t = %.17g s: the last fmi3DoStep said eventHandlingNeeded, but there was "
+                        "no event mode since", t);
             return fail(c);
         }
     }
     if (!c->model->step(c, t, h)) return fail(c);
     if (!c->terminated) c->time = t + h;
-    *event_handling_needed = fmi3False;
+    c->event_asked = k && k->step_events && k->step_events(c);
+    *event_handling_needed = c->event_asked ? fmi3True : fmi3False;
     *terminate_simulation = c->terminated ? fmi3True : fmi3False;
     *early_return = c->early_return_allowed && c->time < t + h - 1e-9 * fmax(1.0, fabs(t + h));
     *last_successful_time = c->time;

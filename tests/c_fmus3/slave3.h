@@ -47,6 +47,14 @@ typedef struct {
        get or fmi3UpdateDiscreteStates after the clock or a clocked input was set); `ticks` is the
        number of ticks before this one */
     void (*outputs)(Instance *);
+    /* optional (NULL, 0: none): the fmi3UpdateDiscreteStates calls an event mode takes
+       (discreteStatesNeedUpdate until then), a time event so long [s] after each tick (nextEventTime),
+       whether each fmi3DoStep asks for event mode (eventHandlingNeeded), and an Int32 variable that
+       counts the event modes completed */
+    int (*iterations)(const Instance *);
+    double (*event_after)(const Instance *);
+    int (*step_events)(const Instance *);
+    size_t events_vr;
 } ClockInfo;
 
 typedef struct {
@@ -84,6 +92,9 @@ struct Instance {
     int outputs_current;             /* the clocked outputs follow the clocked inputs of this tick */
     int interval_told;               /* fmi3GetIntervalDecimal has given the interval */
     int64_t ticks;                   /* the clock's ticks so far (completed by fmi3UpdateDiscreteStates) */
+    int iteration;                   /* fmi3UpdateDiscreteStates calls in this event mode so far */
+    int event_asked;                 /* the last fmi3DoStep said eventHandlingNeeded */
+    double next_event;               /* s: the time event announced (nextEventTime); INFINITY: none */
     double *f;
     int32_t *i32;
     int64_t *i64;

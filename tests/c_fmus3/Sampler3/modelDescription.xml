@@ -28,9 +28,18 @@
         start="0" description="number of ticks so far"/>
     <Float64 name="K" valueReference="5" causality="parameter" variability="fixed" start="1.0" unit="V/m"
         description="gain"/>
+    <Int32 name="iterations" valueReference="6" causality="parameter" variability="fixed" start="1"
+        description="fmi3UpdateDiscreteStates calls each event mode takes (discreteStatesNeedUpdate until then)"/>
+    <Float64 name="event_after" valueReference="7" causality="parameter" variability="fixed" start="0.0" unit="s"
+        description="a time event so long after each tick (nextEventTime); 0: none"/>
+    <Boolean name="step_events" valueReference="8" causality="parameter" variability="fixed" start="false"
+        description="each fmi3DoStep asks for event mode (eventHandlingNeeded)"/>
+    <Int32 name="events" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"
+        description="event modes completed"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="3" dependencies="2"/>
     <Output valueReference="4" dependencies=""/>
+    <Output valueReference="9" dependencies=""/>
   </ModelStructure>
 </fmiModelDescription>

@@ -7,7 +7,10 @@
  *
  * which hold until the next tick. x, u and count are clocked variables of "tick": a host sets x and
  * gets u and count in event mode while the clock is active (or in initialisation mode), never in
- * step mode. K is a fixed parameter. The clock's intervalVariability is constant (interval 0.1 s
+ * step mode. K is a fixed parameter. Its event handling can be made to ask more of a host (fixed
+ * parameters): each event mode takes `iterations` calls of fmi3UpdateDiscreteStates, each tick
+ * announces a time event `event_after` s later (nextEventTime; 0: none), and with `step_events` each
+ * fmi3DoStep says eventHandlingNeeded; the output `events` counts the event modes completed. The clock's intervalVariability is constant (interval 0.1 s
  * in modelDescription.xml, shift 0); compiled with FIXED_CLOCK (Sampler3Fixed) it is fixed, its
  * interval the fixed parameter "period" [s] and its shift the fixed parameter "delay" [s], which a
  * host reads with fmi3GetIntervalDecimal and fmi3GetShiftDecimal.
@@ -15,9 +18,9 @@
 #include "slave3.h"
 
 #ifdef FIXED_CLOCK
-enum { TIME, TICK, X, U, COUNT, K, PERIOD, DELAY, N_VARS };   /* value references */
+enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, PERIOD, DELAY, N_VARS };
 #else
-enum { TIME, TICK, X, U, COUNT, K, N_VARS };
+enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, N_VARS };   /* value references */
 #define INTERVAL 0.1                                    /* s: the intervalDecimal of modelDescription.xml */
 #endif
 
@@ -32,6 +35,10 @@ static const Variable VARIABLES[N_VARS] = {
     [U] = {"u", FLOAT64, OUTPUT, DISCRETE, EXACT, .clocked = 1},
     [COUNT] = {"count", INT32, OUTPUT, DISCRETE, EXACT, .clocked = 1},
     [K] = {"K", FLOAT64, PARAMETER, FIXED, EXACT},
+    [ITERATIONS] = {"iterations", INT32, PARAMETER, FIXED, EXACT},
+    [EVENT_AFTER] = {"event_after", FLOAT64, PARAMETER, FIXED, EXACT},
+    [STEP_EVENTS] = {"step_events", BOOLEAN, PARAMETER, FIXED, EXACT},
+    [EVENTS] = {"events", INT32, OUTPUT, DISCRETE, EXACT},
 };
 
 static double interval(const Instance *c) {
@@ -57,8 +64,13 @@ static void outputs(Instance *c) {
     c->i32[COUNT] = (int32_t)(c->ticks + 1);
 }
 
+static int iterations(const Instance *c) { return c->i32[ITERATIONS]; }
+static double event_after(const Instance *c) { return c->f[EVENT_AFTER]; }
+static int step_events(const Instance *c) { return c->b[STEP_EVENTS]; }
+
 static const ClockInfo CLOCK_INFO = {
-    .vr = TICK, .interval = interval, .shift = shift, .outputs = outputs,
+    .vr = TICK, .interval = interval, .shift = shift, .outputs = outputs, .iterations = iterations,
+    .event_after = event_after, .step_events = step_events, .events_vr = EVENTS,
 #ifdef FIXED_CLOCK
     .fixed = 1,
 #endif
@@ -66,6 +78,7 @@ static const ClockInfo CLOCK_INFO = {
 
 static void defaults(Instance *c) {
     c->f[K] = 1.0;
+    c->i32[ITERATIONS] = 1;
 #ifdef FIXED_CLOCK
     c->f[PERIOD] = 0.1;
 #endif
@@ -83,6 +96,11 @@ static int check(Instance *c) {
     }
     if (!(shift(c) >= 0)) {
         slave_error(c, "delay = %g s is out of range: the shift of tick must be >= 0", shift(c));
+        return 0;
+    }
+    if (c->i32[ITERATIONS] < 1 || !(c->f[EVENT_AFTER] >= 0)) {
+        slave_error(c, "iterations = %d, event_after = %g s: iterations must be >= 1, event_after >= 0",
+                    (int)c->i32[ITERATIONS], c->f[EVENT_AFTER]);
         return 0;
     }
     return 1;

@@ -28,13 +28,22 @@
         start="0" description="number of ticks so far"/>
     <Float64 name="K" valueReference="5" causality="parameter" variability="fixed" start="1.0" unit="V/m"
         description="gain"/>
-    <Float64 name="period" valueReference="6" causality="parameter" variability="fixed" start="0.1" unit="s"
+    <Int32 name="iterations" valueReference="6" causality="parameter" variability="fixed" start="1"
+        description="fmi3UpdateDiscreteStates calls each event mode takes (discreteStatesNeedUpdate until then)"/>
+    <Float64 name="event_after" valueReference="7" causality="parameter" variability="fixed" start="0.0" unit="s"
+        description="a time event so long after each tick (nextEventTime); 0: none"/>
+    <Boolean name="step_events" valueReference="8" causality="parameter" variability="fixed" start="false"
+        description="each fmi3DoStep asks for event mode (eventHandlingNeeded)"/>
+    <Int32 name="events" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"
+        description="event modes completed"/>
+    <Float64 name="period" valueReference="10" causality="parameter" variability="fixed" start="0.1" unit="s"
         min="0.0" description="interval of tick (> 0)"/>
-    <Float64 name="delay" valueReference="7" causality="parameter" variability="fixed" start="0.0" unit="s"
+    <Float64 name="delay" valueReference="11" causality="parameter" variability="fixed" start="0.0" unit="s"
         min="0.0" description="shift of tick: its first tick is at the start time + delay"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="3" dependencies="2"/>
     <Output valueReference="4" dependencies=""/>
+    <Output valueReference="9" dependencies=""/>
   </ModelStructure>
 </fmiModelDescription>
