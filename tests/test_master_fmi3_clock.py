@@ -204,6 +204,14 @@ def test_the_master_gives_an_fmu_the_event_modes_it_asks_for(fmus, asked, step, 
     assert np.array_equal(r["Ctrl.events"], events(r["Ctrl.count"], n))
 
 
+def test_a_tick_that_ends_the_simulation_ends_the_run_at_its_time_in_both_loops(fmus):
+    runs = {loop: loop_system(fmus, loop, 0.05, **{"Ctrl.last_tick": 5}).run(1.0) for loop in LOOPS}
+    identical(runs["python"], runs["native"])
+    r = runs["native"]
+    assert r.status == "terminated by Ctrl at t = 0.5 s: the simulation ends at tick 5 (t = 0.5 s)"
+    assert r.time[-1] == 0.5 and list(r["Ctrl.count"]) == list(reference(0.05, 10, "jacobi")[:, 2])
+
+
 @pytest.mark.parametrize("asked, message", [
     ({"Ctrl.iterations": 101}, "fmi3UpdateDiscreteStates at t = 0 s still asked for another event iteration "
                                "(discreteStatesNeedUpdate) after 100 calls: an event iteration must end"),

@@ -16,6 +16,8 @@
  *   (terminateSimulation true) gives fmi2Discard here, and cosim_fmi3_terminated then says so,
  *   with its lastSuccessfulTime, as fmi2GetBooleanStatus(fmi2Terminated) and
  *   fmi2GetRealStatus(fmi2LastSuccessfulTime) do for FMI 2.0.
+ * - An FMU with a periodic input clock gets the *_clocked access functions and doStep of the last
+ *   section instead, which make its ticks in event mode; an FMU without one never runs them.
  *
  * The statuses are FMI 3.0's, whose numbers are FMI 2.0's (OK 0, Warning 1, Discard 2, Error 3,
  * Fatal 4); a call that forwards several calls returns the worst. A value the adapter refuses itself

@@ -21,7 +21,8 @@ Models (C_FMUS3, then CLOCKED_C_FMUS3; each folder's C file says the equations, 
   between ticks; event mode (hasEventMode true), and eventModeUsed = true required. Fixed parameters
   make its event handling ask more of a host: iterations (fmi3UpdateDiscreteStates calls per event
   mode), event_after [s] (a time event so long after each tick, as nextEventTime), step_events (each
-  fmi3DoStep says eventHandlingNeeded); the Int32 output events counts the event modes completed.
+  fmi3DoStep says eventHandlingNeeded), last_tick (the tick that ends the simulation); the Int32
+  output events counts the event modes completed.
 - Sampler3Fixed: Sampler3 with intervalVariability fixed, the interval the fixed parameter period [s]
   and the shift the fixed parameter delay [s] (read with fmi3GetIntervalDecimal and
   fmi3GetShiftDecimal in initialisation mode).

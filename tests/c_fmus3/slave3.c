@@ -1,7 +1,8 @@
 /* The FMI 3.0 co-simulation API of the test FMUs in tests/c_fmus3 (see slave3.h).
  *
- * States and calls follow the FMI 3.0 standard's co-simulation state machine without event mode
- * (hasEventMode="false"): instantiated, initialization mode, step mode, terminated. A call made in
+ * States and calls follow the FMI 3.0 standard's co-simulation state machine: instantiated,
+ * initialization mode, step mode, terminated, and event mode for a model with a clock (hasEventMode
+ * "true", instantiated with eventModeUsed = true, which such a model requires). A call made in
  * a state where the standard does not allow it, a value reference the model does not have or of
  * another type than the function's, a variable the host may not set in the current state, an
  * nValues other than the number of value references (every variable is a scalar) or a non-finite
@@ -18,9 +19,19 @@
  * lastSuccessfulTime the time it reached; with earlyReturnAllowed it says earlyReturn = true when
  * that time is before the end of the step.
  *
+ * A model's clock (ClockInfo) is a time-based periodic input clock: fmi3ExitInitializationMode enters
+ * event mode; fmi3SetClock sets it active in event mode at its tick instants only (start + shift +
+ * k * interval), once per event mode; its clocked variables are set and got only while it is active
+ * or in initialisation mode; fmi3UpdateDiscreteStates ends the tick (the clock is deactivated);
+ * fmi3EnterStepMode is refused while it is active or an event iteration is asked for; fmi3DoStep
+ * refuses a step that passes a tick or an announced time event without event mode, or follows its
+ * own eventHandlingNeeded without one; fmi3GetIntervalDecimal and fmi3GetShiftDecimal answer in
+ * initialisation and event mode (fmi3IntervalChanged once in initialisation mode for a fixed clock).
+ *
  * Not supported, refused with fmi3Error and a message naming the modelDescription.xml attribute that
- * says so: event mode and clocks, intermediate update, directional and adjoint derivatives, output
- * derivatives, variable dependencies, configuration mode, model exchange and scheduled execution.
+ * says so: event mode without a clock, intermediate update, directional and adjoint derivatives,
+ * output derivatives, variable dependencies, configuration mode, model exchange and scheduled
+ * execution, the fraction and set functions of clocks.
  *
  * Log categories: logEvents (fmi3OK: what a model did inside a step) and logStatusError (fmi3Error).
  * With loggingOn = fmi3False nothing is logged (FMI 3.0: the logger is not called) but the reason a
@@ -1048,6 +1059,10 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *need_upd
         c->outputs_current = 0;
         double after = k->event_after ? k->event_after(c) : 0.0;
         c->next_event = after > 0 ? c->time + after : INFINITY;
+        if (k->ends && k->ends(c)) {
+            slave_info(c, "the simulation ends at tick %lld (t = %.17g s)", (long long)c->ticks - 1, c->time);
+            c->terminated = 1;
+        }
     } else if (isfinite(c->next_event) && (c->next_event <= c->time || same_time(c->time, c->next_event))) {
         slave_info(c, "time event at t = %.17g s", c->time);
         c->next_event = INFINITY;
@@ -1059,7 +1074,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *need_upd
         c->event_asked = 0;
         if (k->events_vr) c->i32[k->events_vr]++;
     }
-    *terminate = *nominals_changed = *values_changed = fmi3False;
+    *terminate = c->terminated ? fmi3True : fmi3False;
+    *nominals_changed = *values_changed = fmi3False;
     *next_defined = isfinite(c->next_event) ? fmi3True : fmi3False;
     *next_time = isfinite(c->next_event) ? c->next_event : 0.0;
     return fmi3OK;

@@ -49,9 +49,11 @@ typedef struct {
     void (*outputs)(Instance *);
     /* optional (NULL, 0: none): the fmi3UpdateDiscreteStates calls an event mode takes
        (discreteStatesNeedUpdate until then), a time event so long [s] after each tick (nextEventTime),
-       whether each fmi3DoStep asks for event mode (eventHandlingNeeded), and an Int32 variable that
-       counts the event modes completed */
+       whether each fmi3DoStep asks for event mode (eventHandlingNeeded), whether a tick ends the
+       simulation (terminateSimulation of fmi3UpdateDiscreteStates; `ticks` counts it already), and an
+       Int32 variable that counts the event modes completed */
     int (*iterations)(const Instance *);
+    int (*ends)(const Instance *);
     double (*event_after)(const Instance *);
     int (*step_events)(const Instance *);
     size_t events_vr;

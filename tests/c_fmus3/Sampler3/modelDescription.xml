@@ -36,6 +36,8 @@
         description="each fmi3DoStep asks for event mode (eventHandlingNeeded)"/>
     <Int32 name="events" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"
         description="event modes completed"/>
+    <Int32 name="last_tick" valueReference="10" causality="parameter" variability="fixed" start="0"
+        description="the tick that ends the simulation (terminateSimulation); 0: none"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="3" dependencies="2"/>

@@ -10,7 +10,8 @@
  * step mode. K is a fixed parameter. Its event handling can be made to ask more of a host (fixed
  * parameters): each event mode takes `iterations` calls of fmi3UpdateDiscreteStates, each tick
  * announces a time event `event_after` s later (nextEventTime; 0: none), and with `step_events` each
- * fmi3DoStep says eventHandlingNeeded; the output `events` counts the event modes completed. The clock's intervalVariability is constant (interval 0.1 s
+ * fmi3DoStep says eventHandlingNeeded, and tick `last_tick` (> 0; 0: none) ends the simulation
+ * (terminateSimulation); the output `events` counts the event modes completed. The clock's intervalVariability is constant (interval 0.1 s
  * in modelDescription.xml, shift 0); compiled with FIXED_CLOCK (Sampler3Fixed) it is fixed, its
  * interval the fixed parameter "period" [s] and its shift the fixed parameter "delay" [s], which a
  * host reads with fmi3GetIntervalDecimal and fmi3GetShiftDecimal.
@@ -18,9 +19,9 @@
 #include "slave3.h"
 
 #ifdef FIXED_CLOCK
-enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, PERIOD, DELAY, N_VARS };
+enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, LAST_TICK, PERIOD, DELAY, N_VARS };
 #else
-enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, N_VARS };   /* value references */
+enum { TIME, TICK, X, U, COUNT, K, ITERATIONS, EVENT_AFTER, STEP_EVENTS, EVENTS, LAST_TICK, N_VARS };   /* vrs */
 #define INTERVAL 0.1                                    /* s: the intervalDecimal of modelDescription.xml */
 #endif
 
@@ -39,6 +40,7 @@ static const Variable VARIABLES[N_VARS] = {
     [EVENT_AFTER] = {"event_after", FLOAT64, PARAMETER, FIXED, EXACT},
     [STEP_EVENTS] = {"step_events", BOOLEAN, PARAMETER, FIXED, EXACT},
     [EVENTS] = {"events", INT32, OUTPUT, DISCRETE, EXACT},
+    [LAST_TICK] = {"last_tick", INT32, PARAMETER, FIXED, EXACT},
 };
 
 static double interval(const Instance *c) {
@@ -67,10 +69,11 @@ static void outputs(Instance *c) {
 static int iterations(const Instance *c) { return c->i32[ITERATIONS]; }
 static double event_after(const Instance *c) { return c->f[EVENT_AFTER]; }
 static int step_events(const Instance *c) { return c->b[STEP_EVENTS]; }
+static int ends(const Instance *c) { return c->i32[LAST_TICK] > 0 && c->ticks == c->i32[LAST_TICK] + 1; }
 
 static const ClockInfo CLOCK_INFO = {
     .vr = TICK, .interval = interval, .shift = shift, .outputs = outputs, .iterations = iterations,
-    .event_after = event_after, .step_events = step_events, .events_vr = EVENTS,
+    .event_after = event_after, .step_events = step_events, .ends = ends, .events_vr = EVENTS,
 #ifdef FIXED_CLOCK
     .fixed = 1,
 #endif

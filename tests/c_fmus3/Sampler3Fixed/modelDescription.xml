@@ -36,9 +36,11 @@
         description="each fmi3DoStep asks for event mode (eventHandlingNeeded)"/>
     <Int32 name="events" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"
         description="event modes completed"/>
-    <Float64 name="period" valueReference="10" causality="parameter" variability="fixed" start="0.1" unit="s"
+    <Int32 name="last_tick" valueReference="10" causality="parameter" variability="fixed" start="0"
+        description="the tick that ends the simulation (terminateSimulation); 0: none"/>
+    <Float64 name="period" valueReference="11" causality="parameter" variability="fixed" start="0.1" unit="s"
         min="0.0" description="interval of tick (> 0)"/>
-    <Float64 name="delay" valueReference="11" causality="parameter" variability="fixed" start="0.0" unit="s"
+    <Float64 name="delay" valueReference="12" causality="parameter" variability="fixed" start="0.0" unit="s"
         min="0.0" description="shift of tick: its first tick is at the start time + delay"/>
   </ModelVariables>
   <ModelStructure>
