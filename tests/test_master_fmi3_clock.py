@@ -226,8 +226,8 @@ def test_event_handling_the_master_cannot_give_is_an_error_naming_the_fmu(fmus, 
     assert error.value.component == "Ctrl" and message in str(error.value)
 
 
-def test_cosim_run_runs_a_system_with_a_clocked_fmu_from_a_folder_outside_the_checkout(fmus, tmp_path,
-                                                                                        monkeypatch):
+def test_cosim_run_runs_a_system_with_a_clocked_fmu_from_a_folder_outside_the_checkout_and_from_its_ssp(
+        fmus, tmp_path, monkeypatch):
     for name in ("Lag3", "Sampler3"):
         shutil.copy(fmus[name], tmp_path / f"{name}.fmu")
     (tmp_path / "sampled.toml").write_text(
@@ -242,6 +242,9 @@ def test_cosim_run_runs_a_system_with_a_clocked_fmu_from_a_folder_outside_the_ch
     want = reference(0.05, 12, "jacobi")
     assert [float(r["Ctrl.count"]) for r in rows] == list(want[:, 2])
     assert np.allclose([float(r["Plant.y"]) for r in rows], want[:, 0], rtol=0, atol=1e-12)
+    assert main(["export-ssp", "sampled.toml", "sampled.ssp"]) == 0
+    assert main(["run", "sampled.ssp", "--algorithm", "jacobi", "--out", "from-ssp"]) == 0
+    assert (tmp_path / "from-ssp" / "result.csv").read_text() == (tmp_path / "out" / "result.csv").read_text()
 
 
 # --- what the master refuses, by name, before the first step -------------------------------------
