@@ -286,6 +286,18 @@ def test_a_clock_the_master_does_not_run_is_refused_by_name(fmus, tmp_path, edit
         Master({"C": fmu}, step=0.1, record=["C.u"])
 
 
+@pytest.mark.parametrize("variability", ["tunable", "fixed"])
+def test_a_tunable_or_fixed_clock_with_an_interval_in_its_model_description_runs_as_a_constant_one(
+        fmus, tmp_path, variability):
+    """The master sets no parameter after initialisation, so a tunable clock's interval stays that of its
+    modelDescription.xml (FMI 3.0 asks a host to read it again only after such a change)."""
+    edited = dict(fmus, Sampler3=_edited(fmus["Sampler3"], tmp_path / "Sampler3.fmu", lambda md: md.replace(
+        'intervalVariability="constant"', f'intervalVariability="{variability}"')))
+    runs = {loop: loop_system(edited, loop, 0.05).run(0.6) for loop in LOOPS}
+    identical(runs["python"], runs["native"])
+    identical(runs["native"], loop_system(fmus, "native", 0.05).run(0.6))
+
+
 def test_a_clocked_string_and_the_clock_itself_are_refused_where_the_system_uses_them(fmus, tmp_path):
     fmu = _edited(fmus["Sampler3"], tmp_path / "Sampler3.fmu", lambda md: md.replace(
         "  </ModelVariables>", '    <String name="label" valueReference="18" causality="output" '
