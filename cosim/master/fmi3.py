@@ -167,7 +167,8 @@ def clock_of(name: str, md, unzip) -> Clock | None:
     attributes = _clock_attributes(unzip, c.valueReference)
     variability = attributes.get("intervalVariability")
     if c.causality != "input":
-        raise ConfigurationError(f"{name}: its clock {c.name} is an {c.causality} clock (intervalVariability "
+        article = "an" if c.causality[0] in "aeiou" else "a"
+        raise ConfigurationError(f"{name}: its clock {c.name} is {article} {c.causality} clock (intervalVariability "
                                  f"{variability}): the master runs an FMI 3.0 FMU with {_ACCEPTED}")
     if variability not in PERIODIC:
         raise ConfigurationError(f"{name}: its clock {c.name} is an input clock with intervalVariability "

@@ -366,7 +366,7 @@ static const char *const STATUS[] = {"OK", "Warning", "Discard", "Error", "Fatal
 static int failed(cosim_fmi3 *a, const char *call, uint32_t vr, double t, int status) {
     char what[48] = "";
     if (vr != UINT32_MAX) snprintf(what, sizeof what, " (value reference %u)", (unsigned)vr);
-    snprintf(a->message, sizeof a->message, "%s%s in event mode at t = %.17g s returned fmi3%s", call, what, t,
+    snprintf(a->message, sizeof a->message, "%s%s at t = %.17g s returned fmi3%s", call, what, t,
              STATUS[status >= 0 && status <= 4 ? status : 4]);
     return status;
 }
