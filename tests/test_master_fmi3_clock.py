@@ -178,6 +178,14 @@ def test_a_sampled_loop_follows_its_reference_in_both_loops_bit_for_bit(fmus, st
         assert np.array_equal(r["Ctrl.u"][1::2], r["Ctrl.u"][2::2])
 
 
+def test_a_start_value_of_a_clocked_input_is_set_in_initialisation_mode_and_at_every_tick(fmus):
+    """FMI 3.0 sets clocked variables in initialisation mode, not before: the master keeps the value."""
+    runs = {loop: Master({"C": fmus["Sampler3"]}, parameters={"C.x": 1.5, "C.K": 2.0}, step=0.1, loop=loop).run(0.3)
+            for loop in LOOPS}
+    identical(runs["python"], runs["native"])
+    assert list(runs["native"]["C.u"]) == [3.0] * 4 and list(runs["native"]["C.count"]) == [1, 1, 2, 3]
+
+
 def test_a_fixed_clock_takes_its_interval_and_shift_from_the_fmu_after_its_parameters(fmus):
     runs = {loop: loop_system(fmus, loop, 0.1, sampler="Sampler3Fixed", **{"Ctrl.period": 0.2, "Ctrl.delay": 0.3})
             .run(1.0) for loop in LOOPS}

@@ -279,6 +279,8 @@ def _clocked_functions(lib) -> dict:
     lib.cosim_fmi3_clock_new.argtypes = [ptr, u32, ctypes.POINTER(u32), ctypes.POINTER(ctypes.c_int32),
                                          ctypes.POINTER(ctypes.c_int32), ctypes.c_size_t, ptr, ptr, ptr, ptr, ptr]
     lib.cosim_fmi3_clock_plan.argtypes, lib.cosim_fmi3_clock_plan.restype = [ptr, i64, i64, i64], None
+    lib.cosim_fmi3_clock_initialising.argtypes = [ptr, ctypes.c_double]
+    lib.cosim_fmi3_clock_initialising.restype = ctypes.c_int
     lib.cosim_fmi3_exit_initialization.argtypes = [ptr, ctypes.c_double]
     lib.cosim_fmi3_exit_initialization.restype = ctypes.c_int
     lib.cosim_fmi3_clocked_functions = functions
@@ -349,7 +351,11 @@ class Fmi3Slave:
         return 0
 
     def enterInitializationMode(self) -> None:
+        """fmi3EnterInitializationMode; with a clock, the values kept of clocked inputs set before it (FMI 3.0
+        sets clocked variables in initialisation mode, not before) are set now, and later ones pass."""
         self._fmu.enterInitializationMode(startTime=self._start)
+        if self.clock is not None and self._lib.cosim_fmi3_clock_initialising(self.component, self._start) > 1:
+            raise FMICallException("fmi3EnterInitializationMode", 3)
 
     def exitInitializationMode(self) -> None:
         """fmi3ExitInitializationMode; with a clock, first its interval and shift (fmi3GetIntervalDecimal and

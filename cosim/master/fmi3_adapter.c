@@ -271,8 +271,9 @@ int cosim_fmi3_do_step(cosim_fmi3 *a, double t, double h, int no_set_prior) {
 /* ---- an FMU with a periodic input clock ------------------------------------------------------
  *
  * Instantiated with eventModeUsed = true. Its clocked variables are set and got only in event mode
- * while the clock is active (FMI 3.0), so the record's own access functions (the *_clocked ones)
- * keep the loop's values of clocked inputs and answer the loop's gets of the other clocked
+ * while the clock is active, or in initialisation mode (FMI 3.0), so the record's own access
+ * functions (the *_clocked ones) keep the loop's values of clocked inputs (passing them on in
+ * initialisation mode only) and, in step mode, answer the loop's gets of the other clocked
  * variables from the values read at the last tick; every other variable goes to the FMU as above.
  * The communication step is split into m sub-steps of equal length (m > 1 when it is a whole
  * multiple of the interval); a tick is at the start of sub-step s (counted from the start time) when
@@ -287,6 +288,7 @@ int cosim_fmi3_do_step(cosim_fmi3 *a, double t, double h, int no_set_prior) {
  * fmi3UpdateDiscreteStates ends the simulation as fmi3DoStep's does. */
 
 enum { G_REAL, G_INTEGER, G_BOOLEAN };
+enum { INSTANTIATED, INITIALISING, STEPPING };
 enum { MAX_ITERATIONS = 100 };
 
 typedef struct {
@@ -302,7 +304,8 @@ struct cosim_clock {
     uint32_t vr;                  /* the Clock variable */
     int64_t m, p, q;              /* sub-steps per communication step, per interval; the first tick's */
     int64_t done;                 /* sub-steps done since the start time */
-    int step_mode;                /* 1 once initialised: the loop's clocked sets are kept, its gets answered */
+    int phase;                    /* INSTANTIATED (clocked sets kept), INITIALISING (kept and forwarded),
+                                     STEPPING (kept; clocked gets answered from the last tick) */
     int pending;                  /* the FMU asked for event mode */
     double next_event;            /* its nextEventTime, INFINITY when it defines none */
     clocked *var;
@@ -379,7 +382,8 @@ int cosim_fmi3_set_real_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, con
             c->real = v[i];
             c->given = 1;
         }
-        if (!c || !a->clock->step_mode) status = worst(status, cosim_fmi3_set_real(a, &vr[i], 1, &v[i]));
+        if (!c || a->clock->phase == INITIALISING)
+            status = worst(status, cosim_fmi3_set_real(a, &vr[i], 1, &v[i]));
     }
     return status;
 }
@@ -388,7 +392,7 @@ int cosim_fmi3_get_real_clocked(cosim_fmi3 *a, const uint32_t *vr, size_t n, dou
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         clocked *c = clocked_var(a->clock, vr[i]);
-        if (c && a->clock->step_mode) v[i] = c->real;
+        if (c && a->clock->phase == STEPPING) v[i] = c->real;
         else status = worst(status, cosim_fmi3_get_real(a, &vr[i], 1, &v[i]));
     }
     return status;
@@ -411,7 +415,7 @@ static int set_int_clocked(cosim_fmi3 *a, int group, const uint32_t *vr, size_t 
             c->integer = v[i];
             c->given = 1;
         }
-        if (!c || !a->clock->step_mode) status = worst(status, set_int(a, group, &vr[i], 1, &v[i]));
+        if (!c || a->clock->phase == INITIALISING) status = worst(status, set_int(a, group, &vr[i], 1, &v[i]));
     }
     return status;
 }
@@ -420,7 +424,7 @@ static int get_int_clocked(cosim_fmi3 *a, int group, const uint32_t *vr, size_t 
     int status = 0;
     for (size_t i = 0; i < n && status <= 1; i++) {
         clocked *c = clocked_var(a->clock, vr[i]);
-        if (c && a->clock->step_mode) v[i] = c->integer;
+        if (c && a->clock->phase == STEPPING) v[i] = c->integer;
         else status = worst(status, get_int(a, group, &vr[i], 1, &v[i]));
     }
     return status;
@@ -458,12 +462,10 @@ static int read_clocked(cosim_fmi3 *a, double t) {
     return status;
 }
 
-/* The tick at t, in event mode: the clock active, the clocked inputs set, the clocked outputs read. */
-static int tick(cosim_fmi3 *a, double t) {
+/* Set the clocked inputs the loop has given to their kept values. */
+static int set_kept(cosim_fmi3 *a, double t) {
     cosim_clock *k = a->clock;
-    const bool active = true;
-    int status = k->set_clock(a->instance, &k->vr, 1, &active);
-    if (status > 1) return failed(a, "fmi3SetClock", k->vr, t, status);
+    int status = 0;
     for (size_t i = 0; i < k->n_var; i++) {
         clocked *c = &k->var[i];
         if (!c->input || !c->given) continue;
@@ -472,7 +474,25 @@ static int tick(cosim_fmi3 *a, double t) {
         if (s > 1) return failed(a, "the set of a clocked input", c->vr, t, s);
         status = worst(status, s);
     }
-    return worst(status, read_clocked(a, t));
+    return status;
+}
+
+/* fmi3EnterInitializationMode was called (at t): the clocked inputs set before it are set now, and
+ * later sets go to the FMU too, until step mode. */
+int cosim_fmi3_clock_initialising(cosim_fmi3 *a, double t) {
+    a->clock->phase = INITIALISING;
+    a->message[0] = 0;
+    return set_kept(a, t);
+}
+
+/* The tick at t, in event mode: the clock active, the clocked inputs set, the clocked outputs read. */
+static int tick(cosim_fmi3 *a, double t) {
+    cosim_clock *k = a->clock;
+    const bool active = true;
+    int status = k->set_clock(a->instance, &k->vr, 1, &active), s;
+    if (status > 1) return failed(a, "fmi3SetClock", k->vr, t, status);
+    if ((s = set_kept(a, t)) > 1) return s;
+    return worst(worst(status, s), read_clocked(a, t));
 }
 
 /* fmi3UpdateDiscreteStates until no further event iteration is needed. */
@@ -531,7 +551,7 @@ int cosim_fmi3_exit_initialization(cosim_fmi3 *a, double start) {
                  "(terminateSimulation) at the start time %.17g s", start);
         return 3;
     }
-    k->step_mode = 1;
+    k->phase = STEPPING;
     return worst(status, s);
 }
 
