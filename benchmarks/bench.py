@@ -702,12 +702,12 @@ def main(argv=None):
         print(f"\nstart-up (s): `cosim run belt-sigmoid --stop-time 0.001` as a process, "
               f"{max(args.cli_repeat, 3)} interleaved rounds: wall time median [min, max], its ratio to the "
               "tree's `cosim --version`, its excess over the floor (a process importing fmpy, fmpy.fmi2 and "
-              "numpy), CPU time (user + system) and peak RSS, medians")
+              "numpy; the median of all its rounds, the same Python for both trees), CPU time (user + system) and peak RSS, medians")
         rows = start_up(runs=max(args.cli_repeat, 3), before=args.before)
         for row, xs in rows.items():
             tag = " (before)" if row.endswith(" (before)") else ""
             version = statistics.median(x[0] for x in rows["cosim --version" + tag])
-            floor = statistics.median(x[0] for x in rows["floor: import fmpy, fmpy.fmi2, numpy" + tag])
+            floor = statistics.median(x[0] for r, xs_r in rows.items() if r.startswith("floor:") for x in xs_r)
             walls, rss, cpu = [x[0] for x in xs], [x[1] for x in xs], [x[2] for x in xs]
             print(f"  {row:<41} {statistics.median(walls):6.3f} s [{min(walls):.3f}, {max(walls):.3f}]  "
                   f"{statistics.median(walls) / version:4.1f}x its cosim --version   "
