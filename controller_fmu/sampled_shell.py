@@ -34,6 +34,10 @@ class SampledControllerShell(FmuShell):
     communication step; outputs come from the last sample (no direct feed-through).
     """
 
+    #: the parameter that is the sample period [s]: the FMI 3.0 clocked build (``cosim build --fmi 3
+    #: --sample-clock``) declares the sample instants as an input Clock with this interval
+    sample_period = "Ts"
+
     def build(self) -> None:
         raise NotImplementedError
 

@@ -15,9 +15,9 @@
  *   of the resources folder the host gives (RTLD_LOCAL: its fmi2 names stay inside this FMU;
  *   never found through this library's own file, which a host may share between FMUs with the
  *   same bytes, as cosim's FMU cache does with hard links), checks the instantiationToken against
- *   the FMI 3.0 modelDescription.xml beside the resources folder, refuses event mode and
- *   required intermediate variables (the FMU declares neither hasEventMode nor
- *   providesIntermediateUpdate) and calls fmi2Instantiate with the FMI 2.0 build's GUID and
+ *   the FMI 3.0 modelDescription.xml beside the resources folder, refuses event mode (unless the
+ *   FMU is a clocked build, below) and required intermediate variables (providesIntermediateUpdate
+ *   is false) and calls fmi2Instantiate with the FMI 2.0 build's GUID and
  *   resources. earlyReturnAllowed is accepted: the FMU never returns early.
  *   fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution return NULL after a
  *   message.
@@ -39,6 +39,21 @@
  *   "fmi3SetFloat64", "stepComplete" reads "stepMode").
  * - time, the independent variable that FMI 3.0 asks the model description to declare, is not
  *   served: fmi3GetFloat64 of its value reference is fmi3Error with a message.
+ * - The sample clock (cosim build --fmi 3 --sample-clock). The same library runs a clocked build:
+ *   the behaviour is switched on by what modelDescription.xml declares (a Clock element, its
+ *   SamplePeriod annotation naming the FMI 2.0 parameter that is its interval, the variables whose
+ *   clocks attribute names it), read at instantiation, so the FMU does what its description says
+ *   and the two builds share one binary. For a clocked build the front keeps its own modes
+ *   (instantiated, initialization, event, step, terminated) and times: eventModeUsed = false is
+ *   refused (FMI 3.0 requires it for an FMU with clocks); fmi3ExitInitializationMode enters event
+ *   mode and reads the interval Ts from the model; fmi3GetIntervalDecimal gives Ts (fmi3IntervalChanged
+ *   in initialization mode, fmi3IntervalUnchanged after), fmi3GetShiftDecimal 0; fmi3SetClock
+ *   activates the clock at t0 + k Ts only, once per event mode; the sample is taken by
+ *   fmi3UpdateDiscreteStates, or by the first get of a clocked output while the clock is active, as
+ *   one fmi2DoStep(t0 + k Ts, Ts) of the model with the inputs set in event mode; fmi3DoStep only
+ *   advances the front's time and is refused when it would pass a tick that was not taken; clocked
+ *   variables are set only while the clock is active (before its sample) or before initialisation
+ *   ends. FMU states hold the front's bookkeeping with the shim's state, and serialise it first.
  * - Every other function of fmi3Functions.h answers fmi3Error with a message naming what the
  *   model description rules out (no Float32 variables, no clocks, no model exchange, ...);
  *   get and set calls of a type the FMU does not have with no value references answer fmi3OK.
@@ -132,6 +147,38 @@ static const char *const RENAMED[][2] = {
     {"stepFailed", "stepMode after a discarded step"},
 };
 
+/* The modes of a clocked build's instance, which the front keeps itself (the shim has no event mode). */
+enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_EVENT, MODE_STEP, MODE_TERMINATED };
+static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "event mode", "step mode",
+                                         "terminated"};
+
+/* A clocked build's own bookkeeping: what an FMU state carries beside the shim's. */
+typedef struct {
+    int32_t mode;        /* MODE_* */
+    int32_t active;      /* the sample clock is active (set in this event mode, not yet updated) */
+    int32_t sampled;     /* the sample of the active tick was taken */
+    int32_t ticked;      /* the clock was active in this event mode (a time-based clock ticks once in one) */
+    double t0;           /* the start time [s] */
+    double t;            /* the host's time: where the next fmi3DoStep starts [s] */
+    double inner_t;      /* where the FMI 2.0 model's next step (one sample) starts [s] */
+    double Ts;           /* the clock's interval [s], read at fmi3ExitInitializationMode */
+    uint64_t k;          /* samples taken: the next tick is at t0 + k Ts */
+} Book;
+
+/* An FMU state of a clocked build: the shim's state and the front's bookkeeping. */
+typedef struct State {
+    fmi2FMUstate inner;
+    Book book;
+    struct State *next;
+} State;
+
+/* A clocked variable of the sample clock (from modelDescription.xml). */
+typedef struct {
+    fmi3ValueReference vr;
+    int input;           /* 1 for an input, 0 for an output */
+    char name[128];
+} Clocked;
+
 /* One instance: the host's callbacks, the FMI 2.0 instance inside, the loaded FMI 2.0 library. */
 typedef struct Front {
     Fmi2 f;
@@ -142,6 +189,14 @@ typedef struct Front {
     long time_vr;        /* the value reference of the independent variable time, -1 if unknown */
     fmi3Instance handle; /* what the host holds: never the same for two instantiations */
     char name[256];
+    /* a clocked build (modelDescription.xml declares the sample Clock); all zero for a plain build */
+    int clocked;
+    fmi3ValueReference clock_vr, period_vr; /* the Clock, and the FMI 2.0 parameter that is its interval */
+    char clock_name[128];
+    Clocked *vars;       /* its clocked variables */
+    size_t nvars;
+    Book book;
+    State *states;       /* the FMU states of this instance in use */
     struct Front *next;
 } Front;
 
@@ -197,13 +252,19 @@ static void say(Front *fr, const char *format, ...) {
     if (fr && fr->log) fr->log(fr->env, fmi3Error, "logStatusError", text);
 }
 
-/* The record behind instance if it is in use; NULL after a line on stderr otherwise. */
-static Front *live(fmi3Instance instance, const char *call) {
+/* The record behind instance if it is in use, NULL otherwise. */
+static Front *find(fmi3Instance instance) {
     Front *found = NULL;
     pthread_mutex_lock(&lock);
     for (Front *p = fronts; p; p = p->next)
         if (instance && p->handle == instance) found = p;
     pthread_mutex_unlock(&lock);
+    return found;
+}
+
+/* The record behind instance if it is in use; NULL after a line on stderr otherwise. */
+static Front *live(fmi3Instance instance, const char *call) {
+    Front *found = find(instance);
     if (!found)
         fprintf(stderr, "%s: %s\n", call,
                 instance ? "the instance is not one of this FMU's instances in use (freed, or never instantiated)"
@@ -217,17 +278,23 @@ static Front *live(fmi3Instance instance, const char *call) {
 
 /* --- instantiation ---------------------------------------------------------------------------- */
 
+/* The text of the file at path (to free), NULL if it cannot be read. */
+static char *read_text(const char *path) {
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    long size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    char *text = size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 ? malloc((size_t)size + 1) : NULL;
+    size_t n = text ? fread(text, 1, (size_t)size, f) : 0;
+    fclose(f);
+    if (text) text[n] = '\0';
+    return text;
+}
+
 /* The value of attribute attr of the first element named element in the XML file at path, into out;
  * 0 if there is none. */
 static int xml_attribute(const char *path, const char *element, const char *attr, char *out, size_t cap) {
-    FILE *f = fopen(path, "rb");
-    if (!f) return 0;
-    long size = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
-    char *head = size >= 0 && size < (64L << 20) && fseek(f, 0, SEEK_SET) == 0 ? malloc((size_t)size + 1) : NULL;
-    size_t n = head ? fread(head, 1, (size_t)size, f) : 0;
-    fclose(f);
+    char *head = read_text(path);
     if (!head) return 0;
-    head[n] = '\0';
     int found = 0;
     char pattern[128];
     snprintf(pattern, sizeof pattern, "<%s ", element);
@@ -246,6 +313,74 @@ static int xml_attribute(const char *path, const char *element, const char *attr
     }
     free(head);
     return found;
+}
+
+/* The value of attribute attr in the tag [tag, end) into out; 0 if there is none. */
+static int tag_attribute(const char *tag, const char *end, const char *attr, char *out, size_t cap) {
+    char pattern[64];
+    snprintf(pattern, sizeof pattern, " %s=\"", attr);
+    size_t plen = strlen(pattern);
+    for (const char *at = tag; at + plen < end; at++) {
+        if (strncmp(at, pattern, plen) != 0) continue;
+        at += plen;
+        const char *quote = memchr(at, '"', (size_t)(end - at));
+        if (!quote || (size_t)(quote - at) >= cap) return 0;
+        memcpy(out, at, (size_t)(quote - at));
+        out[quote - at] = '\0';
+        return 1;
+    }
+    return 0;
+}
+
+/* The sample clock of a clocked build, from the FMI 3.0 modelDescription.xml at path: its Clock
+ * element, the SamplePeriod annotation naming the FMI 2.0 parameter that is its interval, and every
+ * variable whose clocks attribute names it. fr->clocked stays 0 when there is no Clock; 0 and why
+ * when the description is not one this front can run. */
+static int load_clock(Front *fr, const char *path, char *why, size_t cap) {
+    char *text = read_text(path);
+    if (!text) return 1;                               /* the token check said what it could */
+    int ok = 1;
+    char value[128];
+    const char *clock = strstr(text, "<Clock ");
+    const char *clock_end = clock ? strchr(clock, '>') : NULL;
+    if (clock && clock_end) {
+        const char *period = strstr(clock_end, "<SamplePeriod ");
+        const char *period_end = period ? strchr(period, '>') : NULL;
+        if (!tag_attribute(clock, clock_end, "valueReference", value, sizeof value)) {
+            snprintf(why, cap, "%s: its Clock has no valueReference", path);
+            ok = 0;
+        } else {
+            fr->clock_vr = (fmi3ValueReference)strtoul(value, NULL, 10);
+            if (!tag_attribute(clock, clock_end, "name", fr->clock_name, sizeof fr->clock_name))
+                snprintf(fr->clock_name, sizeof fr->clock_name, "the clock");
+            if (!period_end || !tag_attribute(period, period_end, "valueReference", value, sizeof value)) {
+                snprintf(why, cap, "%s: its Clock %s has no SamplePeriod annotation naming the parameter that is "
+                         "its interval", path, fr->clock_name);
+                ok = 0;
+            } else {
+                fr->period_vr = (fmi3ValueReference)strtoul(value, NULL, 10);
+                fr->clocked = 1;
+            }
+        }
+    }
+    char clocks[32];
+    snprintf(clocks, sizeof clocks, "%u", fr->clock_vr);
+    for (const char *at = text; ok && fr->clocked && (at = strstr(at, " clocks=\"")) != NULL; at++) {
+        const char *tag = at, *end = strchr(at, '>');
+        while (tag > text && *tag != '<') tag--;
+        if (!end || !tag_attribute(tag, end, "clocks", value, sizeof value) || strcmp(value, clocks) != 0) continue;
+        Clocked *grown = realloc(fr->vars, (fr->nvars + 1) * sizeof *grown);
+        if (!grown) { snprintf(why, cap, "out of memory"); ok = 0; break; }
+        fr->vars = grown;
+        Clocked *v = &fr->vars[fr->nvars++];
+        memset(v, 0, sizeof *v);
+        tag_attribute(tag, end, "valueReference", value, sizeof value);
+        v->vr = (fmi3ValueReference)strtoul(value, NULL, 10);
+        v->input = tag_attribute(tag, end, "causality", value, sizeof value) && strcmp(value, "input") == 0;
+        if (!tag_attribute(tag, end, "name", v->name, sizeof v->name)) snprintf(v->name, sizeof v->name, "?");
+    }
+    free(text);
+    return ok;
 }
 
 static int load_fmi2(Fmi2 *f, const char *path, char *why, size_t cap) {
@@ -297,11 +432,6 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
                         !instanceName ? "instanceName" : "instantiationToken");
         return NULL;
     }
-    if (eventModeUsed) {
-        refuse_instance(logMessage, instanceEnvironment, "%s: eventModeUsed is true, but this FMU has no event mode "
-                        "(modelDescription.xml: hasEventMode is false)", call);
-        return NULL;
-    }
     if (nRequiredIntermediateVariables) {
         refuse_instance(logMessage, instanceEnvironment, "%s: %zu required intermediate variables, but this FMU "
                         "gives none (modelDescription.xml: providesIntermediateUpdate is false)", call,
@@ -342,9 +472,34 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
         refuse_instance(logMessage, instanceEnvironment, "%s: out of memory", call);
         return NULL;
     }
+    snprintf(path, sizeof path, "%s/../modelDescription.xml", resources);
+    if (!load_clock(fr, path, why, sizeof why)) {
+        refuse_instance(logMessage, instanceEnvironment, "%s: %s", call, why);
+        free(fr->vars);
+        free(fr);
+        return NULL;
+    }
+    if (eventModeUsed && !fr->clocked) {
+        refuse_instance(logMessage, instanceEnvironment, "%s: eventModeUsed is true, but this FMU has no event mode "
+                        "(modelDescription.xml: hasEventMode is false)", call);
+        free(fr->vars);
+        free(fr);
+        return NULL;
+    }
+    if (!eventModeUsed && fr->clocked) {
+        refuse_instance(logMessage, instanceEnvironment, "%s: eventModeUsed is false, but this FMU has the clock %s "
+                        "(its sample instants): FMI 3.0 (2.3.1, fmi3InstantiateCoSimulation) says \"For FMUs that "
+                        "have clocks, eventModeUsed == fmi3True is required\"; instantiate with eventModeUsed = true "
+                        "and tick the clock in event mode, or use the FMU's plain FMI 3.0 build (cosim build --fmi 3, "
+                        "no clock)", call, fr->clock_name);
+        free(fr->vars);
+        free(fr);
+        return NULL;
+    }
     snprintf(path, sizeof path, "%s/fmi2/binaries/linux64/%s.so", resources, id);
     if (!load_fmi2(&fr->f, path, why, sizeof why)) {
         refuse_instance(logMessage, instanceEnvironment, "%s: %s", call, why);
+        free(fr->vars);
         free(fr);
         return NULL;
     }
@@ -360,6 +515,7 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
     fr->c2 = fr->f.Instantiate(instanceName, 1 /* fmi2CoSimulation */, guid, path, &fr->callbacks, visible,
                                loggingOn);
     if (!fr->c2) {
+        free(fr->vars);
         free(fr);
         return NULL;                                   /* the shim said why */
     }
@@ -413,7 +569,84 @@ EXPORT void fmi3FreeInstance(fmi3Instance instance) {
         return;
     }
     fr->f.FreeInstance(fr->c2);
+    for (State *st = fr->states, *next; st; st = next) {   /* the shim freed their inner states */
+        next = st->next;
+        free(st);
+    }
+    free(fr->vars);
     free(fr);
+}
+
+/* --- the sample clock of a clocked build ---------------------------------------------------------- */
+
+/* The clocked variable vr, NULL if it is not one. */
+static const Clocked *clocked_var(const Front *fr, fmi3ValueReference vr) {
+    for (size_t k = 0; k < fr->nvars; k++)
+        if (fr->vars[k].vr == vr) return &fr->vars[k];
+    return NULL;
+}
+
+/* The time of the next tick, t0 + k Ts [s]. */
+static double next_tick(const Front *fr) { return fr->book.t0 + (double)fr->book.k * fr->book.Ts; }
+
+static double absolute(double x) { return x < 0 ? -x : x; }
+
+/* One controller sample: the FMI 2.0 model stepped over one sample period from where it is, with the
+ * inputs set in this event mode. The front keeps the host's time apart, so fmi3DoStep within a sample
+ * period never enters the model. */
+static fmi3Status take_sample(Front *fr, const char *call) {
+    fmi2Status s = fr->f.DoStep(fr->c2, fr->book.inner_t, fr->book.Ts, 0);
+    if (s <= fmi2Warning) {
+        fr->book.inner_t = fr->book.inner_t + fr->book.Ts;   /* as the model adds it */
+        fr->book.k++;
+        fr->book.sampled = 1;
+        return (fmi3Status)s;
+    }
+    fr->book.mode = MODE_TERMINATED;
+    if (s == fmi2Discard)
+        say(fr, "%s: the sample at t = %.17g s was not taken (the message before says why)", call, fr->book.t);
+    return s == fmi2Fatal ? fmi3Fatal : fmi3Error;
+}
+
+/* Before a get: the sample of an active tick is taken at the first get of a clocked output. */
+static fmi3Status before_get(Front *fr, const char *call, const fmi3ValueReference vr[], size_t nvr) {
+    if (!fr->clocked || fr->book.mode != MODE_EVENT || !fr->book.active || fr->book.sampled) return fmi3OK;
+    for (size_t k = 0; k < nvr; k++) {
+        const Clocked *v = clocked_var(fr, vr[k]);
+        if (v && !v->input) return take_sample(fr, call);
+    }
+    return fmi3OK;
+}
+
+/* A set of clocked variables: only while the clock is active and its sample not yet taken, or before
+ * initialisation ends (FMI 3.0, 2.2.8: clocked variables "can acquire new values and can be queried
+ * only when their Clock is active, except during Initialization Mode"). */
+static int may_set(Front *fr, const char *call, const fmi3ValueReference vr[], size_t nvr) {
+    if (!fr->clocked) return 1;
+    const Book *b = &fr->book;
+    if (b->mode == MODE_INSTANTIATED || b->mode == MODE_INITIALIZATION) return 1;
+    for (size_t k = 0; k < nvr; k++) {
+        const Clocked *v = clocked_var(fr, vr[k]);
+        if (!v || (b->mode == MODE_EVENT && b->active && !b->sampled)) continue;
+        if (b->mode == MODE_EVENT && b->active)
+            say(fr, "%s: %s (value reference %u) is a clocked variable of %s, whose sample at t = %.17g s was "
+                "already taken by a get of a clocked output: set the clocked inputs before getting the clocked "
+                "outputs (one sample per tick)", call, v->name, v->vr, fr->clock_name, b->t);
+        else
+            say(fr, "%s: %s (value reference %u) is a clocked variable of %s: FMI 3.0 lets a clocked variable be "
+                "set only while its clock is active (in event mode, after fmi3SetClock and before "
+                "fmi3UpdateDiscreteStates) or in initialization mode, and the instance is in %s%s", call, v->name,
+                v->vr, fr->clock_name, MODE_NAMES[b->mode], b->mode == MODE_EVENT ? " with the clock inactive" : "");
+        return 0;
+    }
+    return 1;
+}
+
+/* fmi3Error and a message unless the instance is in mode. */
+static int in_mode(Front *fr, const char *call, int mode, const char *allowed) {
+    if (fr->book.mode == mode) return 1;
+    say(fr, "%s is not allowed in %s (allowed %s)", call, MODE_NAMES[fr->book.mode], allowed);
+    return 0;
 }
 
 /* --- the calls that map onto FMI 2.0 ------------------------------------------------------------ */
@@ -431,22 +664,46 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
     fmi2Status s = fr->f.SetupExperiment(fr->c2, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
     if (s > fmi2Warning) return (fmi3Status)s;
     fmi2Status t = fr->f.EnterInitializationMode(fr->c2);
+    if (fr->clocked && t <= fmi2Warning) {
+        memset(&fr->book, 0, sizeof fr->book);
+        fr->book.mode = MODE_INITIALIZATION;
+        fr->book.t0 = fr->book.t = fr->book.inner_t = startTime;
+    }
     return (fmi3Status)(t > s ? t : s);
 }
 
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     FRONT("fmi3ExitInitializationMode");
-    return (fmi3Status)fr->f.ExitInitializationMode(fr->c2);
+    fmi2Status s = fr->f.ExitInitializationMode(fr->c2);
+    if (!fr->clocked) return (fmi3Status)s;
+    if (s > fmi2Warning) {
+        fr->book.mode = MODE_TERMINATED;
+        return (fmi3Status)s;
+    }
+    double Ts = 0.0;
+    if (fr->f.GetReal(fr->c2, &fr->period_vr, 1, &Ts) > fmi2Warning || !(Ts > 0.0 && Ts < 1e300)) {
+        say(fr, "fmi3ExitInitializationMode: the interval of %s, the parameter of value reference %u, is %.17g s: "
+            "give a finite sample period > 0", fr->clock_name, fr->period_vr, Ts);
+        fr->book.mode = MODE_TERMINATED;
+        return fmi3Error;
+    }
+    fr->book.Ts = Ts;
+    fr->book.mode = MODE_EVENT;                        /* eventModeUsed: FMI 3.0 goes to event mode */
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3Terminate(fmi3Instance instance) {
     FRONT("fmi3Terminate");
-    return (fmi3Status)fr->f.Terminate(fr->c2);
+    fmi2Status s = fr->f.Terminate(fr->c2);
+    if (fr->clocked && s <= fmi2Warning) fr->book.mode = MODE_TERMINATED;
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3Reset(fmi3Instance instance) {
     FRONT("fmi3Reset");
-    return (fmi3Status)fr->f.Reset(fr->c2);
+    fmi2Status s = fr->f.Reset(fr->c2);
+    if (fr->clocked && s <= fmi2Warning) memset(&fr->book, 0, sizeof fr->book);   /* instantiated */
+    return (fmi3Status)s;
 }
 
 /* Scalar variables only: as many values as value references. */
@@ -467,6 +724,8 @@ EXPORT fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference
                                  fmi3Float64 values[], size_t nValues) {
     FRONT("fmi3GetFloat64");
     if (!scalars(fr, "fmi3GetFloat64", nvr, vr, values, nValues)) return fmi3Error;
+    fmi3Status sampled = before_get(fr, "fmi3GetFloat64", vr, nvr);
+    if (sampled > fmi3Warning) return sampled;
     for (size_t k = 0; k < nvr; k++) {
         if ((long)vr[k] == fr->time_vr) {
             say(fr, "fmi3GetFloat64: value reference %u is time, the independent variable, which the FMU does "
@@ -481,6 +740,7 @@ EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference
                                  const fmi3Float64 values[], size_t nValues) {
     FRONT("fmi3SetFloat64");
     if (!scalars(fr, "fmi3SetFloat64", nvr, vr, values, nValues)) return fmi3Error;
+    if (!may_set(fr, "fmi3SetFloat64", vr, nvr)) return fmi3Error;
     return (fmi3Status)fr->f.SetReal(fr->c2, vr, nvr, values);
 }
 
@@ -488,6 +748,8 @@ EXPORT fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference v
                                size_t nValues) {
     FRONT("fmi3GetInt32");
     if (!scalars(fr, "fmi3GetInt32", nvr, vr, values, nValues)) return fmi3Error;
+    fmi3Status sampled = before_get(fr, "fmi3GetInt32", vr, nvr);
+    if (sampled > fmi3Warning) return sampled;
     return (fmi3Status)fr->f.GetInteger(fr->c2, vr, nvr, values);
 }
 
@@ -495,6 +757,7 @@ EXPORT fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference v
                                const fmi3Int32 values[], size_t nValues) {
     FRONT("fmi3SetInt32");
     if (!scalars(fr, "fmi3SetInt32", nvr, vr, values, nValues)) return fmi3Error;
+    if (!may_set(fr, "fmi3SetInt32", vr, nvr)) return fmi3Error;
     return (fmi3Status)fr->f.SetInteger(fr->c2, vr, nvr, values);
 }
 
@@ -503,6 +766,8 @@ EXPORT fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference
     FRONT("fmi3GetBoolean");
     if (!scalars(fr, "fmi3GetBoolean", nvr, vr, values, nValues)) return fmi3Error;
     if (!nvr) return fmi3OK;
+    fmi3Status sampled = before_get(fr, "fmi3GetBoolean", vr, nvr);
+    if (sampled > fmi3Warning) return sampled;
     fmi2Boolean *v = calloc(nvr, sizeof *v);
     if (!v) return fmi3Error;
     fmi2Status s = fr->f.GetBoolean(fr->c2, vr, nvr, v);
@@ -515,6 +780,7 @@ EXPORT fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference
                                  const fmi3Boolean values[], size_t nValues) {
     FRONT("fmi3SetBoolean");
     if (!scalars(fr, "fmi3SetBoolean", nvr, vr, values, nValues)) return fmi3Error;
+    if (!may_set(fr, "fmi3SetBoolean", vr, nvr)) return fmi3Error;
     if (!nvr) return fmi3OK;
     fmi2Boolean *v = calloc(nvr, sizeof *v);
     if (!v) return fmi3Error;
@@ -528,6 +794,8 @@ EXPORT fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference 
                                 fmi3String values[], size_t nValues) {
     FRONT("fmi3GetString");
     if (!scalars(fr, "fmi3GetString", nvr, vr, values, nValues)) return fmi3Error;
+    fmi3Status sampled = before_get(fr, "fmi3GetString", vr, nvr);
+    if (sampled > fmi3Warning) return sampled;
     return (fmi3Status)fr->f.GetString(fr->c2, vr, nvr, values);
 }
 
@@ -535,6 +803,7 @@ EXPORT fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference 
                                 const fmi3String values[], size_t nValues) {
     FRONT("fmi3SetString");
     if (!scalars(fr, "fmi3SetString", nvr, vr, values, nValues)) return fmi3Error;
+    if (!may_set(fr, "fmi3SetString", vr, nvr)) return fmi3Error;
     return (fmi3Status)fr->f.SetString(fr->c2, vr, nvr, values);
 }
 
@@ -552,6 +821,30 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
     *earlyReturn = fmi3False;
     *terminateSimulation = fmi3False;
     *lastSuccessfulTime = currentCommunicationPoint;
+    if (fr->clocked) {                                 /* the model moves at the clock's ticks only */
+        Book *b = &fr->book;
+        double t = currentCommunicationPoint, h = communicationStepSize;
+        if (!in_mode(fr, "fmi3DoStep", MODE_STEP, "in step mode: after fmi3EnterStepMode")) return fmi3Error;
+        if (!(h > 0.0 && h < 1e300)) {
+            say(fr, "fmi3DoStep: communication step %.17g s must be finite and > 0", h);
+            return fmi3Error;
+        }
+        if (!(absolute(t - b->t) <= 1e-9 * (absolute(b->t) > 1.0 ? absolute(b->t) : 1.0))) {
+            say(fr, "fmi3DoStep at t = %.17g s, but the instance is at t = %.17g s: a step starts where the last one "
+                "ended (fmi3SetFMUState moves it)", t, b->t);
+            return fmi3Error;
+        }
+        double tick = next_tick(fr), eps = 1e-6 * (h < b->Ts ? h : b->Ts);
+        if (tick < t + h - eps) {
+            say(fr, "fmi3DoStep from t = %.17g s to %.17g s: %s ticks at t = %.17g s (t0 + k Ts, Ts = %.17g s) and "
+                "did not tick there: the host skipped an event (at each tick: fmi3EnterEventMode, fmi3SetClock, "
+                "set the inputs, fmi3UpdateDiscreteStates, fmi3EnterStepMode)", t, t + h, fr->clock_name, tick, b->Ts);
+            return fmi3Error;
+        }
+        b->t = t + h;
+        *lastSuccessfulTime = b->t;
+        return fmi3OK;
+    }
     fmi2Status s = fr->f.DoStep(fr->c2, currentCommunicationPoint, communicationStepSize,
                                 !noSetFMUStatePriorToCurrentPoint);
     if (s <= fmi2Warning) {
@@ -565,39 +858,165 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
     return s == fmi2Pending ? fmi3Error : (fmi3Status)s;
 }
 
-/* --- FMU states: the shim's (it keeps them, checks every pointer and restores the call-order state) */
+/* --- FMU states: the shim's (it keeps them, checks every pointer and restores the call-order state);
+ * a clocked build's carry the front's bookkeeping too (State), serialised before the shim's bytes. */
+
+static const char STATE_MAGIC[16] = "smnfmi3 clock 1";    /* the first bytes of a clocked build's state */
+#define STATE_HEADER (sizeof STATE_MAGIC + 4 * sizeof(int32_t) + 4 * sizeof(double) + sizeof(uint64_t))
+
+/* The record of a clocked build's FMU state, NULL after a message if it is not one of fr's. */
+static State *own_state(Front *fr, const char *call, fmi3FMUState state) {
+    for (State *st = fr->states; st; st = st->next)
+        if ((void *)st == state) return st;
+    say(fr, "%s: the FMU state is not one of this instance's FMU states in use (freed, or of another instance)",
+        call);
+    return NULL;
+}
+
+/* A new record for an inner state (NULL when out of memory), added to fr's. */
+static State *new_state(Front *fr, fmi2FMUstate inner, const Book *book) {
+    State *st = calloc(1, sizeof *st);
+    if (!st) return NULL;
+    st->inner = inner;
+    st->book = *book;
+    st->next = fr->states;
+    fr->states = st;
+    return st;
+}
 
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     FRONT("fmi3GetFMUState");
-    return (fmi3Status)fr->f.GetFMUstate(fr->c2, FMUState);
+    if (!fr->clocked) return (fmi3Status)fr->f.GetFMUstate(fr->c2, FMUState);
+    if (!FMUState) {
+        say(fr, "fmi3GetFMUState: FMUState is NULL");
+        return fmi3Error;
+    }
+    State *st = *FMUState ? own_state(fr, "fmi3GetFMUState", *FMUState) : NULL;
+    if (*FMUState && !st) return fmi3Error;
+    fmi2FMUstate inner = st ? st->inner : NULL;          /* a state given is overwritten, as FMI 3.0 says */
+    fmi2Status s = fr->f.GetFMUstate(fr->c2, &inner);
+    if (s > fmi2Warning) return (fmi3Status)s;
+    if (st) {
+        st->inner = inner;
+        st->book = fr->book;
+    } else if (!(st = new_state(fr, inner, &fr->book))) {
+        fr->f.FreeFMUstate(fr->c2, &inner);
+        say(fr, "fmi3GetFMUState: out of memory");
+        return fmi3Error;
+    }
+    *FMUState = st;
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     FRONT("fmi3SetFMUState");
-    return (fmi3Status)fr->f.SetFMUstate(fr->c2, FMUState);
+    if (!fr->clocked) return (fmi3Status)fr->f.SetFMUstate(fr->c2, FMUState);
+    State *st = own_state(fr, "fmi3SetFMUState", FMUState);
+    if (!st) return fmi3Error;
+    fmi2Status s = fr->f.SetFMUstate(fr->c2, st->inner);
+    if (s <= fmi2Warning) fr->book = st->book;
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     FRONT("fmi3FreeFMUState");
     if (!FMUState || !*FMUState) return fmi3OK;       /* FMI 3.0: a NULL state is ignored */
-    return (fmi3Status)fr->f.FreeFMUstate(fr->c2, FMUState);
+    if (!fr->clocked) return (fmi3Status)fr->f.FreeFMUstate(fr->c2, FMUState);
+    State *st = own_state(fr, "fmi3FreeFMUState", *FMUState);
+    if (!st) return fmi3Error;
+    fmi2Status s = fr->f.FreeFMUstate(fr->c2, &st->inner);
+    if (s > fmi2Warning) return (fmi3Status)s;
+    for (State **p = &fr->states; *p; p = &(*p)->next) {
+        if (*p == st) {
+            *p = st->next;
+            break;
+        }
+    }
+    free(st);
+    *FMUState = NULL;
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     FRONT("fmi3SerializedFMUStateSize");
-    return (fmi3Status)fr->f.SerializedFMUstateSize(fr->c2, FMUState, size);
+    if (!fr->clocked) return (fmi3Status)fr->f.SerializedFMUstateSize(fr->c2, FMUState, size);
+    State *st = own_state(fr, "fmi3SerializedFMUStateSize", FMUState);
+    if (!st) return fmi3Error;
+    if (!size) {
+        say(fr, "fmi3SerializedFMUStateSize: size is NULL");
+        return fmi3Error;
+    }
+    size_t n = 0;
+    fmi2Status s = fr->f.SerializedFMUstateSize(fr->c2, st->inner, &n);
+    if (s <= fmi2Warning) *size = STATE_HEADER + n;
+    return (fmi3Status)s;
 }
 
 EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                         size_t size) {
     FRONT("fmi3SerializeFMUState");
-    return (fmi3Status)fr->f.SerializeFMUstate(fr->c2, FMUState, (char *)serializedState, size);
+    if (!fr->clocked) return (fmi3Status)fr->f.SerializeFMUstate(fr->c2, FMUState, (char *)serializedState, size);
+    State *st = own_state(fr, "fmi3SerializeFMUState", FMUState);
+    if (!st) return fmi3Error;
+    if (!serializedState || size < STATE_HEADER) {
+        say(fr, "fmi3SerializeFMUState: %s (give the size fmi3SerializedFMUStateSize gives)",
+            !serializedState ? "serializedState is NULL" : "the buffer is shorter than the state");
+        return fmi3Error;
+    }
+    const Book *b = &st->book;
+    int32_t flags[4] = {b->mode, b->active, b->sampled, b->ticked};
+    double times[4] = {b->t0, b->t, b->inner_t, b->Ts};
+    fmi3Byte *at = serializedState;
+    memcpy(at, STATE_MAGIC, sizeof STATE_MAGIC);
+    memcpy(at += sizeof STATE_MAGIC, flags, sizeof flags);
+    memcpy(at += sizeof flags, times, sizeof times);
+    memcpy(at += sizeof times, &b->k, sizeof b->k);
+    return (fmi3Status)fr->f.SerializeFMUstate(fr->c2, st->inner, (char *)serializedState + STATE_HEADER,
+                                               size - STATE_HEADER);
 }
 
 EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                           fmi3FMUState *FMUState) {
     FRONT("fmi3DeserializeFMUState");
-    return (fmi3Status)fr->f.DeSerializeFMUstate(fr->c2, (const char *)serializedState, size, FMUState);
+    if (!fr->clocked)
+        return (fmi3Status)fr->f.DeSerializeFMUstate(fr->c2, (const char *)serializedState, size, FMUState);
+    if (!serializedState || !FMUState || size < STATE_HEADER ||
+        memcmp(serializedState, STATE_MAGIC, sizeof STATE_MAGIC) != 0) {
+        say(fr, "fmi3DeserializeFMUState: %s", !serializedState || !FMUState ? "serializedState or FMUState is NULL"
+            : "the bytes are not an FMU state of a clocked build (fmi3SerializeFMUState of this FMU writes them)");
+        return fmi3Error;
+    }
+    Book b;
+    int32_t flags[4];
+    double times[4];
+    const fmi3Byte *at = serializedState + sizeof STATE_MAGIC;
+    memcpy(flags, at, sizeof flags);
+    memcpy(times, at += sizeof flags, sizeof times);
+    memcpy(&b.k, at += sizeof times, sizeof b.k);
+    b.mode = flags[0], b.active = flags[1], b.sampled = flags[2], b.ticked = flags[3];
+    b.t0 = times[0], b.t = times[1], b.inner_t = times[2], b.Ts = times[3];
+    if (b.mode < MODE_INSTANTIATED || b.mode > MODE_TERMINATED || (unsigned)b.active > 1 || (unsigned)b.sampled > 1 ||
+        (unsigned)b.ticked > 1 || !(absolute(b.t) < 1e300 && absolute(b.t0) < 1e300 && absolute(b.inner_t) < 1e300)
+        || !(b.Ts >= 0.0 && b.Ts < 1e300)) {
+        say(fr, "fmi3DeserializeFMUState: the bytes hold no valid clock bookkeeping (mode, flags, times)");
+        return fmi3Error;
+    }
+    State *st = *FMUState ? own_state(fr, "fmi3DeserializeFMUState", *FMUState) : NULL;
+    if (*FMUState && !st) return fmi3Error;
+    fmi2FMUstate inner = st ? st->inner : NULL;
+    fmi2Status s = fr->f.DeSerializeFMUstate(fr->c2, (const char *)serializedState + STATE_HEADER,
+                                             size - STATE_HEADER, &inner);
+    if (s > fmi2Warning) return (fmi3Status)s;
+    if (st) {
+        st->inner = inner;
+        st->book = b;
+    } else if (!(st = new_state(fr, inner, &b))) {
+        fr->f.FreeFMUstate(fr->c2, &inner);
+        say(fr, "fmi3DeserializeFMUState: out of memory");
+        return fmi3Error;
+    }
+    *FMUState = st;
+    return (fmi3Status)s;
 }
 
 /* --- what this FMU does not have ---------------------------------------------------------------- */
@@ -659,15 +1078,72 @@ EXPORT fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference 
     REFUSE("fmi3SetBinary", NO_BINARY);
 }
 
+/* The live record of a clocked build's instance; NULL otherwise (the caller's refusal says why). */
+static Front *clocked_front(fmi3Instance instance) {
+    Front *fr = find(instance);
+    return fr && fr->clocked ? fr : NULL;
+}
+
+/* The value references are the sample clock's (and not NULL); fmi3Error and a message otherwise. */
+static int clock_refs(Front *fr, const char *call, const fmi3ValueReference vr[], size_t nvr, const void *values) {
+    if (nvr && (!vr || !values)) {
+        say(fr, "%s: %s is NULL for %zu value references", call, !vr ? "valueReferences" : "values", nvr);
+        return 0;
+    }
+    for (size_t k = 0; k < nvr; k++) {
+        if (vr[k] != fr->clock_vr) {
+            say(fr, "%s: value reference %u is not a clock (this FMU's clock is %s, value reference %u)", call, vr[k],
+                fr->clock_name, fr->clock_vr);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 EXPORT fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
-    (void)vr, (void)nvr, (void)values;
-    REFUSE("fmi3GetClock", NO_CLOCKS);
+    Front *fr = clocked_front(instance);
+    if (!fr) REFUSE("fmi3GetClock", NO_CLOCKS);
+    if (!clock_refs(fr, "fmi3GetClock", vr, nvr, values)) return fmi3Error;
+    if (!in_mode(fr, "fmi3GetClock", MODE_EVENT, "in event mode")) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) values[k] = fr->book.active ? fmi3ClockActive : fmi3ClockInactive;
+    return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                const fmi3Clock values[]) {
-    (void)vr, (void)nvr, (void)values;
-    REFUSE("fmi3SetClock", NO_CLOCKS);
+    Front *fr = clocked_front(instance);
+    if (!fr) REFUSE("fmi3SetClock", NO_CLOCKS);
+    Book *b = &fr->book;
+    if (!clock_refs(fr, "fmi3SetClock", vr, nvr, values)) return fmi3Error;
+    if (!in_mode(fr, "fmi3SetClock", MODE_EVENT, "in event mode: after fmi3ExitInitializationMode or "
+                 "fmi3EnterEventMode")) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        if (values[k] && !b->active) {
+            double tick = next_tick(fr);
+            if (b->ticked) {
+                say(fr, "fmi3SetClock: %s already ticked in this event mode at t = %.17g s: a time-based clock "
+                    "must not be active for more than one call of fmi3UpdateDiscreteStates per event mode (FMI 3.0, "
+                    "2.3.4)", fr->clock_name, b->t);
+                return fmi3Error;
+            }
+            if (!(absolute(b->t - tick) <= 1e-6 * b->Ts)) {
+                say(fr, "fmi3SetClock: %s ticks at t0 + k Ts (Ts = %.17g s; its next tick is at t = %.17g s), but the "
+                    "instance is at t = %.17g s", fr->clock_name, b->Ts, tick, b->t);
+                return fmi3Error;
+            }
+            b->active = b->ticked = 1;
+            b->sampled = 0;
+        } else if (!values[k] && b->active) {
+            if (b->sampled) {
+                say(fr, "fmi3SetClock: the sample of %s at t = %.17g s was already taken by a get of a clocked "
+                    "output; it cannot be taken back (deactivate the clock before getting its outputs)",
+                    fr->clock_name, b->t);
+                return fmi3Error;
+            }
+            b->active = b->ticked = 0;
+        }
+    }
+    return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -702,69 +1178,160 @@ NO_DERIVATIVE(GetAdjointDerivative, "providesAdjointDerivatives")
 EXPORT fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { REFUSE("fmi3EnterConfigurationMode", NO_CONFIG); }
 EXPORT fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { REFUSE("fmi3ExitConfigurationMode", NO_CONFIG); }
 
+
+/* The interval functions: the sample clock's interval is the parameter Ts, got (not set) in
+ * initialization mode and event mode; its shift is 0 (the first tick is at the start time). */
+static int interval_call(Front *fr, const char *call, const fmi3ValueReference vr[], size_t nvr, const void *out) {
+    if (!clock_refs(fr, call, vr, nvr, out)) return 0;
+    if (fr->book.mode == MODE_INITIALIZATION || fr->book.mode == MODE_EVENT) return 1;
+    say(fr, "%s is not allowed in %s (allowed in initialization mode and event mode)", call, MODE_NAMES[fr->book.mode]);
+    return 0;
+}
+
 EXPORT fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                          fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    (void)vr, (void)nvr, (void)intervals, (void)qualifiers;
-    REFUSE("fmi3GetIntervalDecimal", NO_CLOCKS);
+    Front *fr = clocked_front(instance);
+    if (!fr) {
+        (void)vr, (void)nvr, (void)intervals, (void)qualifiers;
+        REFUSE("fmi3GetIntervalDecimal", NO_CLOCKS);
+    }
+    if (!interval_call(fr, "fmi3GetIntervalDecimal", vr, nvr, intervals)) return fmi3Error;
+    if (nvr && !qualifiers) {
+        say(fr, "fmi3GetIntervalDecimal: qualifiers is NULL for %zu value references", nvr);
+        return fmi3Error;
+    }
+    double Ts = fr->book.Ts;
+    if (fr->book.mode == MODE_INITIALIZATION) {        /* the parameter as set so far */
+        fmi2Status s = fr->f.GetReal(fr->c2, &fr->period_vr, 1, &Ts);
+        if (s > fmi2Warning) return (fmi3Status)s;
+    }
+    for (size_t k = 0; k < nvr; k++) {
+        intervals[k] = Ts;
+        /* FMI 3.0 2.2.8.3, a fixed clock without intervalDecimal: changed in initialization mode, unchanged after */
+        qualifiers[k] = fr->book.mode == MODE_INITIALIZATION ? fmi3IntervalChanged : fmi3IntervalUnchanged;
+    }
+    return fmi3OK;
 }
+
+EXPORT fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                      fmi3Float64 shifts[]) {
+    Front *fr = clocked_front(instance);
+    if (!fr) {
+        (void)vr, (void)nvr, (void)shifts;
+        REFUSE("fmi3GetShiftDecimal", NO_CLOCKS);
+    }
+    if (!interval_call(fr, "fmi3GetShiftDecimal", vr, nvr, shifts)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) shifts[k] = 0.0;
+    return fmi3OK;
+}
+
+/* An interval or shift function the sample clock does not have: why, for a clocked build. */
+#define CLOCK_REFUSAL(call, why)                                                                             \
+    do {                                                                                                     \
+        Front *cf = clocked_front(instance);                                                                 \
+        if (cf) {                                                                                            \
+            say(cf, "%s: %s", call, why);                                                                    \
+            return fmi3Error;                                                                                \
+        }                                                                                                    \
+        REFUSE(call, NO_CLOCKS);                                                                             \
+    } while (0)
+
+static const char NO_FRACTION[] = "the sample clock gives its interval and shift as decimals only "
+                                  "(modelDescription.xml: supportsFraction is false)";
+static const char NO_SET_INTERVAL[] = "the sample clock's interval is the FMU's sample period parameter (Ts) and its "
+                                      "shift 0: set that parameter before fmi3ExitInitializationMode, and get the "
+                                      "interval with fmi3GetIntervalDecimal (intervalVariability is fixed, no "
+                                      "intervalDecimal)";
 
 EXPORT fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                           fmi3UInt64 counters[], fmi3UInt64 resolutions[],
                                           fmi3IntervalQualifier qualifiers[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions, (void)qualifiers;
-    REFUSE("fmi3GetIntervalFraction", NO_CLOCKS);
-}
-
-EXPORT fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                      fmi3Float64 shifts[]) {
-    (void)vr, (void)nvr, (void)shifts;
-    REFUSE("fmi3GetShiftDecimal", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3GetIntervalFraction", NO_FRACTION);
 }
 
 EXPORT fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                        fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    REFUSE("fmi3GetShiftFraction", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3GetShiftFraction", NO_FRACTION);
 }
 
 EXPORT fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                          const fmi3Float64 intervals[]) {
     (void)vr, (void)nvr, (void)intervals;
-    REFUSE("fmi3SetIntervalDecimal", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3SetIntervalDecimal", NO_SET_INTERVAL);
 }
 
 EXPORT fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                           const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    REFUSE("fmi3SetIntervalFraction", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3SetIntervalFraction", NO_SET_INTERVAL);
 }
 
 EXPORT fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                       const fmi3Float64 shifts[]) {
     (void)vr, (void)nvr, (void)shifts;
-    REFUSE("fmi3SetShiftDecimal", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3SetShiftDecimal", NO_SET_INTERVAL);
 }
 
 EXPORT fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                        const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
     (void)vr, (void)nvr, (void)counters, (void)resolutions;
-    REFUSE("fmi3SetShiftFraction", NO_CLOCKS);
+    CLOCK_REFUSAL("fmi3SetShiftFraction", NO_SET_INTERVAL);
 }
 
-EXPORT fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) { REFUSE("fmi3EvaluateDiscreteStates", NO_EVENTS); }
+EXPORT fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
+    CLOCK_REFUSAL("fmi3EvaluateDiscreteStates", "the sample is taken by fmi3UpdateDiscreteStates (or the first get "
+                  "of a clocked output) only (modelDescription.xml: providesEvaluateDiscreteStates is false)");
+}
 
 EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                            fmi3Boolean *terminateSimulation,
                                            fmi3Boolean *nominalsOfContinuousStatesChanged,
                                            fmi3Boolean *valuesOfContinuousStatesChanged,
                                            fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
-    (void)discreteStatesNeedUpdate, (void)terminateSimulation, (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged, (void)nextEventTimeDefined, (void)nextEventTime;
-    REFUSE("fmi3UpdateDiscreteStates", NO_EVENTS);
+    Front *fr = clocked_front(instance);
+    if (!fr) REFUSE("fmi3UpdateDiscreteStates", NO_EVENTS);
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime) {
+        say(fr, "fmi3UpdateDiscreteStates: an out-argument is NULL");
+        return fmi3Error;
+    }
+    if (!in_mode(fr, "fmi3UpdateDiscreteStates", MODE_EVENT, "in event mode")) return fmi3Error;
+    fmi3Status s = fmi3OK;
+    if (fr->book.active && !fr->book.sampled) s = take_sample(fr, "fmi3UpdateDiscreteStates");
+    if (s > fmi3Warning) return s;
+    fr->book.active = 0;                               /* FMI 3.0: the update deactivates the clocks */
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;                 /* the ticks are the host's: t0 + k Ts */
+    *nextEventTime = 0.0;
+    return s;
 }
 
-EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) { REFUSE("fmi3EnterEventMode", NO_EVENTS); }
-EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) { REFUSE("fmi3EnterStepMode", NO_EVENTS); }
+EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    Front *fr = clocked_front(instance);
+    if (!fr) REFUSE("fmi3EnterEventMode", NO_EVENTS);
+    if (!in_mode(fr, "fmi3EnterEventMode", MODE_STEP, "in step mode")) return fmi3Error;
+    fr->book.mode = MODE_EVENT;
+    fr->book.active = fr->book.sampled = fr->book.ticked = 0;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    Front *fr = clocked_front(instance);
+    if (!fr) REFUSE("fmi3EnterStepMode", NO_EVENTS);
+    if (!in_mode(fr, "fmi3EnterStepMode", MODE_EVENT, "in event mode")) return fmi3Error;
+    if (fr->book.active) {
+        say(fr, "fmi3EnterStepMode: %s is active at t = %.17g s: call fmi3UpdateDiscreteStates first (it takes the "
+            "sample and deactivates the clock)", fr->clock_name, fr->book.t);
+        return fmi3Error;
+    }
+    fr->book.mode = MODE_STEP;
+    return fmi3OK;
+}
 EXPORT fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) { REFUSE("fmi3EnterContinuousTimeMode", NO_ME); }
 
 EXPORT fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,

@@ -84,7 +84,7 @@ def test_fmi3_host_ends_with_the_fmus_message_when_a_call_is_refused(fmi3_host, 
 @pytest.mark.parametrize("args, message", [
     ((0.01, 10, "p:4=x"), "fmi3_host: spec p:4=x: 'x' is not a number"),
     ((0.01, 10, "y:2=1"), "fmi3_host: bad spec y:2=1: y:VR takes no value"),
-    ((0.01, 10, "q:2=1"), "fmi3_host: bad spec q:2=1: kind q is none of p, i, b, s, u, y"),
+    ((0.01, 10, "q:2=1"), "fmi3_host: bad spec q:2=1: kind q is none of p, i, b, s, u, y, c"),
     ((0.0, 10), "fmi3_host: STEP must be a number > 0 (seconds)"),
     ((0.01, "ten"), "fmi3_host: N_STEPS must be a whole number >= 0"),
 ])

@@ -1,12 +1,13 @@
 """``cosim``'s entry: parse, run the command (its module imported then), one line per error.
 
-    cosim build [--fmi 2|3|2,3] [--out DIR]
-    cosim build-fmu PATH.py:CLASS [--fmi 2|3|2,3] [--out DIR]
+    cosim build [--fmi 2|3|2,3] [--sample-clock] [--out DIR]
+    cosim build-fmu PATH.py:CLASS [--fmi 2|3|2,3] [--sample-clock] [--out DIR]
     cosim list [FILE.toml ...]
     cosim run EXPERIMENT|FILE.toml|FILE.ssp|FILE.fmu [--set COMPONENT.NAME=VALUE ...] [--input FILE.csv]
               [--controller CHOICE] [--start-time T]
               [--stop-time T] [--step-size H] [--output-interval T] [--output-variables A.x,B.y]
-              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--fmi 2|3] [--out DIR] [--plot]
+              [--fmi-logging] [--algorithm gauss-seidel|jacobi] [--order A,B,C] [--fmi 2|3] [--sample-clock]
+              [--out DIR] [--plot]
     cosim sweep EXPERIMENT [--grid C.N=V1,V2 ...] [--sample C.N=DIST:A:B ... --samples N --seed S]
                 [--set C.N=V ...] [--controller CHOICE] [--workers N | --scheduler ADDRESS] [--stop-time T]
                 [--output-interval T] [--timeout SECONDS] [--out DIR]

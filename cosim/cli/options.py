@@ -107,6 +107,13 @@ def check_stop_time(stop_time: float | None) -> None:
         raise UsageError(f"--stop-time {stop_time!r}: must be > 0 and finite (a time in seconds)")
 
 
+def sample_clock_arg(args, versions) -> bool:
+    """``--sample-clock``: only with FMI 3.0 (UsageError otherwise)."""
+    if getattr(args, "sample_clock", False) and 3 not in versions:
+        raise UsageError("--sample-clock: the sample clock is an FMI 3.0 clock; give --fmi 3 (or --fmi 2,3)")
+    return bool(getattr(args, "sample_clock", False))
+
+
 def fmi_versions_arg(args) -> tuple[int, ...]:
     """``--fmi 2|3|2,3``: the FMI versions to build (UsageError naming what is accepted)."""
     from cosim.fmus.fmi3 import fmi_versions

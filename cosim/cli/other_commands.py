@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from cosim.cli.errors import UsageError
-from cosim.cli.options import check_stop_time, experiment_arg, fmi_versions_arg, parse_sets
+from cosim.cli.options import check_stop_time, experiment_arg, fmi_versions_arg, parse_sets, sample_clock_arg
 
 __all__ = ["cmd_build", "cmd_list", "cmd_cache", "cmd_export_ssp", "cmd_info", "cmd_identify", "cmd_build_fmu",
            "cmd_compare", "cmd_host_env"]
@@ -17,17 +17,19 @@ __all__ = ["cmd_build", "cmd_list", "cmd_cache", "cmd_export_ssp", "cmd_info", "
 def cmd_build(args) -> int:
     """``cosim build``: every project FMU into ``--out``; a signal stops it once the FMU being built is written."""
     from cosim.fmus.build import build_all
-    from cosim.fmus.fmi3 import build_all3
+    from cosim.fmus.fmi3 import CLOCK_DIR, build_all3
     from cosim.fmus.sources import FMU_SOURCES
     from cosim.runs.signals import Interrupted, StopSignals
     versions = fmi_versions_arg(args)
+    clocked = sample_clock_arg(args, versions)
+    folder3 = CLOCK_DIR if clocked else "fmi3"
     built, kept = [], []
     # SIGINT/SIGTERM: stop once the FMU being built is written (its temporary folders removed)
     with StopSignals(load_polars=False) as signals, signals.deferred("stopping once the FMU being built is written"):
         for name in FMU_SOURCES:
             for version in versions:
                 b, k = build_all(args.out, [name]) if version == 2 else \
-                    build_all3(Path(args.out) / "fmi3", [name], args.out)
+                    build_all3(Path(args.out) / folder3, [name], args.out, clocked)
                 built += b
                 kept += k
             if signals.pending():
@@ -111,9 +113,10 @@ def cmd_identify(args) -> int:
 def cmd_build_fmu(args) -> int:
     """``cosim build-fmu PATH.py:CLASS``: a user's FMU class (an fmu_runtime.FmuShell) as a self-contained FMU."""
     from cosim.fmus.build import build_fmu
-    from cosim.fmus.fmi3 import build_fmu3
+    from cosim.fmus.fmi3 import CLOCK_DIR, build_fmu3
     from cosim.fmus.sources import source_from_spec
     versions = fmi_versions_arg(args)
+    clocked = sample_clock_arg(args, versions)
     try:
         source = source_from_spec(args.source)
     except ValueError as exc:
@@ -121,7 +124,7 @@ def cmd_build_fmu(args) -> int:
     for version in versions:
         try:
             path = build_fmu(source, args.out) if version == 2 else \
-                build_fmu3(source, Path(args.out) / "fmi3", args.out)
+                build_fmu3(source, Path(args.out) / (CLOCK_DIR if clocked else "fmi3"), args.out, clocked)
         except (ValueError, RuntimeError, SyntaxError) as exc:
             raise UsageError(f"{args.source}: {exc}") from None
         print(path)

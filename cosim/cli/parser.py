@@ -65,8 +65,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             return _Unused()
         return sub.add_parser(name, parents=[debug], **kw)
     fmi_help = "FMI versions to build: 2, 3 or 2,3 (default 2; FMI 3.0 FMUs go to OUT/fmi3/)"
+    clock_help = ("the FMI 3.0 builds of the sampled controllers with their sample period as an FMI 3.0 input "
+                  "clock (event mode), into OUT/fmi3-clock/ with the other FMUs' plain FMI 3.0 builds")
     p = command("build", help="build all FMUs")
     p.add_argument("--fmi", default="2", help=fmi_help)
+    p.add_argument("--sample-clock", action="store_true", help=clock_help)
     p.add_argument("--out", default=None, help="folder for the FMUs (default fmus/)")
     p = command("list", help="list the built-in experiments (and check experiment files)")
     p.add_argument("files", nargs="*", metavar="FILE.toml", help="experiment files to list after the built-in ones")
@@ -92,6 +95,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
                    help="coupling (default the experiment's; an SSP archive's: gauss-seidel)")
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="run the project's FMUs as their FMI 2.0 or FMI 3.0 builds (default 2; FMU files as they are)")
+    p.add_argument("--sample-clock", action="store_true",
+                   help="with --fmi 3: the FMI 3.0 builds whose sample period is an input clock (fmus/fmi3-clock/)")
     p.add_argument("--order", default=None, metavar="A,B,C",
                    help="Gauss-Seidel stepping order (default the experiment's; an SSP archive's: its components')")
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
@@ -181,6 +186,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p = command("build-fmu", help="build an FMU class of one's own (PATH.py:CLASS, an fmu_runtime.FmuShell)")
     p.add_argument("source", metavar="PATH.py:CLASS", help="the module file and the FMU class in it")
     p.add_argument("--fmi", default="2", help=fmi_help)
+    p.add_argument("--sample-clock", action="store_true", help=clock_help)
     p.add_argument("--out", default=None, help="folder for the FMU (default ./fmus)")
     p = command("compare", help="compare two result CSV files column by column (exit 1 when they differ)")
     p.add_argument("actual", metavar="A.csv", help="a result (result.csv of a run)")

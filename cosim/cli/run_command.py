@@ -48,9 +48,11 @@ def cmd_run(args) -> int:
         exp = replace(exp, algorithm=args.algorithm)
     if args.order is not None:
         exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
-    if args.fmi == "3":                          # the project's FMUs as their FMI 3.0 builds (fmus/fmi3/)
+    if args.sample_clock and args.fmi != "3":
+        raise UsageError("--sample-clock: the sample clock is an FMI 3.0 clock; give --fmi 3")
+    if args.fmi == "3":                          # the project's FMUs as their FMI 3.0 builds (fmus/fmi3/, fmi3-clock/)
         from cosim.fmus.fmi3 import with_fmi3_builds
-        exp = replace(exp, fmus=with_fmi3_builds(exp.fmus, args.fmus))
+        exp = replace(exp, fmus=with_fmi3_builds(exp.fmus, args.fmus, args.sample_clock))
     overrides = parse_sets(args.set)
     inputs = _input_file(args.input)
     record_every = record_every_arg(args, exp)

@@ -16,6 +16,14 @@ Python code, pythonfmu 0.7's export library and the status shim) with an FMI 3.0
 
 pythonfmu3 is not used: docs/explanation/fmi3-layer.md says why. FMI 3.0 FMUs go to
 ``fmus/fmi3/NAME.fmu``.
+
+The clocked builds (``sample_clock=True``, ``cosim build --fmi 3 --sample-clock``, into
+``fmus/fmi3-clock/``) of an FMU class with a ``sample_period`` (the name of the parameter that is its
+sample period, as :class:`controller_fmu.sampled_shell.SampledControllerShell` sets it) declare the
+sample instants as an FMI 3.0 input Clock ``sample_clock`` (periodic, ``intervalVariability="fixed"``,
+its interval that parameter), ``hasEventMode="true"``, and the inputs and outputs as clocked variables
+of that clock; the front (the same library) reads the Clock from the model description. An FMU class
+without a sample period is built there as its plain FMI 3.0 build.
 """
 
 from __future__ import annotations
@@ -34,11 +42,18 @@ from cosim.files import replaced
 from cosim.fmus import build
 from cosim.fmus.binaries import compiler
 
-__all__ = ["fmi_versions", "with_fmi3_builds", "DEFAULT_OUT3", "FRONT_SOURCE", "build_fmu3", "build_all3", "ensure_built3", "fmu3_path",
-           "is_stale3", "model_description3", "instantiation_token", "front_library"]
+__all__ = ["fmi_versions", "with_fmi3_builds", "DEFAULT_OUT3", "CLOCK_DIR", "CLOCK_NAME", "FRONT_SOURCE", "build_fmu3",
+           "build_all3", "ensure_built3", "fmu3_path", "is_stale3", "model_description3", "instantiation_token",
+           "front_library", "sample_period"]
 
 #: where the FMI 3.0 FMUs go: fmus/fmi3/
 DEFAULT_OUT3 = build.DEFAULT_OUT / "fmi3"
+#: the folder of the clocked FMI 3.0 builds, beside ``fmi3`` in the FMI 2.0 folder
+CLOCK_DIR = "fmi3-clock"
+#: the name of the sample clock in a clocked build's model description
+CLOCK_NAME = "sample_clock"
+#: the Annotation type that names the parameter giving the clock's interval (read by the front)
+_PERIOD_ANNOTATION = "org.smnfmi.samplePeriod"
 FRONT_SOURCE = build.ROOT / "fmu_runtime" / "fmi3_front.c"
 GENERATION_TOOL3 = f"{build.TOOL_NAME} {cosim.__version__} (cosim build --fmi 3, pythonfmu 0.7)"
 _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
@@ -87,21 +102,67 @@ def front_library() -> bytes:
     return _FRONT[0]
 
 
-def instantiation_token(guid: str) -> str:
+def instantiation_token(guid: str, sample_clock: bool = False) -> str:
     """The instantiationToken of the FMI 3.0 build of the FMI 2.0 build ``guid``: a name-based UUID of
-    that GUID, the front's source and this module's."""
+    that GUID, the front's source and this module's (and, for a clocked build, of that)."""
     h = hashlib.sha256()
-    for part in (guid.encode(), FRONT_SOURCE.read_bytes(), Path(__file__).read_bytes()):
+    parts = (guid.encode(), FRONT_SOURCE.read_bytes(), Path(__file__).read_bytes())
+    if sample_clock:
+        parts += (b"sample clock",)
+    for part in parts:
         h.update(len(part).to_bytes(8, "little") + part)
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"urn:smnfmi3:{h.hexdigest()}")) + "}"
 
 
-def model_description3(xml2: bytes, token: str) -> bytes:
+def sample_period(source: build.FmuSource) -> str | None:
+    """The name of the parameter that is the sample period of the FMU class (its ``sample_period``),
+    None for a class without one (memoised per content stamp in this process)."""
+    import sys
+    from cosim.fmus.binaries import status_shim
+    from cosim.fmus.bundle import bundled_class, stage_bundle
+    stamp = build.content_stamp(source, status_shim() is not None)
+    if stamp not in _PERIODS:
+        with tempfile.TemporaryDirectory(prefix="cosim_period_") as tmp:
+            resources = Path(tmp) / "resources"
+            resources.mkdir()
+            cls, added = bundled_class(source, resources, stage_bundle(source, stamp, resources))
+            try:
+                _PERIODS[stamp] = getattr(cls, "sample_period", None)
+            finally:
+                for m in added:
+                    sys.modules.pop(m, None)
+    return _PERIODS[stamp]
+
+
+_PERIODS: dict[str, str | None] = {}
+
+
+def _clocked(md2: ET.Element, period: str) -> tuple[str, set[str]]:
+    """(value reference of the period parameter, names of the clocked variables) of an FMI 2.0 model
+    description; ValueError naming what is wrong."""
+    found = [sv for sv in md2.iter("ScalarVariable") if sv.get("name") == period]
+    if not found or found[0].get("causality") != "parameter" or found[0].find("Real") is None:
+        raise ValueError(f"sample_period {period!r}: the FMU has no Real parameter of that name (give the name "
+                         "of the parameter that is the sample period in seconds)")
+    if found[0].get("variability") != "fixed":
+        raise ValueError(f"sample_period {period!r}: the parameter is {found[0].get('variability')}, but a sample "
+                         "clock's interval is fixed after initialisation (declare it without tunable=True)")
+    if any(sv.get("name") == CLOCK_NAME for sv in md2.iter("ScalarVariable")):
+        raise ValueError(f"variable {CLOCK_NAME!r}: the clocked build names its clock so (rename the variable)")
+    return found[0].get("valueReference"), {sv.get("name") for sv in md2.iter("ScalarVariable")
+                                            if sv.get("causality") in ("input", "output")}
+
+
+def model_description3(xml2: bytes, token: str, period: str | None = None) -> bytes:
     """The FMI 3.0 modelDescription.xml of an FMI 2.0 one written by :mod:`cosim.fmus.build`.
 
-    ValueError naming the variable for a type FMI 3.0's front does not carry (an Enumeration).
+    ``period``: the name of the parameter that is the sample period, for a clocked build (an input
+    Clock ``sample_clock`` of that interval, event mode, the inputs and outputs clocked by it).
+    ValueError naming the variable for a type FMI 3.0's front does not carry (an Enumeration), or for
+    a ``period`` that is no fixed Real parameter.
     """
     md2 = ET.fromstring(xml2)
+    period_vr, clocked = _clocked(md2, period) if period is not None else (None, set())
     root = ET.Element("fmiModelDescription", fmiVersion="3.0")
     for key in ("modelName", "description", "version", "author", "license", "copyright",
                 "generationDateAndTime", "variableNamingConvention"):
@@ -114,7 +175,7 @@ def model_description3(xml2: bytes, token: str) -> bytes:
                   needsExecutionTool=cs2.get("needsExecutionTool", "true"),
                   canBeInstantiatedOnlyOncePerProcess="false",
                   canGetAndSetFMUState="true", canSerializeFMUState="true",
-                  canHandleVariableCommunicationStepSize="true", hasEventMode="false",
+                  canHandleVariableCommunicationStepSize="true", hasEventMode="true" if clocked else "false",
                   providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
     units = md2.find("UnitDefinitions")
     if units is not None:
@@ -140,6 +201,8 @@ def model_description3(xml2: bytes, token: str) -> bytes:
         for key in ("description", "causality", "variability", "initial"):
             if sv.get(key) is not None:
                 v.set(key, sv.get(key))
+        if sv.get("name") in clocked:
+            v.set("variability", "discrete")
         by_index[index] = sv.get("valueReference")
         vrs.append(int(sv.get("valueReference")))
         start = typed.get("start")
@@ -151,13 +214,26 @@ def model_description3(xml2: bytes, token: str) -> bytes:
                 ET.SubElement(v, "Start", value=start)
             else:
                 v.set("start", start)
+        if sv.get("name") in clocked:
+            v.set("clocks", str(max(int(x.get('valueReference')) for x in md2.iter('ScalarVariable')) + 2))
     ET.SubElement(variables, "Float64", name="time", valueReference=str(max(vrs, default=-1) + 1),
                   description="simulation time", causality="independent", variability="continuous", unit="s")
+    if clocked:
+        clock = ET.SubElement(variables, "Clock", name=CLOCK_NAME, valueReference=str(max(vrs) + 2),
+                              description=f"the sample instants t0 + k {period} (the interval is the parameter "
+                                          f"{period}, fixed after initialisation)",
+                              causality="input", variability="discrete", intervalVariability="fixed")
+        note = ET.SubElement(ET.SubElement(clock, "Annotations"), "Annotation", type=_PERIOD_ANNOTATION)
+        ET.SubElement(note, "SamplePeriod", parameter=period, valueReference=period_vr)
+    inputs = [sv.get("valueReference") for sv in md2.iter("ScalarVariable") if sv.get("name") in clocked
+              and sv.get("causality") == "input"]
     structure = ET.SubElement(root, "ModelStructure")
     for unknown in md2.findall("ModelStructure/Outputs/Unknown"):
         out = ET.SubElement(structure, "Output", valueReference=by_index[int(unknown.get("index"))])
         deps = unknown.get("dependencies")
-        if deps is not None:
+        if clocked:                      # at a tick, the sample's outputs come from that tick's inputs
+            out.set("dependencies", " ".join(inputs))
+        elif deps is not None:
             out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
     if units is not None and not any(u.get("name") == "s" for u in units):
         ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
@@ -180,13 +256,16 @@ def _fmi2_build(source: build.FmuSource, fmi2_dir: Path | str | None, tmp: str) 
 
 
 def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3,
-               fmi2_dir: Path | str | None = None) -> Path:
+               fmi2_dir: Path | str | None = None, sample_clock: bool = False) -> Path:
     """Build one FMU as an FMI 3.0 co-simulation FMU into ``out`` (``fmus/fmi3`` by default).
 
     ``fmi2_dir``: a folder whose FMI 2.0 build of the FMU is taken when it is up to date (it is
-    what goes inside). FileExistsError if the target is an FMU this project did not build (it is kept).
+    what goes inside). ``sample_clock``: the clocked build, for an FMU class with a sample period
+    (the plain build for one without). FileExistsError if the target is an FMU this project did not
+    build (it is kept).
     """
     source = build._source(name)
+    period = sample_period(source) if sample_clock else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     target = fmu3_path(source.name, out)
@@ -201,7 +280,8 @@ def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3,
             inner = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
     md2 = inner["modelDescription.xml"]
     guid = ET.fromstring(md2).get("guid")
-    files: dict[str, bytes] = {"modelDescription.xml": model_description3(md2, instantiation_token(guid))}
+    files: dict[str, bytes] = {"modelDescription.xml": model_description3(
+        md2, instantiation_token(guid, period is not None), period)}
     for arcname, data in inner.items():
         if arcname.startswith("documentation/"):
             files[arcname] = data
@@ -214,9 +294,9 @@ def build_fmu3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3,
     return target
 
 
-def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> bool:
-    """True if the FMI 3.0 FMU is missing, unreadable, or built from other sources; never for a
-    file this project did not build."""
+def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3, sample_clock: bool = False) -> bool:
+    """True if the FMI 3.0 FMU (``sample_clock``: its clocked build) is missing, unreadable, or built
+    from other sources; never for a file this project did not build."""
     source = build._source(name)
     known = build._read_identity(fmu3_path(source.name, out))
     if known is None:
@@ -224,13 +304,14 @@ def is_stale3(name: str | build.FmuSource, out: Path | str = DEFAULT_OUT3) -> bo
     token, ours = known
     if not ours:
         return False
-    return token != instantiation_token(build.fmu_guid(build.content_stamp(source)))
+    clocked = sample_clock and sample_period(source) is not None
+    return token != instantiation_token(build.fmu_guid(build.content_stamp(source)), clocked)
 
 
-def build_all3(out: Path | str = DEFAULT_OUT3, names=None, fmi2_dir: Path | str | None = None
-               ) -> tuple[list[Path], list[Path]]:
+def build_all3(out: Path | str = DEFAULT_OUT3, names=None, fmi2_dir: Path | str | None = None,
+               sample_clock: bool = False) -> tuple[list[Path], list[Path]]:
     """Build every FMU (or the named ones) as FMI 3.0; return (built, kept), as :func:`build.build_all`
-    (``fmi2_dir``: see :func:`build_fmu3`)."""
+    (``fmi2_dir``, ``sample_clock``: see :func:`build_fmu3`)."""
     built, kept = [], []
     for n in names or build.FMU_SOURCES:
         target = fmu3_path(build._source(n).name, out)
@@ -238,30 +319,33 @@ def build_all3(out: Path | str = DEFAULT_OUT3, names=None, fmi2_dir: Path | str 
         if known is not None and not known[1]:
             kept.append(target)
         else:
-            built.append(build_fmu3(n, out, fmi2_dir))
+            built.append(build_fmu3(n, out, fmi2_dir, sample_clock))
     return built, kept
 
 
-def ensure_built3(names, out: Path | str = DEFAULT_OUT3, fmi2_dir: Path | str | None = build.DEFAULT_OUT
-                  ) -> dict[str, Path]:
-    """Build the named FMI 3.0 FMUs that are missing or stale; return ``{name: path}`` (``fmi2_dir``:
-    see :func:`build_fmu3`)."""
+def ensure_built3(names, out: Path | str = DEFAULT_OUT3, fmi2_dir: Path | str | None = build.DEFAULT_OUT,
+                  sample_clock: bool = False) -> dict[str, Path]:
+    """Build the named FMI 3.0 FMUs that are missing or stale; return ``{name: path}`` (``fmi2_dir``,
+    ``sample_clock``: see :func:`build_fmu3`)."""
     paths = {}
     for n in names:
-        if is_stale3(n, out):
-            build_fmu3(n, out, fmi2_dir)
+        if is_stale3(n, out, sample_clock):
+            build_fmu3(n, out, fmi2_dir, sample_clock)
         paths[build._source(n).name] = fmu3_path(build._source(n).name, out)
     return paths
 
 
-def with_fmi3_builds(fmus: dict[str, str], fmi2_dir: Path | str = build.DEFAULT_OUT) -> dict[str, str]:
+def with_fmi3_builds(fmus: dict[str, str], fmi2_dir: Path | str = build.DEFAULT_OUT,
+                     sample_clock: bool = False) -> dict[str, str]:
     """An experiment's components (``{component: value}``) with each project FMU and each ``PATH.py:CLASS``
-    as its FMI 3.0 build in ``fmi2_dir/fmi3`` (built when missing or stale); FMU files stay as they are."""
+    as its FMI 3.0 build in ``fmi2_dir/fmi3`` (``sample_clock``: its clocked build in
+    ``fmi2_dir/fmi3-clock``), built when missing or stale; FMU files stay as they are."""
     out = {}
+    folder = Path(fmi2_dir) / (CLOCK_DIR if sample_clock else "fmi3")
     for component, value in fmus.items():
         if value in build.FMU_SOURCES or build.is_source_spec(value):
             source = build._source(value) if value in build.FMU_SOURCES else build.source_from_spec(value)
-            out[component] = str(ensure_built3([source], Path(fmi2_dir) / "fmi3", fmi2_dir)[source.name])
+            out[component] = str(ensure_built3([source], folder, fmi2_dir, sample_clock)[source.name])
         else:
             out[component] = value
     return out

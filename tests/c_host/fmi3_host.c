@@ -12,9 +12,15 @@
  *         s:VR=TEXT   String start value, likewise
  *         u:VR=VALUE  Float64 input, set to VALUE before every step
  *         y:VR        Float64 variable, printed
+ *         c:VR        the FMU's periodic input Clock: event mode (below)
  *
  * Prints a header "time,vrVR,..." and N_STEPS + 1 rows "t,y1,y2,..." (%.17g): after initialisation
- * and after each step, with t = k STEP from the step count (start time 0). If the FMU ends the
+ * and after each step, with t = k STEP from the step count (start time 0).
+ * With c:VR the host instantiates with eventModeUsed = true, gets the clock's interval Ts with
+ * fmi3GetIntervalDecimal in initialization mode (Ts / STEP must be a whole number), and at each tick
+ * t = k Ts (k = 0 right after fmi3ExitInitializationMode, which enters event mode) calls
+ * fmi3EnterEventMode, fmi3SetClock, sets the inputs, fmi3UpdateDiscreteStates, gets the y variables
+ * (a row per tick, at the tick's time) and fmi3EnterStepMode; it steps STEP in between. If the FMU ends the
  * simulation (terminateSimulation), the last row is at its lastSuccessfulTime and the host stops
  * there, saying so on stderr. The FMU's log messages go to stderr. Exit 1 on any status other than
  * fmi3OK (naming the call and the status), 2 on bad usage (one line naming what was wrong).
@@ -118,6 +124,8 @@ int main(int argc, char **argv)
     fmi3Boolean b_val[MAX_VARS];
     fmi3String s_val[MAX_VARS];
     size_t n_f = 0, n_i = 0, n_b = 0, n_s = 0, n_in = 0, n_out = 0;
+    int clocked = 0;
+    fmi3ValueReference clock_vr = 0;
     char path[4096], resources[4096], identifier[256], token[256], what[4400];
 
     if (argc < 4) usage("needs FMU_DIR, STEP and N_STEPS");
@@ -137,8 +145,10 @@ int main(int argc, char **argv)
         }
         const char *rest = a + 2 + used;
         const char kind = a[0];
-        if ((kind == 'y') != (*rest == 0) || (kind != 'y' && *rest != '=')) {
-            snprintf(what, sizeof what, "bad spec %s: %s", a, kind == 'y' ? "y:VR takes no value" : "needs =VALUE");
+        const int bare = kind == 'y' || kind == 'c';
+        if (bare != (*rest == 0) || (!bare && *rest != '=')) {
+            snprintf(what, sizeof what, "bad spec %s: %s", a,
+                     !bare ? "needs =VALUE" : kind == 'y' ? "y:VR takes no value" : "c:VR takes no value");
             usage(what);
         }
         if (n_f >= MAX_VARS || n_i >= MAX_VARS || n_b >= MAX_VARS || n_s >= MAX_VARS || n_in >= MAX_VARS ||
@@ -159,8 +169,9 @@ int main(int argc, char **argv)
         case 's': s_vr[n_s] = vr; s_val[n_s++] = value; break;
         case 'u': in_vr[n_in] = vr; in_val[n_in++] = number(a, value); break;
         case 'y': out_vr[n_out++] = vr; break;
+        case 'c': clocked = 1; clock_vr = vr; break;
         default:
-            snprintf(what, sizeof what, "bad spec %s: kind %c is none of p, i, b, s, u, y", a, kind);
+            snprintf(what, sizeof what, "bad spec %s: kind %c is none of p, i, b, s, u, y, c", a, kind);
             usage(what);
         }
     }
@@ -201,8 +212,8 @@ int main(int argc, char **argv)
     fmi3SetStringTYPE *set_string = symbol(lib, "fmi3SetString");
     fmi3DoStepTYPE *do_step = symbol(lib, "fmi3DoStep");
 
-    fmi3Instance c = instantiate("instance", token, resources, fmi3False, fmi3True, fmi3False, fmi3False, NULL, 0,
-                                 (fmi3InstanceEnvironment) "instance", logger, NULL);
+    fmi3Instance c = instantiate("instance", token, resources, fmi3False, fmi3True, clocked ? fmi3True : fmi3False,
+                                 fmi3False, NULL, 0, (fmi3InstanceEnvironment) "instance", logger, NULL);
     if (!c) {
         fprintf(stderr, "fmi3_host: fmi3InstantiateCoSimulation returned NULL\n");
         return 1;
@@ -213,6 +224,46 @@ int main(int argc, char **argv)
     if (n_s) check(set_string(c, s_vr, n_s, s_val, n_s), "fmi3SetString (start values)");
     check(enter(c, fmi3False, 0.0, 0.0, fmi3True, n_steps * h), "fmi3EnterInitializationMode");
     if (n_in) check(set_float64(c, in_vr, n_in, in_val, n_in), "fmi3SetFloat64 (inputs)");
+    if (clocked) {
+        long per = 0;
+        double Ts = 0.0;
+        fmi3IntervalQualifier qualifier;
+        fmi3GetIntervalDecimalTYPE *get_interval = symbol(lib, "fmi3GetIntervalDecimal");
+        fmi3EnterEventModeTYPE *enter_event = symbol(lib, "fmi3EnterEventMode");
+        fmi3SetClockTYPE *set_clock = symbol(lib, "fmi3SetClock");
+        fmi3UpdateDiscreteStatesTYPE *update = symbol(lib, "fmi3UpdateDiscreteStates");
+        fmi3EnterStepModeTYPE *enter_step = symbol(lib, "fmi3EnterStepMode");
+        check(get_interval(c, &clock_vr, 1, &Ts, &qualifier), "fmi3GetIntervalDecimal");
+        per = (long)(Ts / h + 0.5);
+        if (per < 1 || Ts / h - per > 1e-9 * per || per - Ts / h > 1e-9 * per) {
+            fprintf(stderr, "fmi3_host: the clock's interval %.17g s is not a whole multiple of STEP %.17g s\n", Ts, h);
+            return 2;
+        }
+        check(exit_init(c), "fmi3ExitInitializationMode");        /* eventModeUsed: now in event mode */
+        printf("time");
+        for (size_t j = 0; j < n_out; j++) printf(",vr%u", out_vr[j]);
+        putchar('\n');
+        for (long k = 0; k <= n_steps; k++) {
+            fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False, more, ended, nominals, values, defined;
+            double reached = k * h, next;
+            if (k % per == 0) {
+                const fmi3Clock tick = fmi3True;
+                if (k > 0) check(enter_event(c), "fmi3EnterEventMode");
+                check(set_clock(c, &clock_vr, 1, &tick), "fmi3SetClock");
+                if (n_in) check(set_float64(c, in_vr, n_in, in_val, n_in), "fmi3SetFloat64 (inputs)");
+                check(update(c, &more, &ended, &nominals, &values, &defined, &next), "fmi3UpdateDiscreteStates");
+                if (n_out) check(get_float64(c, out_vr, n_out, out_val, n_out), "fmi3GetFloat64");
+                printf("%.17g", k * h);
+                for (size_t j = 0; j < n_out; j++) printf(",%.17g", out_val[j]);
+                putchar('\n');
+                check(enter_step(c), "fmi3EnterStepMode");
+            }
+            if (k < n_steps) check(do_step(c, k * h, h, fmi3True, &event, &stop, &early, &reached), "fmi3DoStep");
+        }
+        check(terminate(c), "fmi3Terminate");
+        free_instance(c);
+        return 0;
+    }
     check(exit_init(c), "fmi3ExitInitializationMode");
     printf("time");
     for (size_t j = 0; j < n_out; j++) printf(",vr%u", out_vr[j]);

@@ -1,0 +1,304 @@
+"""The controllers' sample period as an FMI 3.0 input Clock (cosim build --fmi 3 --sample-clock).
+
+The clocked builds validate with fmpy and declare the clock, event mode and clocked inputs and
+outputs; the FMUs without a sample period are their plain FMI 3.0 builds there. A host that ticks the
+clock at each t0 + k Ts in event mode (fmpy's FMU3Slave, and the tests' C host) gets the FMI 2.0
+build's outputs bit for bit, with a communication step of Ts or Ts/2; each call the standard rules
+out is fmi3Error with a message; FMU states carry the front's own time; the default FMI 3.0 build
+has no clock and no event mode.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import io
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi3 import FMU3Slave
+
+from cosim.cli import main
+from cosim.fmus.build import DEFAULT_OUT, FMU_SOURCES, ROOT, ensure_built
+from cosim.fmus.fmi3 import CLOCK_DIR, ensure_built3, with_fmi3_builds
+from tests.fmu_helpers import Slave as Slave2
+from tests.test_c_host_fmi3 import fmi3_host  # noqa: F401  (the module fixture that builds the C host)
+from tests.test_c_host_loop import _bare_env
+
+CONTROLLERS = ("AdalineSmc", "MadalineSmc", "Pid", "BoundaryLayerSmc", "PidMimo", "BoundaryLayerSmcMimo")
+UNCLOCKED = ("BeltDrive", "PiezoPair", "Trajectory")
+TS = 1e-4                                   # the controllers' default sample period [s]
+INPUTS = ("y_ref", "dy_ref", "y")
+OUTPUTS = ("u", "sigma", "sigma_dot", "w_e", "w_de", "w_0")
+
+
+@pytest.fixture(scope="module")
+def clocked():
+    """Every project FMU's clocked FMI 3.0 build, in fmus/fmi3-clock/ (rebuilt when stale)."""
+    return ensure_built3(list(FMU_SOURCES), DEFAULT_OUT / CLOCK_DIR, DEFAULT_OUT, sample_clock=True)
+
+
+@pytest.fixture(scope="module")
+def plain():
+    """The plain FMI 3.0 builds, in fmus/fmi3/."""
+    return ensure_built3(list(FMU_SOURCES))
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """A closed belt loop of the FMI 2.0 builds stepped at Ts: the controller's inputs before each step
+    and its outputs after it."""
+    f2 = ensure_built(["AdalineSmc", "BeltDrive", "Trajectory"])
+    ins, outs = [], []
+    with Slave2(f2["AdalineSmc"]) as ctl, Slave2(f2["BeltDrive"]) as plant, Slave2(f2["Trajectory"]) as traj:
+        for k in range(120):
+            t = k * TS
+            inputs = [*traj.get("y", "dy"), *plant.get("y")]
+            ctl.fmu.setReal([ctl.vr[n] for n in INPUTS], inputs)
+            ctl.fmu.doStep(t, TS)
+            out = ctl.get(*OUTPUTS)
+            plant.fmu.setReal([plant.vr["i_ref"]], [out[0]])
+            plant.fmu.doStep(t, TS)
+            traj.fmu.doStep(t, TS)
+            ins.append(inputs)
+            outs.append(out)
+    assert max(abs(np.array(outs)[:, 0])) > 0
+    return np.array(ins), np.array(outs)
+
+
+class Clocked:
+    """A clocked FMI 3.0 FMU in fmpy's FMU3Slave, its messages collected."""
+
+    def __init__(self, path, unzipdir=None):
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.clock = self.vr["sample_clock"]
+        self.messages = []
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=unzipdir or extract(str(path)),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="c")
+
+    def log(self, env, status, category, message):
+        self.messages.append(message.decode())
+
+    def start(self, event_mode=True):
+        self.fmu.instantiate(logMessage=self.log, eventModeUsed=event_mode)
+        self.fmu.enterInitializationMode(startTime=0.0)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def raw(self, name, *args):
+        return getattr(self.fmu.dll, name)(self.fmu.component, *args)
+
+    def interval(self):
+        """(interval [s], qualifier) of fmi3GetIntervalDecimal."""
+        vr, iv, q = (ctypes.c_uint32 * 1)(self.clock), (ctypes.c_double * 1)(), (ctypes.c_int * 1)()
+        assert self.raw("fmi3GetIntervalDecimal", vr, 1, iv, q) == 0
+        return iv[0], q[0]
+
+    def tick(self, inputs, first=False):
+        """One sample: event mode, the clock set, the inputs set, the update; the outputs read; step mode."""
+        if not first:
+            self.fmu.enterEventMode()
+        self.fmu.setClock([self.clock], [True])
+        self.fmu.setFloat64([self.vr[n] for n in INPUTS], list(inputs))
+        self.fmu.updateDiscreteStates()
+        out = self.fmu.getFloat64([self.vr[n] for n in OUTPUTS])
+        self.fmu.enterStepMode()
+        return out
+
+    def last(self):
+        return self.messages[-1] if self.messages else None
+
+
+def run_ticks(s, ins, k0, h, t):
+    """Ticks k0, k0 + 1, ... with ``ins``, steps of h in between from t; (outputs, t at the end)."""
+    out = []
+    for k, inputs in enumerate(ins, start=k0):
+        out.append(s.tick(inputs, first=k == 0))
+        for _ in range(int(round(TS / h))):
+            s.fmu.doStep(t, h)
+            t = t + h
+    return np.array(out), t
+
+
+def step_out():
+    return tuple(ctypes.byref(x) for x in (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()))
+
+
+def test_clocked_builds_declare_the_clock_and_validate_and_the_others_are_their_plain_builds(clocked, plain):
+    from fmpy.validation import validate_fmu
+    assert set(CONTROLLERS) | set(UNCLOCKED) == set(FMU_SOURCES)
+    for name in CONTROLLERS:
+        assert clocked[name].parent.name == CLOCK_DIR
+        assert validate_fmu(str(clocked[name])) == [], name
+        md = read_model_description(str(clocked[name]))
+        clock = [v for v in md.modelVariables if v.type == "Clock"]
+        assert len(clock) == 1 and clock[0].name == "sample_clock" and clock[0].causality == "input"
+        assert md.coSimulation.hasEventMode
+        xml = zipfile.ZipFile(clocked[name]).read("modelDescription.xml").decode()
+        assert 'intervalVariability="fixed"' in xml and "intervalDecimal" not in xml
+        for v in md.modelVariables:
+            if v.causality in ("input", "output") and v.type != "Clock":
+                assert v.variability == "discrete" and v.clocks == [clock[0]], (name, v.name)
+        assert md.guid != read_model_description(str(plain[name])).guid         # the token differs
+    for name in UNCLOCKED:
+        assert clocked[name].read_bytes() == plain[name].read_bytes(), name
+
+
+def test_the_default_fmi3_build_has_no_clock_and_no_event_mode(plain):
+    for name in CONTROLLERS:
+        md = read_model_description(str(plain[name]))
+        assert not md.coSimulation.hasEventMode
+        assert not any(v.type == "Clock" or v.clocks for v in md.modelVariables)
+        assert [v.variability for v in md.modelVariables if v.causality == "input"] == \
+            ["continuous"] * sum(v.causality == "input" for v in md.modelVariables)
+
+
+@pytest.mark.parametrize("divisor", [1, 2])
+def test_ticking_the_clock_gives_the_fmi2_build_bit_for_bit(clocked, recorded, divisor):
+    ins, outs = recorded
+    s = Clocked(clocked["AdalineSmc"])
+    s.fmu.instantiate(logMessage=s.log, eventModeUsed=True)
+    s.fmu.enterInitializationMode(startTime=0.0)
+    assert s.interval() == (TS, 2)                          # fmi3IntervalChanged in initialization mode
+    s.fmu.exitInitializationMode()
+    assert s.interval() == (TS, 1)                          # fmi3IntervalUnchanged after it
+    got, t = run_ticks(s, ins, 0, TS / divisor, 0.0)
+    assert np.array_equal(got, outs)
+    assert t == pytest.approx(len(ins) * TS)
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+def test_refusals_are_fmi3_errors_with_a_message(clocked, recorded):
+    ins, _ = recorded
+    s = Clocked(clocked["AdalineSmc"])
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        s.fmu.instantiate(logMessage=s.log)                 # eventModeUsed = false
+    assert s.last().startswith("fmi3InstantiateCoSimulation: eventModeUsed is false, but this FMU has the clock "
+                               "sample_clock (its sample instants): FMI 3.0 (2.3.1, fmi3InstantiateCoSimulation) "
+                               'says "For FMUs that have clocks, eventModeUsed == fmi3True is required"')
+    s.start()
+    y = (ctypes.c_uint32 * 1)(s.vr["y"])
+    one = (ctypes.c_double * 1)(1.0)
+    assert s.raw("fmi3EnterStepMode") == 0
+    assert s.raw("fmi3DoStep", 0.0, TS / 2, True, *step_out()) == 3    # the tick at t0 skipped
+    assert s.last() == ("fmi3DoStep from t = 0 s to 5.0000000000000002e-05 s: sample_clock ticks at t = 0 s (t0 + k "
+                        "Ts, Ts = 0.0001 s) and did not tick there: the host skipped an event (at each tick: "
+                        "fmi3EnterEventMode, fmi3SetClock, set the inputs, fmi3UpdateDiscreteStates, "
+                        "fmi3EnterStepMode)")
+    assert s.raw("fmi3SetFloat64", y, 1, one, 1) == 3                  # a clocked input in step mode
+    assert s.last() == ("fmi3SetFloat64: y (value reference 21) is a clocked variable of sample_clock: FMI 3.0 lets "
+                        "a clocked variable be set only while its clock is active (in event mode, after "
+                        "fmi3SetClock and before fmi3UpdateDiscreteStates) or in initialization mode, and the "
+                        "instance is in step mode")
+    s.fmu.enterEventMode()
+    assert s.raw("fmi3SetFloat64", y, 1, one, 1) == 3                  # event mode, the clock inactive
+    assert s.last().endswith("and the instance is in event mode with the clock inactive")
+    s.fmu.setClock([s.clock], [True])
+    assert s.raw("fmi3EnterStepMode") == 3
+    assert s.last() == ("fmi3EnterStepMode: sample_clock is active at t = 0 s: call fmi3UpdateDiscreteStates first "
+                        "(it takes the sample and deactivates the clock)")
+    s.fmu.getFloat64([s.vr["u"]])                                      # the first get takes the sample
+    assert s.raw("fmi3SetFloat64", y, 1, one, 1) == 3
+    assert s.last().startswith("fmi3SetFloat64: y (value reference 21) is a clocked variable of sample_clock, whose "
+                               "sample at t = 0 s was already taken by a get of a clocked output")
+    s.fmu.updateDiscreteStates()
+    clock, active = (ctypes.c_uint32 * 1)(s.clock), (ctypes.c_bool * 1)(True)
+    assert s.raw("fmi3SetClock", clock, 1, active) == 3                # a second tick in one event mode
+    assert s.last().startswith("fmi3SetClock: sample_clock already ticked in this event mode at t = 0 s: a "
+                               "time-based clock must not be active for more than one call of "
+                               "fmi3UpdateDiscreteStates per event mode")
+    s.fmu.enterStepMode()
+    s.fmu.doStep(0.0, TS / 2)
+    s.fmu.enterEventMode()
+    assert s.raw("fmi3SetClock", clock, 1, active) == 3                # no tick at Ts/2
+    assert s.last() == ("fmi3SetClock: sample_clock ticks at t0 + k Ts (Ts = 0.0001 s; its next tick is at t = "
+                        "0.0001 s), but the instance is at t = 5.0000000000000002e-05 s")
+    assert s.raw("fmi3SetIntervalDecimal", clock, 1, (ctypes.c_double * 1)(1e-3)) == 3
+    assert s.last().startswith("fmi3SetIntervalDecimal: the sample clock's interval is the FMU's sample period "
+                               "parameter (Ts)")
+    assert s.raw("fmi3SetClock", (ctypes.c_uint32 * 1)(s.vr["u"]), 1, active) == 3
+    assert s.last() == "fmi3SetClock: value reference 22 is not a clock (this FMU's clock is sample_clock, value " \
+                       "reference 32)"
+    s.fmu.enterStepMode()
+    assert s.raw("fmi3GetClock", clock, 1, active) == 3
+    assert s.last() == "fmi3GetClock is not allowed in step mode (allowed in event mode)"
+    assert s.raw("fmi3DoStep", 0.0, TS / 2, True, *step_out()) == 3    # not where the instance is
+    assert s.last().startswith("fmi3DoStep at t = 0 s, but the instance is at t = 5.0000000000000002e-05 s")
+    s.fmu.doStep(TS / 2, TS / 2)                                       # what is refused changed nothing
+    s.fmu.freeInstance()
+
+
+def test_fmu_state_round_trip_carries_the_clocks_bookkeeping(clocked, recorded):
+    ins, _ = recorded
+    s = Clocked(clocked["AdalineSmc"]).start()
+    h = TS / 2
+    _, t = run_ticks(s, ins[:10], 0, h, 0.0)
+    s.fmu.enterEventMode()
+    s.tick(ins[10], first=True)                             # in event mode already
+    s.fmu.doStep(t, h)                                      # the state is taken between two ticks
+    t = t + h
+    state = s.fmu.getFMUState()
+    data = s.fmu.serializeFMUState(state)
+    s.fmu.doStep(t, h)
+    first, _ = run_ticks(s, ins[11:20], 11, h, t + h)
+    s.fmu.setFMUState(state)
+    s.fmu.doStep(t, h)
+    again, _ = run_ticks(s, ins[11:20], 11, h, t + h)
+    assert np.array_equal(first, again)
+    s.fmu.freeFMUState(state)
+    restored = s.fmu.deserializeFMUState(data)
+    s.fmu.setFMUState(restored)
+    assert s.raw("fmi3DoStep", t + h, h, True, *step_out()) == 3       # the front's time came back too
+    s.fmu.doStep(t, h)
+    third, _ = run_ticks(s, ins[11:20], 11, h, t + h)
+    assert np.array_equal(first, third)
+    s.fmu.freeFMUState(restored)
+    assert restored.value is None
+    assert s.raw("fmi3DeserializeFMUState", (ctypes.c_ubyte * 11)(*b"not a state"), 11,
+                 ctypes.byref(ctypes.c_void_p())) == 3
+    assert s.last() == ("fmi3DeserializeFMUState: the bytes are not an FMU state of a clocked build "
+                        "(fmi3SerializeFMUState of this FMU writes them)")
+    s.fmu.freeInstance()
+
+
+def test_the_cli_builds_the_clocked_folder_and_refuses_the_clock_without_fmi3(tmp_path, capsys):
+    assert main(["build", "--sample-clock", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == ("cosim: error: --sample-clock: the sample clock is an FMI 3.0 clock; "
+                                               "give --fmi 3 (or --fmi 2,3)")
+    assert main(["run", "belt-sigmoid", "--sample-clock", "--out", str(tmp_path / "run")]) == 2
+    assert capsys.readouterr().err.strip() == ("cosim: error: --sample-clock: the sample clock is an FMI 3.0 clock; "
+                                               "give --fmi 3")
+    assert main(["build-fmu", str(ROOT / "controller_fmu" / "pid_fmu.py") + ":Pid", "--fmi", "3", "--sample-clock",
+                 "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.split() == [str(tmp_path / CLOCK_DIR / "Pid.fmu")]
+    assert read_model_description(str(tmp_path / CLOCK_DIR / "Pid.fmu")).coSimulation.hasEventMode
+
+
+def test_run_takes_the_rig_from_the_clocked_folder(clocked):
+    fmus = with_fmi3_builds({"AdalineSmc": "AdalineSmc", "BeltDrive": "BeltDrive", "Trajectory": "Trajectory"},
+                            DEFAULT_OUT, sample_clock=True)
+    assert fmus == {name: str(clocked[name]) for name in fmus}
+
+
+def test_a_c_host_in_event_mode_gives_fmpys_numbers(fmi3_host, clocked, tmp_path):  # noqa: F811
+    """The C process has PATH, HOME and what ``cosim host-env`` prints, nothing else."""
+    folder = extract(str(clocked["AdalineSmc"]), unzipdir=str(tmp_path / "AdalineSmc"))
+    s = Clocked(clocked["AdalineSmc"], unzipdir=folder)
+    inputs = (0.01, 0.002, 0.0)
+    n = 30                                                  # steps of Ts/2: 16 ticks
+    done = subprocess.run([str(fmi3_host), folder, str(TS / 2), str(n), f"c:{s.clock}",
+                           *(f"u:{s.vr[k]}={v!r}" for k, v in zip(INPUTS, inputs)),
+                           *(f"y:{s.vr[k]}" for k in OUTPUTS)], capture_output=True, text=True, env=_bare_env(),
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows = np.loadtxt(io.StringIO(done.stdout), delimiter=",", skiprows=1)
+    s.start()
+    ref, _ = run_ticks(s, [inputs] * (n // 2 + 1), 0, TS / 2, 0.0)
+    s.fmu.freeInstance()
+    assert rows.shape == (n // 2 + 1, 1 + len(OUTPUTS))
+    assert np.allclose(rows[:, 0], np.arange(n // 2 + 1) * TS, rtol=0, atol=1e-15)
+    assert np.array_equal(rows[:, 1:], ref) and abs(ref[-1, 0]) > 0
