@@ -302,3 +302,21 @@ def test_a_c_host_in_event_mode_gives_fmpys_numbers(fmi3_host, clocked, tmp_path
     assert rows.shape == (n // 2 + 1, 1 + len(OUTPUTS))
     assert np.allclose(rows[:, 0], np.arange(n // 2 + 1) * TS, rtol=0, atol=1e-15)
     assert np.array_equal(rows[:, 1:], ref) and abs(ref[-1, 0]) > 0
+
+
+def test_a_sample_period_that_is_no_fixed_real_parameter_is_refused_by_name():
+    from cosim.fmus.fmi3 import model_description3
+    xml2 = zipfile.ZipFile(ensure_built(["AdalineSmc"])["AdalineSmc"]).read("modelDescription.xml")
+    with pytest.raises(ValueError) as info:
+        model_description3(xml2, "{token}", "T_sample")
+    assert str(info.value) == ("sample_period 'T_sample': the FMU has no Real parameter of that name (give the name "
+                               "of the parameter that is the sample period in seconds)")
+    with pytest.raises(ValueError) as info:
+        model_description3(xml2, "{token}", "activation")                 # an Integer parameter
+    assert str(info.value).startswith("sample_period 'activation': the FMU has no Real parameter of that name")
+    ts = xml2.decode().index('name="Ts"')
+    tunable = xml2[:ts] + xml2[ts:].replace(b'variability="fixed"', b'variability="tunable"', 1)
+    with pytest.raises(ValueError) as info:
+        model_description3(tunable, "{token}", "Ts")
+    assert str(info.value) == ("sample_period 'Ts': the parameter is tunable, but a sample clock's interval is fixed "
+                               "after initialisation (declare it without tunable=True)")
