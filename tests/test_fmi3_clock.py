@@ -320,3 +320,21 @@ def test_a_sample_period_that_is_no_fixed_real_parameter_is_refused_by_name():
         model_description3(tunable, "{token}", "Ts")
     assert str(info.value) == ("sample_period 'Ts': the parameter is tunable, but a sample clock's interval is fixed "
                                "after initialisation (declare it without tunable=True)")
+
+
+def test_null_arguments_to_the_clock_functions_are_fmi3_errors(clocked):
+    s = Clocked(clocked["AdalineSmc"]).start()
+    clock = (ctypes.c_uint32 * 1)(s.clock)
+    calls = [
+        ("fmi3SetClock", (clock, 1, None), "fmi3SetClock: values is NULL for 1 value references"),
+        ("fmi3GetClock", (None, 1, (ctypes.c_bool * 1)()),
+         "fmi3GetClock: valueReferences is NULL for 1 value references"),
+        ("fmi3GetIntervalDecimal", (clock, 1, (ctypes.c_double * 1)(), None),
+         "fmi3GetIntervalDecimal: qualifiers is NULL for 1 value references"),
+        ("fmi3UpdateDiscreteStates", (None,) * 6, "fmi3UpdateDiscreteStates: an out-argument is NULL"),
+        ("fmi3GetFMUState", (None,), "fmi3GetFMUState: FMUState is NULL"),
+    ]
+    for name, args, message in calls:
+        assert s.raw(name, *args) == 3, name
+        assert s.last() == message
+    s.fmu.freeInstance()
