@@ -127,7 +127,7 @@ def step_out():
     return tuple(ctypes.byref(x) for x in (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()))
 
 
-def test_clocked_builds_declare_the_clock_and_validate_and_the_others_are_their_plain_builds(clocked, plain):
+def test_clocked_builds_declare_the_clock_and_validate_the_others_and_the_default_builds_have_none(clocked, plain):
     from fmpy.validation import validate_fmu
     assert set(CONTROLLERS) | set(UNCLOCKED) == set(FMU_SOURCES)
     for name in CONTROLLERS:
@@ -145,10 +145,7 @@ def test_clocked_builds_declare_the_clock_and_validate_and_the_others_are_their_
         assert md.guid != read_model_description(str(plain[name])).guid         # the token differs
     for name in UNCLOCKED:
         assert clocked[name].read_bytes() == plain[name].read_bytes(), name
-
-
-def test_the_default_fmi3_build_has_no_clock_and_no_event_mode(plain):
-    for name in CONTROLLERS:
+    for name in CONTROLLERS:                                # the default FMI 3.0 builds: no clock, no event mode
         md = read_model_description(str(plain[name]))
         assert not md.coSimulation.hasEventMode
         assert not any(v.type == "Clock" or v.clocks for v in md.modelVariables)
