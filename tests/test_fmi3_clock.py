@@ -97,14 +97,18 @@ class Clocked:
         assert self.raw("fmi3GetIntervalDecimal", vr, 1, iv, q) == 0
         return iv[0], q[0]
 
-    def tick(self, inputs, first=False):
-        """One sample: event mode, the clock set, the inputs set, the update; the outputs read; step mode."""
+    def tick(self, inputs, first=False, read_first=False):
+        """One sample: event mode, the clock set, the inputs set, the update; the outputs read (before the
+        update, while the clock is active, with ``read_first``); step mode."""
         if not first:
             self.fmu.enterEventMode()
         self.fmu.setClock([self.clock], [True])
         self.fmu.setFloat64([self.vr[n] for n in INPUTS], list(inputs))
+        if read_first:
+            out = self.fmu.getFloat64([self.vr[n] for n in OUTPUTS])
         self.fmu.updateDiscreteStates()
-        out = self.fmu.getFloat64([self.vr[n] for n in OUTPUTS])
+        if not read_first:
+            out = self.fmu.getFloat64([self.vr[n] for n in OUTPUTS])
         self.fmu.enterStepMode()
         return out
 
@@ -112,11 +116,11 @@ class Clocked:
         return self.messages[-1] if self.messages else None
 
 
-def run_ticks(s, ins, k0, h, t):
+def run_ticks(s, ins, k0, h, t, read_first=False):
     """Ticks k0, k0 + 1, ... with ``ins``, steps of h in between from t; (outputs, t at the end)."""
     out = []
     for k, inputs in enumerate(ins, start=k0):
-        out.append(s.tick(inputs, first=k == 0))
+        out.append(s.tick(inputs, first=k == 0, read_first=read_first))
         for _ in range(int(round(TS / h))):
             s.fmu.doStep(t, h)
             t = t + h
@@ -153,8 +157,8 @@ def test_clocked_builds_declare_the_clock_and_validate_the_others_and_the_defaul
             ["continuous"] * sum(v.causality == "input" for v in md.modelVariables)
 
 
-@pytest.mark.parametrize("divisor", [1, 2])
-def test_ticking_the_clock_gives_the_fmi2_build_bit_for_bit(clocked, recorded, divisor):
+@pytest.mark.parametrize("divisor, read_first", [(1, False), (2, False), (2, True)])
+def test_ticking_the_clock_gives_the_fmi2_build_bit_for_bit(clocked, recorded, divisor, read_first):
     ins, outs = recorded
     s = Clocked(clocked["AdalineSmc"])
     s.fmu.instantiate(logMessage=s.log, eventModeUsed=True)
@@ -162,7 +166,7 @@ def test_ticking_the_clock_gives_the_fmi2_build_bit_for_bit(clocked, recorded, d
     assert s.interval() == (TS, 2)                          # fmi3IntervalChanged in initialization mode
     s.fmu.exitInitializationMode()
     assert s.interval() == (TS, 1)                          # fmi3IntervalUnchanged after it
-    got, t = run_ticks(s, ins, 0, TS / divisor, 0.0)
+    got, t = run_ticks(s, ins, 0, TS / divisor, 0.0, read_first)
     assert np.array_equal(got, outs)
     assert t == pytest.approx(len(ins) * TS)
     s.fmu.terminate()
