@@ -1123,7 +1123,7 @@ EXPORT fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference v
             if (b->ticked) {
                 say(fr, "fmi3SetClock: %s already ticked in this event mode at t = %.17g s: a time-based clock "
                     "must not be active for more than one call of fmi3UpdateDiscreteStates per event mode (FMI 3.0, "
-                    "2.3.4)", fr->clock_name, b->t);
+                    "State: Event Mode)", fr->clock_name, b->t);
                 return fmi3Error;
             }
             if (!(absolute(b->t - tick) <= 1e-6 * b->Ts)) {
@@ -1207,7 +1207,7 @@ EXPORT fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueR
     }
     for (size_t k = 0; k < nvr; k++) {
         intervals[k] = Ts;
-        /* FMI 3.0 2.2.8.3, a fixed clock without intervalDecimal: changed in initialization mode, unchanged after */
+        /* FMI 3.0 2.2.8, a fixed clock without intervalDecimal: changed in initialization mode, unchanged after */
         qualifiers[k] = fr->book.mode == MODE_INITIALIZATION ? fmi3IntervalChanged : fmi3IntervalUnchanged;
     }
     return fmi3OK;
