@@ -339,3 +339,32 @@ def test_null_arguments_to_the_clock_functions_are_fmi3_errors(clocked):
         assert s.raw(name, *args) == 3, name
         assert s.last() == message
     s.fmu.freeInstance()
+
+
+def test_every_clocked_controller_gives_its_fmi2_build_bit_for_bit(clocked):
+    f2 = ensure_built(list(CONTROLLERS))
+    for name in CONTROLLERS:
+        s = Clocked(clocked[name])
+        inputs = [v.name for v in s.md.modelVariables if v.causality == "input" and v.type == "Float64"]
+        outputs = [v.name for v in s.md.modelVariables if v.causality == "output"]
+        table = [[0.01 * np.sin(0.3 * k + j) for j in range(len(inputs))] for k in range(25)]
+        ref = []
+        with Slave2(f2[name]) as fmu2:
+            for k, row in enumerate(table):
+                fmu2.fmu.setReal([fmu2.vr[n] for n in inputs], row)
+                fmu2.fmu.doStep(k * TS, TS)
+                ref.append(fmu2.get(*outputs))
+        s.start()
+        got = []
+        for k, row in enumerate(table):
+            if k:
+                s.fmu.enterEventMode()
+            s.fmu.setClock([s.clock], [True])
+            s.fmu.setFloat64([s.vr[n] for n in inputs], row)
+            s.fmu.updateDiscreteStates()
+            got.append(s.fmu.getFloat64([s.vr[n] for n in outputs]))
+            s.fmu.enterStepMode()
+            s.fmu.doStep(k * TS, TS)
+        s.fmu.freeInstance()
+        assert np.array_equal(np.array(got), np.array(ref)), name
+        assert np.abs(np.array(ref)).max() > 0, name
