@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import subprocess
+import sys
 import tempfile
 import uuid
 import zipfile
@@ -114,10 +115,13 @@ def instantiation_token(guid: str, sample_clock: bool = False) -> str:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"urn:smnfmi3:{h.hexdigest()}")) + "}"
 
 
+#: the sample period parameter of each FMU class read in this process, by content stamp
+_PERIODS: dict[str, str | None] = {}
+
+
 def sample_period(source: build.FmuSource) -> str | None:
     """The name of the parameter that is the sample period of the FMU class (its ``sample_period``),
     None for a class without one (memoised per content stamp in this process)."""
-    import sys
     from cosim.fmus.binaries import status_shim
     from cosim.fmus.bundle import bundled_class, stage_bundle
     stamp = build.content_stamp(source, status_shim() is not None)
@@ -132,9 +136,6 @@ def sample_period(source: build.FmuSource) -> str | None:
                 for m in added:
                     sys.modules.pop(m, None)
     return _PERIODS[stamp]
-
-
-_PERIODS: dict[str, str | None] = {}
 
 
 def _clocked(md2: ET.Element, period: str) -> tuple[str, set[str]]:
@@ -163,6 +164,8 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
     """
     md2 = ET.fromstring(xml2)
     period_vr, clocked = _clocked(md2, period) if period is not None else (None, set())
+    # the clock's value reference follows time's, which follows the FMI 2.0 build's last
+    clock_vr = str(max((int(sv.get("valueReference")) for sv in md2.iter("ScalarVariable")), default=-1) + 2)
     root = ET.Element("fmiModelDescription", fmiVersion="3.0")
     for key in ("modelName", "description", "version", "author", "license", "copyright",
                 "generationDateAndTime", "variableNamingConvention"):
@@ -175,7 +178,7 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
                   needsExecutionTool=cs2.get("needsExecutionTool", "true"),
                   canBeInstantiatedOnlyOncePerProcess="false",
                   canGetAndSetFMUState="true", canSerializeFMUState="true",
-                  canHandleVariableCommunicationStepSize="true", hasEventMode="true" if clocked else "false",
+                  canHandleVariableCommunicationStepSize="true", hasEventMode="false" if period is None else "true",
                   providesIntermediateUpdate="false", canReturnEarlyAfterIntermediateUpdate="false")
     units = md2.find("UnitDefinitions")
     if units is not None:
@@ -215,11 +218,11 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
             else:
                 v.set("start", start)
         if sv.get("name") in clocked:
-            v.set("clocks", str(max(int(x.get('valueReference')) for x in md2.iter('ScalarVariable')) + 2))
+            v.set("clocks", clock_vr)
     ET.SubElement(variables, "Float64", name="time", valueReference=str(max(vrs, default=-1) + 1),
                   description="simulation time", causality="independent", variability="continuous", unit="s")
-    if clocked:
-        clock = ET.SubElement(variables, "Clock", name=CLOCK_NAME, valueReference=str(max(vrs) + 2),
+    if period is not None:
+        clock = ET.SubElement(variables, "Clock", name=CLOCK_NAME, valueReference=clock_vr,
                               description=f"the sample instants t0 + k {period} (the interval is the parameter "
                                           f"{period}, fixed after initialisation)",
                               causality="input", variability="discrete", intervalVariability="fixed")
@@ -231,7 +234,7 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
     for unknown in md2.findall("ModelStructure/Outputs/Unknown"):
         out = ET.SubElement(structure, "Output", valueReference=by_index[int(unknown.get("index"))])
         deps = unknown.get("dependencies")
-        if clocked:                      # at a tick, the sample's outputs come from that tick's inputs
+        if period is not None:           # at a tick, the sample's outputs come from that tick's inputs
             out.set("dependencies", " ".join(inputs))
         elif deps is not None:
             out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
