@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import io
+import json
 import subprocess
 import zipfile
 
@@ -284,6 +285,23 @@ def test_run_takes_the_rig_from_the_clocked_folder(clocked):
                             DEFAULT_OUT, sample_clock=True)
     assert fmus == {name: str(clocked[name]) for name in fmus}
 
+
+
+@pytest.mark.parametrize("experiment, stop, algorithm", [("belt-sigmoid", "0.02", "gauss-seidel"),
+                                                         ("belt-sigmoid", "0.02", "jacobi"),
+                                                         ("piezo-sine", "0.01", "gauss-seidel")])
+def test_cosim_run_with_the_sample_clock_writes_the_result_csv_of_fmi2(clocked, experiment, stop, algorithm, tmp_path,
+                                                                       capsys):
+    """Our master ticks each controller's clock (the tick at the start time at the first step, with the
+    other FMUs' outputs after initialisation): the run is the FMI 2.0 run, byte for byte."""
+    ensure_built(list(FMU_SOURCES))
+    for version in (["--fmi", "2"], ["--fmi", "3", "--sample-clock"]):
+        assert main(["run", experiment, "--stop-time", stop, "--algorithm", algorithm, *version,
+                     "--out", str(tmp_path / version[1])]) == 0
+    capsys.readouterr()
+    fmi3 = json.loads((tmp_path / "3" / "metrics.json").read_text())["provenance"]["fmus"]
+    assert any("fmi3-clock" in str(r) for r in fmi3.values())
+    assert (tmp_path / "3" / "result.csv").read_bytes() == (tmp_path / "2" / "result.csv").read_bytes()
 
 def test_a_c_host_in_event_mode_gives_fmpys_numbers(fmi3_host, clocked, tmp_path):  # noqa: F811
     """The C process has PATH, HOME and what ``cosim host-env`` prints, nothing else."""

@@ -50,9 +50,10 @@ def loop_system(fmus, loop, step, algorithm="jacobi", sampler="Sampler3", **para
 def reference(step, n_steps, algorithm, interval=0.1, shift=0.0):
     """Plant.y, Ctrl.u and Ctrl.count of :func:`loop_system` at each communication point, in plain Python.
 
-    The loop as the master documents it: tick 0 at the start time (shift 0) in the event mode after
-    initialisation, with the initial value of x; a later tick at t samples the x the loop gives the
-    controller for its step from t (Jacobi and Gauss-Seidel with the controller first: y(t)); a step
+    The loop as the master documents it: a tick at t (tick 0 at the start time too, made at the first
+    step in the event mode held since initialisation) samples the x the loop gives the controller for
+    its step from t (Jacobi and Gauss-Seidel with the controller first: y(t)), so the first row holds
+    u and count as initialisation left them (0); a step
     of several intervals has a tick at the start of each; u and count hold between ticks. The lag
     holds u over each step: y(t + h) = y - (u - y) expm1(-h / tau) (Lag3's k is 1).
     """
@@ -61,13 +62,11 @@ def reference(step, n_steps, algorithm, interval=0.1, shift=0.0):
     else:
         m, p, q = round(step / interval), 1, round(shift / interval)
     y, u, count, done = Y0, 0.0, 0, 0
-    if q == 0:
-        u, count = K * y, 1
     rows = [(y, u, count)]
     for _ in range(n_steps):
         x, u_held = y, u
         for _ in range(m):
-            if done > 0 and done >= q and (done - q) % p == 0:
+            if done >= q and (done - q) % p == 0:
                 u, count = K * x, count + 1
             done += 1
         y -= ((u_held if algorithm == "jacobi" else u) - y) * math.expm1(-step / TAU)
@@ -183,7 +182,7 @@ def test_a_start_value_of_a_clocked_input_is_set_in_initialisation_mode_and_at_e
     runs = {loop: Master({"C": fmus["Sampler3"]}, parameters={"C.x": 1.5, "C.K": 2.0}, step=0.1, loop=loop).run(0.3)
             for loop in LOOPS}
     identical(runs["python"], runs["native"])
-    assert list(runs["native"]["C.u"]) == [3.0] * 4 and list(runs["native"]["C.count"]) == [1, 1, 2, 3]
+    assert list(runs["native"]["C.u"]) == [0.0] + [3.0] * 3 and list(runs["native"]["C.count"]) == [0, 1, 2, 3]
 
 
 def test_a_fixed_clock_takes_its_interval_and_shift_from_the_fmu_after_its_parameters(fmus):
@@ -198,9 +197,9 @@ def test_a_fixed_clock_takes_its_interval_and_shift_from_the_fmu_after_its_param
 
 @pytest.mark.parametrize("asked, step, events", [
     ({"Ctrl.iterations": 3}, 0.1, lambda count, n: count),
-    ({"Ctrl.event_after": 0.05}, 0.05, lambda count, n: np.maximum(np.arange(n + 1), 1)),   # one per step
+    ({"Ctrl.event_after": 0.05}, 0.05, lambda count, n: np.arange(n + 1)),   # one per step
     ({"Ctrl.event_after": 0.1}, 0.1, lambda count, n: count),
-    ({"Ctrl.step_events": True}, 0.05, lambda count, n: np.maximum(np.arange(n + 1), 1)),
+    ({"Ctrl.step_events": True}, 0.05, lambda count, n: np.arange(n + 1)),
 ], ids=["event iterations", "time event at a communication point", "time event at the next tick",
         "eventHandlingNeeded"])
 def test_the_master_gives_an_fmu_the_event_modes_it_asks_for(fmus, asked, step, events):

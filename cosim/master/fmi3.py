@@ -360,7 +360,7 @@ class Fmi3Slave:
     def exitInitializationMode(self) -> None:
         """fmi3ExitInitializationMode; with a clock, first its interval and shift (fmi3GetIntervalDecimal and
         fmi3GetShiftDecimal, if modelDescription.xml does not give them) fitted to the step (:func:`tick_plan`),
-        then the adapter's exit, which makes the tick at the start time."""
+        then the adapter's exit (its event mode held for a tick at the start time, made at the first step)."""
         if self.clock is None:
             self._fmu.exitInitializationMode()
             return

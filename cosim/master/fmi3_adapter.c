@@ -281,8 +281,11 @@ int cosim_fmi3_do_step(cosim_fmi3 *a, double t, double h, int no_set_prior) {
  * (active), the clocked inputs the loop has set (their last values), the gets of the other clocked
  * variables (kept), fmi3UpdateDiscreteStates (which deactivates the clock) until
  * discreteStatesNeedUpdate is false (at most MAX_ITERATIONS calls), fmi3EnterStepMode, then
- * fmi3DoStep of the sub-step. The tick at the start time (q = 0) is made in the event mode that
- * fmi3ExitInitializationMode enters. An FMU that asks for event mode itself (eventHandlingNeeded
+ * fmi3DoStep of the sub-step. The event mode that fmi3ExitInitializationMode enters is held, when a
+ * tick falls at the start time (q = 0), until the first step: that tick takes the clocked inputs the
+ * loop gives the FMU for its first step (the other FMUs' outputs after their initialisation, as an
+ * FMI 2.0 controller's first sample in its first fmi2DoStep does), not the values of the
+ * initialisation exchange (an output may change when its FMU leaves initialisation). An FMU that asks for event mode itself (eventHandlingNeeded
  * from fmi3DoStep, or a nextEventTime at a sub-step's start) gets one, without a tick, at the start
  * of the next sub-step; a nextEventTime inside a sub-step is refused. terminateSimulation from
  * fmi3UpdateDiscreteStates ends the simulation as fmi3DoStep's does. */
@@ -307,6 +310,7 @@ struct cosim_clock {
     int phase;                    /* INSTANTIATED (clocked sets kept), INITIALISING (kept and forwarded),
                                      STEPPING (kept; clocked gets answered from the last tick) */
     int pending;                  /* the FMU asked for event mode */
+    int at_start;                 /* in the event mode after initialisation, its tick at the start time to come */
     double next_event;            /* its nextEventTime, INFINITY when it defines none */
     clocked *var;
     size_t n_var;
@@ -537,7 +541,8 @@ static int event(cosim_fmi3 *a, double t, int with_tick, int enter) {
 }
 
 /* fmi3ExitInitializationMode of an FMU with a clock: the clocked outputs read before it, then the
- * event mode it enters (with the tick at the start time if q = 0), then step mode. */
+ * event mode it enters: held for the tick at the start time if q = 0 (made at the first step), else
+ * left for step mode at once. */
 int cosim_fmi3_exit_initialization(cosim_fmi3 *a, double start) {
     cosim_clock *k = a->clock;
     a->message[0] = 0;
@@ -545,7 +550,12 @@ int cosim_fmi3_exit_initialization(cosim_fmi3 *a, double start) {
     if (status > 1) return status;
     if ((s = k->exit_init(a->instance)) > 1) return s;
     status = worst(status, s);
-    if ((s = event(a, start, k->q == 0, 0)) > 1) return s;
+    k->phase = STEPPING;
+    if (k->q == 0) {
+        k->at_start = 1;
+        return status;
+    }
+    if ((s = event(a, start, 0, 0)) > 1) return s;
     if (a->terminated) {
         snprintf(a->message, sizeof a->message, "fmi3UpdateDiscreteStates ended the simulation "
                  "(terminateSimulation) at the start time %.17g s", start);
@@ -564,10 +574,12 @@ int cosim_fmi3_do_step_clocked(cosim_fmi3 *a, double t, double h, int no_set_pri
         const double hj_end = j + 1 < k->m ? t + (double)(j + 1) * d : end, hj = hj_end - tj;
         const double tol = 1e-9 * (fabs(tj) > 1.0 ? fabs(tj) : 1.0);
         const int64_t s = k->done;
-        const int ticks = s > 0 && s >= k->q && (s - k->q) % k->p == 0;
+        const int first = k->at_start && j == 0;           /* still in the event mode after initialisation */
+        const int ticks = first || (s > 0 && s >= k->q && (s - k->q) % k->p == 0);
         if (k->next_event <= tj + tol) k->pending = 1;
         if (ticks || k->pending) {
-            int e = event(a, tj, ticks, 1);
+            int e = event(a, tj, ticks, !first);
+            k->at_start = 0;
             if (e > 1) return e;
             if (a->terminated) return 2;                    /* as FMI 2.0: discard, and terminated says why */
             status = worst(status, e);
