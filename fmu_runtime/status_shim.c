@@ -94,8 +94,11 @@
  *    standard category of the status (logStatusFatal, ...; logAll for fmi2OK), and a NULL
  *    instance name becomes the instance's.
  *
- * 8. Thread states. The shim keeps one Python thread state per host thread (described where
- *    it does, before begin() below).
+ * 8. Thread states. The shim keeps one Python thread state per host thread and releases it
+ *    when the thread exits, without Python's own lookup of the thread's state, which may be gone
+ *    by then: a host whose threads exit while the FMU stays loaded (a thread pool, a thread per
+ *    run, libcosim freeing an execution) ends normally (described where it does, before begin()
+ *    below).
  *
  * 9. Shared values. fmi2GetReal, fmi2GetInteger and fmi2GetBoolean of every variable of those
  *    types, and fmi2SetReal of Real inputs, do not enter Python: the shim serves them from an
@@ -986,26 +989,37 @@ static void fall(Instance *inst, int state, int call, fmi2Status status) {
  *    with PyGILState_Ensure and keeps it (counter above zero), releasing the GIL at once with
  *    PyEval_SaveThread: pythonfmu's own Ensure then only takes the GIL. A thread that has a
  *    thread state already (a Python host's, or one another shim keeps) is left alone. The
- *    kept state is released when the thread exits (a pthread key destructor), never after
- *    Python is finalised; the main thread's lives until Py_Finalize at exit. */
+ *    kept state is released when the thread exits, by a pthread key destructor: it takes the
+ *    GIL with that state (PyEval_RestoreThread), clears it and deletes it, which releases the
+ *    GIL (PyThreadState_Clear, PyThreadState_DeleteCurrent; Python 3.9 and later). None of these
+ *    looks the state up in Python's own thread-specific key, which glibc may have emptied
+ *    already at that point (it empties the keys in the order they were made, and Python's comes
+ *    first whenever Python started before the shim's first call: a Python program hosting a
+ *    C library, a second FMU loaded later); PyGILState_Release would abort the process there.
+ *    Nothing is released once Python is finalising or finalised (Py_IsFinalizing(), or
+ *    _Py_IsFinalizing() before 3.13, is 1 or Py_IsInitialized() is 0): Py_FinalizeEx frees the
+ *    thread states itself, and a thread that took the GIL then would be ended by Python. The
+ *    main thread's state lives until Py_FinalizeEx at exit. A thread still running when its
+ *    shim is unloaded (dlclose) keeps its state until Python is finalised: the key is gone. */
 typedef int (*gil_ensure_t)(void);
 typedef void (*gil_release_t)(int);
 typedef void *(*ts_void_t)(void);
 typedef void (*ts_restore_t)(void *);
 typedef int (*py_int_t)(void);
-static struct { gil_ensure_t ensure; gil_release_t release; ts_void_t this_state, save; ts_restore_t restore;
-                py_int_t initialized, check; } py;
+typedef void (*py_void_t)(void);
+static struct { gil_ensure_t ensure; gil_release_t release; ts_void_t this_state, save; ts_restore_t restore, clear;
+                py_void_t delete_current; py_int_t initialized, finalizing, check; } py;
 static pthread_once_t py_once = PTHREAD_ONCE_INIT;
 static pthread_key_t kept_key;
 static int kept_key_ok = 0;
 static __thread void *kept = NULL;   /* the thread state this shim keeps on this thread */
-static __thread int kept_gil;        /* what its PyGILState_Ensure returned */
 
 static void drop_kept(void *ts) {    /* at thread exit */
-    if (!ts || ts != kept || !py.initialized()) return;
-    py.restore(ts);
-    py.release(kept_gil);            /* counter 0: clears and deletes the state, releases the GIL */
+    if (!ts || ts != kept || !py.initialized() || (py.finalizing && py.finalizing())) return;
     kept = NULL;
+    py.restore(ts);                  /* the GIL, with ts this thread's current state */
+    py.clear(ts);
+    py.delete_current();             /* unlinks and frees ts, releases the GIL */
 }
 
 static void py_lookup(void) {
@@ -1014,17 +1028,21 @@ static void py_lookup(void) {
     py.this_state = (ts_void_t)dlsym(RTLD_DEFAULT, "PyGILState_GetThisThreadState");
     py.save = (ts_void_t)dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
     py.restore = (ts_restore_t)dlsym(RTLD_DEFAULT, "PyEval_RestoreThread");
+    py.clear = (ts_restore_t)dlsym(RTLD_DEFAULT, "PyThreadState_Clear");
+    py.delete_current = (py_void_t)dlsym(RTLD_DEFAULT, "PyThreadState_DeleteCurrent");
     py.initialized = (py_int_t)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    py.finalizing = (py_int_t)dlsym(RTLD_DEFAULT, "Py_IsFinalizing");
+    if (!py.finalizing) py.finalizing = (py_int_t)dlsym(RTLD_DEFAULT, "_Py_IsFinalizing");
     py.check = (py_int_t)dlsym(RTLD_DEFAULT, "PyGILState_Check");
     if (!(py.ensure && py.release && py.this_state && py.save && py.restore && py.initialized)) py.ensure = NULL;
-    else kept_key_ok = pthread_key_create(&kept_key, drop_kept) == 0;
+    else if (py.clear && py.delete_current) kept_key_ok = pthread_key_create(&kept_key, drop_kept) == 0;
 }
 
 static void keep_thread_state(void) {
     if (kept) return;
     pthread_once(&py_once, py_lookup);
     if (!py.ensure || !kept_key_ok || !py.initialized() || py.this_state()) return;
-    kept_gil = py.ensure();
+    py.ensure();
     kept = py.save();
     pthread_setspecific(kept_key, kept);
 }
