@@ -846,7 +846,7 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunica
         return fmi3OK;
     }
     fmi2Status s = fr->f.DoStep(fr->c2, currentCommunicationPoint, communicationStepSize,
-                                noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False);
+                                noSetFMUStatePriorToCurrentPoint ? 1 : 0);
     if (s <= fmi2Warning) {
         *lastSuccessfulTime = currentCommunicationPoint + communicationStepSize;
     } else if (s == fmi2Discard) {
