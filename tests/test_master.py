@@ -309,13 +309,27 @@ def test_the_logger_labels_and_keeps_the_last_messages(capsys):
     for status in range(7):
         log(None, b"C", status, b"cat", f"m{status}".encode())
     log(None, None, 0, b"cat", None)
-    assert log.messages["C"] == ["[ok] m0", "[warning] m1", "[discard] m2", "[error] m3", "[fatal] m4",
+    assert log.messages("C") == ["[ok] m0", "[warning] m1", "[discard] m2", "[error] m3", "[fatal] m4",
                                  "[pending] m5", "[6] m6"]
-    assert log.messages["?"] == ["[ok] "]
-    assert log.last("C") == log.messages["C"][-5:] and log.last("C", 2) == ["[pending] m5", "[6] m6"]
-    assert log.last("nobody") == []
+    assert log.messages("?") == ["[ok] "]
+    assert log.last("C") == log.messages("C")[-5:] and log.last("C", 2) == ["[pending] m5", "[6] m6"]
+    assert log.last("nobody") == [] and log.messages("nobody") == [] and log.since("C", 5) == ["[pending] m5", "[6] m6"]
     err = capsys.readouterr().err
     assert "[ok]" not in err and "[warning] C: m1" in err and "[6] C: m6" in err
+
+
+def test_the_logger_keeps_the_first_and_the_last_messages_of_a_chatty_fmu():
+    from cosim.master.messages import _Logger
+    log = _Logger(echo=False)
+    n = _Logger.KEEP_FIRST + _Logger.KEEP_LAST + 5000
+    for i in range(n):
+        log(None, b"C", 0, b"cat", f"m{i}".encode())
+    kept = log.messages("C")
+    assert len(kept) == _Logger.KEEP_FIRST + 1 + _Logger.KEEP_LAST and log.count("C") == n
+    assert kept[0] == "[ok] m0" and kept[_Logger.KEEP_FIRST] == "[...] 5000 messages not kept"
+    assert kept[-1] == f"[ok] m{n - 1}" and log.last("C", 2) == [f"[ok] m{n - 2}", f"[ok] m{n - 1}"]
+    log(None, b"C", 3, b"cat", b"the end")
+    assert log.since("C", n) == ["[error] the end"] and log.last("C", 1) == ["[error] the end"]
 
 
 def test_the_recording_budget_is_the_bytes_of_every_row(fmus, monkeypatch):

@@ -828,10 +828,10 @@ class Master:
                        lambda: _set_value(comp.slave, var, value))
         self._exchange_initial_values(start_time)
         for comp in self.components.values():
-            before = len(self._logger.messages.get(comp.name, []))
+            before = self._logger.count(comp.name)
             self._call(comp, "fmi2ExitInitializationMode", start_time, comp.slave.exitInitializationMode)
             comp.terminable = True
-            logged = self._logger.messages.get(comp.name, [])[before:]
+            logged = self._logger.since(comp.name, before)
             errors = [m for m in logged if m.startswith(("[error]", "[fatal]"))]
             if errors:
                 comp.terminable = False
@@ -1224,7 +1224,8 @@ class Master:
         self._free()
 
     def messages(self, component: str) -> list[str]:
-        """The log messages a component has sent so far."""
-        return list(self._logger.messages.get(component, []))
+        """The log messages a component has sent so far: the first 200 and the last 2000 of them, with a
+        line ``[...] N messages not kept`` for those in between."""
+        return self._logger.messages(component)
 
 

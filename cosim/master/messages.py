@@ -6,6 +6,7 @@ import ctypes
 import itertools
 import sys
 import weakref
+from collections import deque
 
 from fmpy import calloc, free
 from fmpy.fmi1 import printLogMessage
@@ -18,22 +19,58 @@ _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
 class _Logger:
-    """FMU log messages, per component, kept for error reports."""
+    """FMU log messages, per component, kept for error reports and :meth:`cosim.master.loop.Master.messages`.
+
+    Of each component the first :attr:`KEEP_FIRST` and the last :attr:`KEEP_LAST` messages are kept,
+    with the number of those in between, so an FMU that logs at every step keeps a long run's memory
+    bounded; :meth:`messages` names what it left out.
+    """
+
+    KEEP_FIRST = 200
+    KEEP_LAST = 2000
 
     def __init__(self, echo: bool):
-        self.messages: dict[str, list[str]] = {}
         self.echo = echo
+        self._first: dict[str, list[str]] = {}
+        self._last: dict[str, deque[str]] = {}
+        self._count: dict[str, int] = {}
 
     def __call__(self, env, instance, status, category, message):
         name = instance.decode("utf-8", "replace") if instance else "?"
         text = message.decode("utf-8", "replace") if message else ""
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        self.messages.setdefault(name, []).append(f"[{label}] {text}")
+        line = f"[{label}] {text}"
+        first = self._first.setdefault(name, [])
+        if len(first) < self.KEEP_FIRST:
+            first.append(line)
+        else:
+            self._last.setdefault(name, deque(maxlen=self.KEEP_LAST)).append(line)
+        self._count[name] = self._count.get(name, 0) + 1
         if self.echo and status >= 1:
             print(f"[{label}] {name}: {text}", file=sys.stderr)
 
+    def count(self, name: str) -> int:
+        """How many messages the component has sent (kept or not)."""
+        return self._count.get(name, 0)
+
+    def messages(self, name: str) -> list[str]:
+        """The component's messages kept, in order; a line ``[...] N messages not kept`` where some were left out."""
+        first, last = self._first.get(name, []), list(self._last.get(name, ()))
+        dropped = self.count(name) - len(first) - len(last)
+        return first + ([f"[...] {dropped} messages not kept"] if dropped else []) + last
+
+    def since(self, name: str, count: int) -> list[str]:
+        """The messages sent after the first ``count`` of them (those kept)."""
+        new = self.count(name) - count
+        if new <= 0:
+            return []
+        kept = self._first.get(name, []) + list(self._last.get(name, ()))
+        return kept[-new:] if new <= len(kept) else kept
+
     def last(self, name: str, n: int = 5) -> list[str]:
-        return self.messages.get(name, [])[-n:]
+        """The component's last ``n`` messages."""
+        last = list(self._last.get(name, ()))
+        return (self._first.get(name, []) + last)[-n:] if len(last) < n else last[-n:]
 
 
 # fmpy's logger proxy (it formats the variadic message in C) keeps ONE process-wide pointer to
