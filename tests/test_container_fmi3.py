@@ -137,6 +137,8 @@ def test_libcosim_refuses_an_fmi3_fmu_before_it_sees_it_and_says_why(c_fmus3):
     with pytest.raises(ConfigurationError, match=r"^Lag3: an FMI 3.0 FMU \(.*Lag3.fmu\): the libcosim of libcosimpy "
                                                  r"0.0.6 loads FMI 1.0 and 2.0 FMUs only \(it answers \"Unsupported "
                                                  r"FMI version\" and makes no slave, which crashes the process once "
-                                                 r"added\): run it in our master \(cosim run\), or as a container FMU "
-                                                 r"in fmpy \(cosim.hosts.container\)$"):
+                                                 r"added\): run it in our master \(cosim run\), or put the system in a "
+                                                 r"container FMU with an FMI 2.0 interface "
+                                                 r"\(cosim.hosts.container.build_container\), which libcosim and "
+                                                 r"fmpy run$"):
         run_libcosim(experiment_from_fmu(c_fmus3["Lag3"]))

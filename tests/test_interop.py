@@ -158,6 +158,30 @@ def test_libcosim_differs_from_our_jacobi_only_by_its_nanosecond_clock(ours):
     assert sum(a != b for a, b in zip(ours_t, libcosim_t)) > n // 10
 
 
+LOAD_FAILS = """
+import sys, zipfile
+from cosim.hosts.libcosim import run_libcosim
+from cosim.hosts.system import HostError
+from cosim.systems.experiments import experiment_from_fmu
+with zipfile.ZipFile(sys.argv[1]) as a, zipfile.ZipFile(sys.argv[2], "w") as b:
+    for entry in a.infolist():
+        if not entry.filename.startswith("binaries/"):        # no binary for this platform
+            b.writestr(entry, a.read(entry))
+try:
+    run_libcosim(experiment_from_fmu(sys.argv[2]), stop_time=0.01)
+except HostError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_an_fmu_libcosim_cannot_load_is_a_host_error_not_a_crash(tmp_path):
+    pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
+    fmu = ensure_built(["Trajectory"])["Trajectory"]
+    done = subprocess.run([sys.executable, "-c", LOAD_FAILS, str(fmu), str(tmp_path / "T.fmu")], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: libcosim cannot load Trajectory from" in done.stdout, done.stdout
+
 def test_libcosim_takes_overrides_and_any_experiment():
     pytest.importorskip("libcosimpy", reason="libcosimpy is in the 'interop' extra")
     exp = replace(get_experiment("belt-pulse"), algorithm="jacobi")

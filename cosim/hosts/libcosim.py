@@ -29,7 +29,8 @@ NS = 1_000_000_000          # libcosim counts time in integer nanoseconds
 #: why libcosim is given no FMI 3.0 FMU, and what runs one instead
 FMI3_REFUSAL = ("the libcosim of libcosimpy 0.0.6 loads FMI 1.0 and 2.0 FMUs only (it answers \"Unsupported FMI "
                 "version\" and makes no slave, which crashes the process once added): run it in our master "
-                "(cosim run), or as a container FMU in fmpy (cosim.hosts.container)")
+                "(cosim run), or put the system in a container FMU with an FMI 2.0 interface "
+                "(cosim.hosts.container.build_container), which libcosim and fmpy run")
 
 
 def step_ns(step: float) -> int:
@@ -154,6 +155,8 @@ def run_libcosim(experiment: Experiment | str, overrides: Mapping[str, Any] | No
     slaves, keep = {}, []
     for comp, path in system.paths.items():
         slave = LocalSlave(fmu_path=str(path), instance_name=comp)
+        if not slave.ptr():                       # libcosim made none: adding it would crash the process
+            raise HostError(f"libcosim cannot load {comp} from {path}: {_last_error()}")
         keep.append(slave)
         index = execution.add_local_slave(slave)
         if index < 0:
