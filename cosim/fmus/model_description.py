@@ -9,7 +9,7 @@ from xml.etree import ElementTree as ET
 
 import cosim
 
-__all__ = ["TOOL_NAME", "GENERATION_TOOL", "AUTHOR", "LICENSE", "COPYRIGHT", "finish_model_description"]
+__all__ = ["BASE_UNITS", "TOOL_NAME", "GENERATION_TOOL", "AUTHOR", "LICENSE", "COPYRIGHT", "finish_model_description"]
 
 #: the generationTool of every FMU this builder writes (its prefix marks the FMU as ours)
 TOOL_NAME = "sliding-mode-neuro-fmi"
@@ -18,7 +18,8 @@ AUTHOR = "The sliding-mode-neuro-fmi authors"
 LICENSE = "MIT"
 COPYRIGHT = "Copyright (c) 2026 The sliding-mode-neuro-fmi authors"
 
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+#: the base units of an FMI (and SSP) BaseUnit, in their attribute order
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _DERIVED = {
     "N": {"kg": 1, "m": 1, "s": -2},
     "Hz": {"s": -1},
@@ -40,7 +41,7 @@ def _unit_exponents(unit: str) -> dict[str, int]:
             if not match:
                 raise ValueError(f"unit {unit!r}: cannot read {token!r}")
             sym, exp = match.group(1), int(match.group(2) or 1)
-            if sym in _BASE:
+            if sym in BASE_UNITS:
                 parts = {sym: 1}
             elif sym in _DERIVED:
                 parts = _DERIVED[sym]

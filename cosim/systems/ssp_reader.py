@@ -19,9 +19,10 @@ from typing import Any, Mapping
 from lxml import etree
 
 from cosim.archives import check_archive
+from cosim.errors import ConfigurationError
+from cosim.fmus.model_description import BASE_UNITS
 from cosim.master.coupling import Linear, ValueMap
 from cosim.master.fmi3 import is_fmi3, loop_variables
-from cosim.errors import ConfigurationError
 from cosim.systems.ssp_cache import cache_entry, trim_ssp_cache
 
 __all__ = ["read_ssp", "ssp_name", "tag_name", "NAMESPACES", "EXPERIMENT_ANNOTATION", "EXPERIMENT_NS", "BASE_UNITS"]
@@ -33,7 +34,6 @@ NAMESPACES = {
     "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 def ssp_name(name: str) -> str:
