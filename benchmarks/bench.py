@@ -667,23 +667,29 @@ def main(argv=None):
     os.environ.setdefault("POLARS_MAX_THREADS", "1")           # as `cosim run` has it, for (r)
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiments", nargs="*", default=["belt-sigmoid", "piezo-sine"])
-    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the in-process rows (default 5)")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="repetitions of the in-process rows (default 5; 2 with --quick)")
     ap.add_argument("--stop-time", type=float, default=1.0, help="simulated seconds per in-process run (default 1)")
-    ap.add_argument("--cli-repeat", type=int, default=3, help="repetitions of each whole process (default 3)")
-    ap.add_argument("--c-reps", type=int, default=5,
-                    help="repetitions of 2000 steps in each C-host run, one run a repetition (default 5)")
+    ap.add_argument("--cli-repeat", type=int, default=None,
+                    help="repetitions of each whole process (default 3; 1 with --quick)")
+    ap.add_argument("--c-reps", type=int, default=None,
+                    help="repetitions of 2000 steps in each C-host run, one run a repetition (default 5; 3 with "
+                         "--quick)")
     ap.add_argument("--skip", action="append", default=[], choices=SECTIONS, help="leave a part out (repeatable)")
     ap.add_argument("--before", metavar="DIR", default=None,
                     help="start-up (s): also the checkout of an older tree in DIR, interleaved with this one "
                          "(e.g. git clone -q -b main . /tmp/before)")
     ap.add_argument("--quick", action="store_true",
-                    help="2 repetitions, 1 of each process, 3 C-host reps; no breakdown, instantiation or memory")
+                    help="2 repetitions, 1 of each process, 3 C-host reps (unless given); no breakdown, "
+                         "instantiation or memory")
     ap.add_argument("--no-memory", action="store_true", help="skip the 60 s memory probe (as --skip memory)")
     ap.add_argument("--omsimulator", metavar="PYTHON", default=None,
                     help="a Python interpreter with the OMSimulator package (default: this one, if it has it)")
     args = ap.parse_args(argv)
+    for option, full, quick in (("repeat", 5, 2), ("cli_repeat", 3, 1), ("c_reps", 5, 3)):
+        if getattr(args, option) is None:                   # --quick sets what is not given
+            setattr(args, option, quick if args.quick else full)
     if args.quick:
-        args.repeat, args.cli_repeat, args.c_reps = 2, 1, 3
         args.skip += ["breakdown", "instantiation", "memory"]
     if args.no_memory:
         args.skip.append("memory")
