@@ -303,6 +303,23 @@ def test_cosim_run_with_the_sample_clock_writes_the_result_csv_of_fmi2(clocked, 
     assert any("fmi3-clock" in str(r) for r in fmi3.values())
     assert (tmp_path / "3" / "result.csv").read_bytes() == (tmp_path / "2" / "result.csv").read_bytes()
 
+
+def test_a_start_with_the_sample_clock_does_not_import_the_classes_again(clocked, monkeypatch):
+    """Which classes are clocked is kept by content stamp between processes: the staleness check of a
+    ``--sample-clock`` run stats files, it imports no FMU class (about 0.3 s an FMU)."""
+    import cosim.fmus.bundle as bundle
+    import cosim.fmus.fmi3 as fmi3
+    from cosim.caches import JsonMemo
+
+    monkeypatch.setattr(fmi3, "_PERIODS", {})                                        # a new process
+    monkeypatch.setattr(fmi3, "_PERIOD_MEMO", JsonMemo("fmu_sample_periods.json", 256))
+
+    def no_import(*args, **kwargs):
+        raise AssertionError("an FMU class was imported to learn its sample period")
+    monkeypatch.setattr(bundle, "bundled_class", no_import)
+    assert not any(fmi3.is_stale3(name, DEFAULT_OUT / CLOCK_DIR, sample_clock=True) for name in clocked)
+    assert fmi3.sample_period(FMU_SOURCES["AdalineSmc"]) == "Ts" and fmi3.sample_period(FMU_SOURCES["BeltDrive"]) is None
+
 def test_a_c_host_in_event_mode_gives_fmpys_numbers(fmi3_host, clocked, tmp_path):  # noqa: F811
     """The C process has PATH, HOME and what ``cosim host-env`` prints, nothing else."""
     folder = extract(str(clocked["AdalineSmc"]), unzipdir=str(tmp_path / "AdalineSmc"))

@@ -39,6 +39,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import cosim
+from cosim.caches import JsonMemo
 from cosim.files import replaced
 from cosim.fmus import build
 from cosim.fmus.binaries import compiler
@@ -117,15 +118,23 @@ def instantiation_token(guid: str, sample_clock: bool = False) -> str:
 
 #: the sample period parameter of each FMU class read in this process, by content stamp
 _PERIODS: dict[str, str | None] = {}
+_PERIOD_MEMO = JsonMemo("fmu_sample_periods.json", 256)      # content stamp -> {"period": name or None}
 
 
 def sample_period(source: build.FmuSource) -> str | None:
     """The name of the parameter that is the sample period of the FMU class (its ``sample_period``),
-    None for a class without one (memoised per content stamp in this process)."""
-    from cosim.fmus.binaries import status_shim
+    None for a class without one.
+
+    Finding it imports the class from a staged bundle (about 0.3 s an FMU); the answer is kept by
+    content stamp, in this process and in ``fmu_sample_periods.json`` in the cache folder (the stamp
+    covers all the code, so a kept answer holds), so a start with ``--sample-clock`` does not pay it."""
     from cosim.fmus.bundle import bundled_class, stage_bundle
-    stamp = build.content_stamp(source, status_shim() is not None)
+    stamp = build.content_stamp(source)             # the shim goes in when there is a C compiler
     if stamp not in _PERIODS:
+        kept = _PERIOD_MEMO.get(stamp)
+        if isinstance(kept, dict) and (kept.get("period") is None or isinstance(kept.get("period"), str)):
+            _PERIODS[stamp] = kept.get("period")
+            return _PERIODS[stamp]
         with tempfile.TemporaryDirectory(prefix="cosim_period_") as tmp:
             resources = Path(tmp) / "resources"
             resources.mkdir()
@@ -135,6 +144,8 @@ def sample_period(source: build.FmuSource) -> str | None:
             finally:
                 for m in added:
                     sys.modules.pop(m, None)
+        if _PERIODS[stamp] is None or isinstance(_PERIODS[stamp], str):
+            _PERIOD_MEMO.put(stamp, {"period": _PERIODS[stamp]})
     return _PERIODS[stamp]
 
 
