@@ -247,7 +247,8 @@ class FmuShell(Fmi2Slave):
                           variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
                           description=v.description or None)
             elif v.causality in ("output", "local"):
-                var = cls(v.name, causality=getattr(Fmi2Causality, v.causality), initial=Fmi2Initial.exact,
+                # calculated: the FMU computes the value at the start time (see _initial_values)
+                var = cls(v.name, causality=getattr(Fmi2Causality, v.causality), initial=Fmi2Initial.calculated,
                           variability=Fmi2Variability.discrete if discrete else Fmi2Variability.continuous,
                           description=v.description or None)
             else:
@@ -257,6 +258,9 @@ class FmuShell(Fmi2Slave):
                              if v.causality == "input" and isinstance(v.start, float))
         self._outputs = tuple(v.name for v in self.variables
                               if v.causality == "output" and isinstance(v.start, float))
+        self._computed = tuple(v.name for v in self.variables if v.causality in ("output", "local"))
+        self._get_computed = _tuple_getter(self._computed)
+        self._in_initialization = False    # between fmi2EnterInitializationMode and fmi2ExitInitializationMode
         # value reference -> attribute name of each Real variable (None for other types); the
         # settable ones are never outputs, and lose the parameters at initialisation
         self._real_names = tuple(sv.name if isinstance(sv, Real) else None for sv in self.vars.values())
@@ -362,7 +366,9 @@ class FmuShell(Fmi2Slave):
     # the shared values first; a set does too, and then puts every value back there.
     def get_real(self, vrs):
         names = self._real_names
-        if self._values is not None:
+        if self._in_initialization:
+            self._initial_values()
+        elif self._values is not None:
             self._pull()
         try:
             return [getattr(self, names[vr]) for vr in vrs]
@@ -403,6 +409,8 @@ class FmuShell(Fmi2Slave):
         self._set("setString", vrs, values, String)
 
     def _get(self, call, vrs, kind, convert, default):
+        if self._in_initialization:
+            self._initial_values()
         if any(not isinstance(self.vars.get(vr), kind) for vr in vrs):
             self._error(self._refused(call, vrs, kind))
             return [default] * len(vrs)
@@ -505,7 +513,33 @@ class FmuShell(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = float(start_time)
 
+    def enter_initialization_mode(self):
+        self._in_initialization = True
+        self._initial_values()
+
+    def _initial_values(self) -> None:
+        """In initialisation mode: the outputs and locals at the start time, from the parameters and
+        inputs set so far (:meth:`check_parameters` and :meth:`initialize`, as at
+        fmi2ExitInitializationMode); into the shared values too. Called at
+        fmi2EnterInitializationMode and by every get that reaches Python before
+        fmi2ExitInitializationMode (the status shim sends a get of an output or local there after a
+        set since the last one). A parameter the model refuses is no error yet: the outputs and
+        locals keep their values, and fmi2ExitInitializationMode reports it. Never raises.
+        """
+        if self._values is not None:
+            self._pull()
+        kept = self._get_computed(self)
+        try:
+            self.check_parameters()
+            self.initialize()
+        except Exception:
+            for name, value in zip(self._computed, kept):
+                setattr(self, name, value)
+        if self._values is not None:
+            self._push(everything=True)
+
     def exit_initialization_mode(self):
+        self._in_initialization = False
         if self._values is None:
             return self._exit_initialization_mode()
         self._pull()
@@ -540,7 +574,7 @@ class FmuShell(Fmi2Slave):
             else name for sv, name in zip(self.vars.values(), self._real_names))
 
     def terminate(self):
-        self._initialized = False
+        self._in_initialization = self._initialized = False
         self._failed = "the instance was terminated (fmi2Terminate)"
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -602,7 +636,9 @@ class FmuShell(Fmi2Slave):
         # to serialise): it must hold plain copies, never lists the model goes on mutating.
         # Like every entry point, it never raises into pythonfmu: a failure is logged and
         # travels in the state, and restoring that state makes the instance refuse doStep.
-        if self._values is not None:
+        if self._in_initialization:
+            self._initial_values()
+        elif self._values is not None:
             self._pull()
         state = super()._get_fmu_state()
         state["_initialized"] = self._initialized

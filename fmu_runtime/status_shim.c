@@ -110,9 +110,13 @@
  *    fmi2SetFMUstate, a set that enters Python) and pushes into it at the end of every call that
  *    may change a value: after fmi2DoStep the inputs, outputs and locals; after
  *    fmi2ExitInitializationMode, fmi2SetFMUstate and every set that entered Python every slot; a
- *    new slave (fmi2Instantiate, fmi2Reset) its start values. So no value served is ever older than
- *    the last call that could change it. A call with any other value reference (a String, one the
- *    model description does not have), and every set but of Real inputs (a parameter, an Integer:
+ *    new slave (fmi2Instantiate, fmi2Reset) its start values. In initialisation mode the outputs and
+ *    locals are the values at the start time, which Python computes from the parameters and inputs
+ *    set so far: at fmi2EnterInitializationMode, and at a get of an output or local after any set
+ *    since then (the shim marks the instance at every set in initialisation mode and sends such a
+ *    get to Python, which computes and pushes every value, once per mark). So no value served is
+ *    ever older than the last call that could change it. A call with any other value reference (a
+ *    String, one the model description does not have), and every set but of Real inputs (a parameter, an Integer:
  *    the FMU checks them), goes to Python as before; the call-order rules and the refusals of 3.
  *    above come first either way. An Integer or Boolean slot that holds no whole number within
  *    int32 (a value Python could not push) sends the get to Python. With COSIM_SHIM_VALUES=io in the
@@ -270,6 +274,7 @@ typedef struct Instance {
     int *slot_of[3];     /* by type (Real, Integer, Boolean): the slot of a value reference below n_slot_of, or -1 */
     size_t n_slot_of[3];
     int shared;          /* the Python slave shares the values: the shim serves them */
+    int stale;           /* 9. a set in initialisation mode since Python last computed the outputs and locals */
     void *step_self;     /* 12. the Python slave, if the shim steps it itself (else NULL), */
     void *step_fn;       /* ... its do_step, */
     void **step_names;   /* ... the attribute name of each of the first n_stepped slots, */
@@ -1392,7 +1397,7 @@ static void before_new_slave(Instance *inst) {
 /* After the export library made a new Python slave for inst: offer it the values (9. above), and
  * to step it (12. above). */
 static void after_new_slave(Instance *inst) {
-    inst->shared = 0;
+    inst->shared = inst->stale = 0;
     if (!inst->n_values || !python_ready()) return;
     const char *mode = getenv("COSIM_SHIM_STEP");
     int direct = direct_ok && !(mode && strcmp(mode, "pythonfmu") == 0);
@@ -1747,13 +1752,37 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     return status;
 }
 
+/* True if inst is in initialisation mode, a value was set since its Python slave last computed the
+ * outputs and locals, and one of vr[0..n) of this kind (0 Real, 1 Integer, 2 Boolean) has the slot of
+ * such a value: the get goes to Python, which computes them from the values set so far
+ * (FmuShell._initial_values). Out of initialisation mode the mark is dropped: fmi2ExitInitializationMode
+ * computed everything. */
+static int computed(Instance *inst, int kind, const fmi2ValueReference vr[], size_t n) {
+    if (inst->state != INITIALIZATION_MODE) return inst->stale = 0;
+    for (size_t i = 0; i < n; i++) {
+        int k = slot_at(inst, kind, vr[i]);
+        if (k >= (int)inst->n_inputs && (size_t)k < inst->n_stepped) return 1;
+    }
+    return 0;
+}
+
+/* The status of a get the export library answered. In initialisation mode its Python slave (an
+ * FmuShell) has computed the outputs and locals from the values set so far and pushed them into the
+ * shared values: they are no longer stale. */
+static fmi2Status from_python(Instance *inst, int call, fmi2Status status) {
+    status = finish(inst, call, status, 1, 0);
+    if (status <= fmi2Warning) inst->stale = 0;
+    return status;
+}
+
 /* Real inputs and outputs from the shared values, without Python (9. above); the rest as before. */
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     BEGIN(K_fmi2GetReal);
     fmi2GetReal_t f = fmi2GetReal_real();
     if (!f) return missing(inst, K_fmi2GetReal);
     if (n && (!vr || !v)) return fail(inst, K_fmi2GetReal, "a required pointer argument is NULL");
-    if (!served(inst, 'R', vr, n, 0)) return finish(inst, K_fmi2GetReal, f(R, vr, n, v), 1, 0);
+    if (!served(inst, 'R', vr, n, 0) || (inst->stale && computed(inst, 0, vr, n)))
+        return from_python(inst, K_fmi2GetReal, f(R, vr, n, v));
     for (size_t i = 0; i < n; i++) v[i] = inst->values[inst->slot_of[0][vr[i]]];
     return fmi2OK;
 }
@@ -1776,8 +1805,9 @@ EXPORT fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t n, T
     fn##_t f = fn##_real(); \
     if (!f) return missing(inst, K_##fn); \
     if (n && (!vr || !v)) return fail(inst, K_##fn, "a required pointer argument is NULL"); \
-    if (!served(inst, type, vr, n, 0) || !whole_values(inst, kind, vr, n)) \
-        return finish(inst, K_##fn, f(R, vr, n, v), 1, 0); \
+    if (!served(inst, type, vr, n, 0) || !whole_values(inst, kind, vr, n) || \
+        (inst->stale && computed(inst, kind, vr, n))) \
+        return from_python(inst, K_##fn, f(R, vr, n, v)); \
     for (size_t i = 0; i < n; i++) { \
         double x = inst->values[inst->slot_of[kind][vr[i]]]; \
         v[i] = convert; \
@@ -1894,6 +1924,7 @@ static void list_append(char *list, size_t cap, const char *name) {
  * have are left to the FMU. */
 static int settable(Instance *inst, int call, char type, const fmi2ValueReference vr[], size_t n) {
     char lists[4][400] = {"", "", "", ""};
+    if (inst->state == INITIALIZATION_MODE) inst->stale = 1;
     int refused = 0;
     for (size_t i = 0; i < n; i++) {
         const Variable *v = variable(inst, type, vr[i]);
@@ -1933,6 +1964,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     if (n && (!vr || !v)) return fail(inst, K_fmi2SetReal, "a required pointer argument is NULL");
     if (served(inst, 'R', vr, n, 1)) {
         for (size_t i = 0; i < n; i++) inst->values[inst->slot_of[0][vr[i]]] = v[i];
+        if (inst->state == INITIALIZATION_MODE) inst->stale = 1;
         return fmi2OK;
     }
     if (!settable(inst, K_fmi2SetReal, 'R', vr, n)) return fmi2Error;

@@ -20,6 +20,7 @@ from fmpy import read_model_description
 
 from cosim.fmus.build import build_fmu, ensure_built
 from cosim.fmus.sources import FmuSource, ROOT
+from plant_models.belt_drive_fmu import BeltDrive
 
 #: a test FMU whose doStep raises into pythonfmu: fmi2Fatal, and a message with category NULL
 FATAL_FMU = '''"""An FMU whose doStep raises into pythonfmu's export library (test of the status shim)."""
@@ -411,10 +412,11 @@ def test_serialise_into_a_larger_buffer_copies_the_state_only(fmus):
 
 # --- 6. deserialised bytes that are no state of this FMU -----------------------------------------
 def _state_json(path, drop=(), extra=None):
-    """A serialised BeltDrive state before initialisation, as fmu_base writes one, edited."""
+    """A serialised BeltDrive state before initialisation, as fmu_base writes one (every variable at its
+    row's start value), edited."""
     md = read_model_description(str(path))
-    typed = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1"), "String": str}
-    state = {v.name: typed[v.type](v.start) for v in md.modelVariables}
+    start = {row.name: row.start for row in BeltDrive.variables}
+    state = {v.name: start[v.name] for v in md.modelVariables}
     state.update({"_initialized": False, "_t0": 0.0, "_t": 0.0, "_internal": None})
     for k in drop:
         del state[k]

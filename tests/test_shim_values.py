@@ -227,8 +227,10 @@ def _instance(f: Fmu, name: str, log: list | None = None):
 
 def _not_entered(f: Fmu, name: str, sets: dict, after_step: dict):
     """Gets of every Real, Integer and Boolean variable of ``f`` by fmpy in initialisation mode (after
-    ``sets``) and after a doStep: the values of ``sets`` and ``after_step`` (by name), and the names of
-    the slave's get methods that were entered (none: the shim served every get)."""
+    ``sets``, twice) and after a doStep: the values of ``sets`` and ``after_step`` (by name), the names
+    of the slave's get methods that the first gets entered (the first get of outputs and locals after
+    a set, which computes their values at the start time) and those the others entered (none: the
+    shim served every get)."""
     s, vr, _ = _instance(f, name)
     py = _slave(name)
     entered = []
@@ -244,24 +246,29 @@ def _not_entered(f: Fmu, name: str, sets: dict, after_step: dict):
                 for n, value in zip(f.names(kind), get[kind]([vr[n] for n in f.names(kind)]))}
 
     before = read()
+    computing = entered[:]
+    del entered[:]
+    assert read() == before
     s.exitInitializationMode()
     s.doStep(0.0, H)
     after = read()
     s.getString([])                                  # a call the shim does not serve still enters Python
     s.terminate()
     s.fmi2FreeInstance(s.component)
-    return {n: before[n] for n in sets}, {n: after[n] for n in after_step}, entered
+    return {n: before[n] for n in sets}, {n: after[n] for n in after_step}, computing, entered
 
 
 def test_gets_of_parameters_locals_integers_and_booleans_do_not_enter_python(stage, fmus, tmp_path):
     f = Fmu(stage, tmp_path / "stage")
     sets = {"Kf": 20.0, "direction": -1, "frozen": True, "u": 0.5}
-    got, stepped, entered = _not_entered(f, "not_entered", sets, {"steps": 1, "moving": False, "a": 0.0})
-    assert got == sets and stepped == {"steps": 1, "moving": False, "a": 0.0} and entered == []
+    got, stepped, computing, entered = _not_entered(f, "not_entered", sets, {"steps": 1, "moving": False, "a": 0.0})
+    assert got == sets and stepped == {"steps": 1, "moving": False, "a": 0.0}
+    assert computing == ["get_real"] and entered == []
     f = Fmu(fmus["BeltDrive"], tmp_path / "belt")
     sets = {"m_load": 3.0, "encoder_cpr": 4096, "quantize": False}
-    got, stepped, entered = _not_entered(f, "belt_not_entered", sets, {"m_load": 3.0, "substeps": 1})
-    assert got == sets and stepped == {"m_load": 3.0, "substeps": 1} and entered == []
+    got, stepped, computing, entered = _not_entered(f, "belt_not_entered", sets, {"m_load": 3.0, "substeps": 1})
+    assert got == sets and stepped == {"m_load": 3.0, "substeps": 1}
+    assert computing == ["get_real"] and entered == []
 
 
 def _stepped(f: Fmu, name: str):

@@ -35,6 +35,7 @@ from cosim.fmus.binaries import export_library
 from cosim.fmus.sources import ROOT
 from cosim.hosts.c_host import host_env
 from fmu_runtime.fmu_base import NEW_SLAVES, FmuShell, input_, output
+from plant_models.belt_drive_fmu import BeltDrive
 from tests.fmu_probe import host_callbacks
 
 HERE = Path(__file__).resolve().parent
@@ -281,7 +282,8 @@ def test_reset_gives_a_new_slave_with_the_start_values_and_the_same_run(belt):
     del old
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
-    start = {v.name: float(v.start) for v in belt.md.modelVariables if v.name in BELT_OUTPUTS + ["i_ref"]}
+    # i_ref's start value; the outputs at the start time (the belt at rest: its rows' start values, 0)
+    start = {v.name: v.start for v in BeltDrive.variables if v.name in BELT_OUTPUTS + ["i_ref"]}
     assert belt.get(s, "i_ref", *BELT_OUTPUTS) == [start[n] for n in ["i_ref"] + BELT_OUTPUTS]
     s.exitInitializationMode()
     np.testing.assert_array_equal(drive(belt, s, 0, 30, current), first)

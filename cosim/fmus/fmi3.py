@@ -238,6 +238,11 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
             out.set("dependencies", " ".join(inputs))
         elif deps is not None:
             out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
+    for unknown in md2.findall("ModelStructure/InitialUnknowns/Unknown"):
+        out = ET.SubElement(structure, "InitialUnknown", valueReference=by_index[int(unknown.get("index"))])
+        deps = unknown.get("dependencies")
+        if deps is not None:
+            out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
     if units is not None and not any(u.get("name") == "s" for u in units):
         ET.SubElement(ET.SubElement(units, "Unit", name="s"), "BaseUnit", s="1")
     elif units is None:

@@ -53,7 +53,8 @@ def _unit_exponents(unit: str) -> dict[str, int]:
 
 
 def finish_model_description(root: ET.Element, cls, guid: str) -> bytes:
-    """Add units, descriptions, ranges, output dependencies, identity and a default experiment."""
+    """Add units, descriptions, ranges, output dependencies, initial unknowns, identity and a default
+    experiment."""
     root.set("guid", guid)
     root.set("generationTool", GENERATION_TOOL)
     root.attrib.pop("generationDateAndTime", None)       # the same sources give the same FMU
@@ -101,6 +102,14 @@ def finish_model_description(root: ET.Element, cls, guid: str) -> bytes:
     if outputs is not None:
         for unknown in outputs:
             unknown.set("dependencies", cls.output_dependencies)
+        # the outputs are initial="calculated": their values at the start time, which the FMU computes
+        # from its parameters (FmuShell._initial_values), are initial unknowns
+        scalars = list(root.iter("ScalarVariable"))
+        parameters = [str(i) for i, sv in enumerate(scalars, start=1) if sv.get("causality") == "parameter"]
+        initial = ET.SubElement(root.find("ModelStructure"), "InitialUnknowns")
+        for unknown in outputs:
+            ET.SubElement(initial, "Unknown", index=unknown.get("index"),
+                          dependencies=" ".join(parameters + cls.output_dependencies.split()))
     if root.find("DefaultExperiment") is None:
         de = ET.Element("DefaultExperiment", startTime="0.0", stepSize="0.0001")
         root.insert(list(root).index(root.find("ModelVariables")), de)
