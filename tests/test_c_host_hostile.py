@@ -24,6 +24,7 @@ from fmpy import extract, read_model_description
 
 from cosim.fmus.build import build_fmu
 from cosim.fmus.sources import FmuSource, ROOT
+from plant_models.belt_drive_fmu import BeltDrive
 from tests.test_c_host_loop import _bare_env
 from tests.test_c_host_pervar import compile_host
 
@@ -221,10 +222,11 @@ def test_set_string_of_bytes_that_are_not_utf8_is_an_error_naming_the_variable(h
 
 
 def _state(folder, **changes) -> dict:
-    """A serialised BeltDrive state before initialisation, as fmu_base writes one, with ``changes``."""
+    """A serialised BeltDrive state before initialisation, as fmu_base writes one (every variable at its
+    row's start value), with ``changes``."""
     md = read_model_description(str(folder / "modelDescription.xml"))
-    typed = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1"), "String": str}
-    state = {v.name: typed[v.type](v.start) for v in md.modelVariables}
+    start = {row.name: row.start for row in BeltDrive.variables}
+    state = {v.name: start[v.name] for v in md.modelVariables}
     state.update({"_initialized": False, "_t0": 0.0, "_t": 0.0, "_internal": None}, **changes)
     return state
 

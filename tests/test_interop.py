@@ -67,7 +67,10 @@ def test_model_description_is_valid_and_complete(name):
     units = {u.name for u in md.unitDefinitions}
     for v in md.modelVariables:
         assert v.description, f"{name}.{v.name} has no description"
-        assert v.start is not None, f"{name}.{v.name} has no start value"
+        if v.causality in ("output", "local"):        # its value at the start time: the FMU computes it
+            assert v.initial == "calculated" and v.start is None, f"{name}.{v.name}: {v.initial}, start {v.start}"
+        else:
+            assert v.start is not None, f"{name}.{v.name} has no start value"
         if v.type == "Real" and v.unit:
             assert v.unit in units, f"{name}.{v.name}: unit {v.unit} is not in UnitDefinitions"
         if v.type == "Real" and name != "Trajectory":      # Trajectory's signal is in the user's unit

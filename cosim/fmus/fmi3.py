@@ -238,7 +238,10 @@ def model_description3(xml2: bytes, token: str, period: str | None = None) -> by
             out.set("dependencies", " ".join(inputs))
         elif deps is not None:
             out.set("dependencies", " ".join(by_index[int(i)] for i in deps.split()))
+    scalars = list(md2.iter("ScalarVariable"))
     for unknown in md2.findall("ModelStructure/InitialUnknowns/Unknown"):
+        if scalars[int(unknown.get("index")) - 1].get("name") in clocked:     # a sample's: not an initial unknown
+            continue
         out = ET.SubElement(structure, "InitialUnknown", valueReference=by_index[int(unknown.get("index"))])
         deps = unknown.get("dependencies")
         if deps is not None:
