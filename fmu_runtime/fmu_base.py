@@ -26,7 +26,9 @@ thread id); the shim hands the one the export library has just made the array th
 :meth:`FmuShell._share_values`. From then on the inputs are pulled from the array at the start of
 doStep, exitInitializationMode, the FMU state calls and the sets that enter Python; inputs, outputs
 and locals are pushed into it at the end of doStep, and every value at the end of
-exitInitializationMode, fmi2SetFMUstate and such a set. The shim also steps such a slave itself
+enterInitializationMode, exitInitializationMode, fmi2SetFMUstate, such a set and a get in
+initialisation mode (which computes the outputs and locals at the start time first: the shim sends
+the first get of an output or local after a set there). The shim also steps such a slave itself
 (its section 12): it sets the inputs' attributes from the array, calls :meth:`FmuShell.do_step` and
 reads the inputs, outputs and locals back, so that do_step does no pulling or pushing then. Without
 the shim (pythonfmu's own export library) nobody calls ``_share_values`` and the attributes are the
