@@ -253,7 +253,7 @@ def test_a_content_stamp_is_kept_by_the_versions_of_its_files_and_an_edit_is_see
     module.write_text((ROOT / "examples" / "own-system" / "stage_fmu.py").read_text())
     spec = source_from_spec(f"{module}:Stage")
     computed = []
-    real_inputs = stamp.stamp_inputs
+    real_inputs = stamp._inputs
 
     def counted(*args, **kwargs):
         computed.append(1)
@@ -261,7 +261,7 @@ def test_a_content_stamp_is_kept_by_the_versions_of_its_files_and_an_edit_is_see
 
     def from_scratch():
         h = _hashlib.sha256()
-        for label, data in real_inputs(spec, True):
+        for label, data in real_inputs(spec, True, stamp.closure(spec)):
             h.update(f"{label}\0{len(data)}\0".encode())
             h.update(data)
         return h.hexdigest()
@@ -269,7 +269,7 @@ def test_a_content_stamp_is_kept_by_the_versions_of_its_files_and_an_edit_is_see
     def new_process():
         monkeypatch.setattr(stamp, "_STAMPS", JsonMemo("fmu_stamps.json", 256))
 
-    monkeypatch.setattr(stamp, "stamp_inputs", counted)
+    monkeypatch.setattr(stamp, "_inputs", counted)
     new_process()
     first = stamp.content_stamp(spec, shim=True)
     assert first == from_scratch() and len(computed) == 1

@@ -107,10 +107,12 @@ def check_stop_time(stop_time: float | None) -> None:
         raise UsageError(f"--stop-time {stop_time!r}: must be > 0 and finite (a time in seconds)")
 
 
-def sample_clock_arg(args, versions) -> bool:
-    """``--sample-clock``: only with FMI 3.0 (UsageError otherwise)."""
+def sample_clock_arg(args, versions, several: bool = True) -> bool:
+    """``--sample-clock``: only with FMI 3.0 (UsageError otherwise; ``several``: the command takes
+    ``--fmi 2,3`` too)."""
     if getattr(args, "sample_clock", False) and 3 not in versions:
-        raise UsageError("--sample-clock: the sample clock is an FMI 3.0 clock; give --fmi 3 (or --fmi 2,3)")
+        raise UsageError("--sample-clock: the sample clock is an FMI 3.0 clock; give --fmi 3"
+                         + (" (or --fmi 2,3)" if several else ""))
     return bool(getattr(args, "sample_clock", False))
 
 

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from cosim.cli.errors import UsageError
-from cosim.cli.options import check_stop_time, experiment_arg, parse_sets, record_every_arg, writable
+from cosim.cli.options import check_stop_time, experiment_arg, parse_sets, record_every_arg, sample_clock_arg, writable
 
 __all__ = ["cmd_run"]
 
@@ -48,8 +48,7 @@ def cmd_run(args) -> int:
         exp = replace(exp, algorithm=args.algorithm)
     if args.order is not None:
         exp = replace(exp, order=tuple(c.strip() for c in args.order.split(",")))
-    if args.sample_clock and args.fmi != "3":
-        raise UsageError("--sample-clock: the sample clock is an FMI 3.0 clock; give --fmi 3")
+    sample_clock_arg(args, (int(args.fmi),), several=False)
     if args.fmi == "3":                          # the project's FMUs as their FMI 3.0 builds (fmus/fmi3/, fmi3-clock/)
         from cosim.fmus.fmi3 import with_fmi3_builds
         exp = replace(exp, fmus=with_fmi3_builds(exp.fmus, args.fmus, args.sample_clock))

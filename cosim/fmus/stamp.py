@@ -42,11 +42,14 @@ def stamp_inputs(source: FmuSource, shim: bool | None = None) -> list[tuple[str,
 
     ``shim`` says whether the status shim goes in (default: whether a C compiler is there).
     """
-    if shim is None:
-        shim = compiler() is not None
+    return _inputs(source, compiler() is not None if shim is None else shim, closure(source))
+
+
+def _inputs(source: FmuSource, shim: bool, modules: dict[str, Path]) -> list[tuple[str, bytes]]:
+    """:func:`stamp_inputs` of the FMU's module closure ``modules`` (dotted name -> file)."""
     inputs = [("format", _STAMP_FORMAT.encode()),
               ("model", f"{source.name} {source.module} {cosim.__version__}".encode())]
-    for module, path in closure(source).items():
+    for module, path in modules.items():
         inputs.append((f"module {module}", b"" if module == "pythonfmu" else path.read_bytes()))
     inputs.append(("export library", export_library().read_bytes()))
     inputs.append(("shim", SHIM_SOURCE.read_bytes() if shim else b"none"))
@@ -72,12 +75,13 @@ def content_stamp(source: FmuSource, shim: bool | None = None) -> str:
     if isinstance(known, dict) and isinstance(known.get("stamp"), str) and isinstance(known.get("watch"), dict) \
             and all(_version(path) == seen for path, seen in known["watch"].items()):
         return known["stamp"]
+    found = closure(source)
     h = hashlib.sha256()
-    for label, data in stamp_inputs(source, shim):
+    for label, data in _inputs(source, bool(shim), found):
         h.update(f"{label}\0{len(data)}\0".encode())
         h.update(data)
     stamp = h.hexdigest()
-    modules = list(closure(source).values())
+    modules = list(found.values())
     watched = {*fixed, *map(str, modules), *(str(p.parent) for p in modules), str(Path(source.root)),
                *(str(Path(source.root) / top) for top in source.roots())}
     watch = {path: _version(path) for path in sorted(watched)}
