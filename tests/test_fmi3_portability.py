@@ -106,3 +106,25 @@ def test_a_non_editable_install_builds_fmi3_and_runs_belt_sigmoid_as_fmi2_outsid
         assert all(str(ROOT) not in r["path"] for r in metrics["provenance"]["fmus"].values())
         results[version] = (out / "result.csv").read_bytes()
     assert results["3"] == results["2"] and results["3"].count(b"\n") == 502
+
+
+def test_a_non_editable_install_runs_belt_sigmoid_with_the_sample_clock_as_fmi2_outside_the_checkout(
+        installed, tmp_path):  # noqa: F811
+    """The clocked builds from a normal install, run by its master: the FMI 2.0 run's result.csv, byte for byte."""
+    work = tmp_path / "work"
+    work.mkdir()
+    cosim_cli = ["-m", "cosim.cli"]
+    built = run(installed, cosim_cli + ["build", "--fmi", "3", "--sample-clock"], cwd=work, timeout=300)
+    assert built.returncode == 0, built.stderr[-3000:]
+    assert sorted(built.stdout.split()) == sorted(str(work / "fmus" / "fmi3-clock" / f"{n}.fmu") for n in FMU_SOURCES)
+    results = {}
+    for flags in (["--fmi", "2"], ["--fmi", "3", "--sample-clock"]):
+        out = work / ("run-" + "-".join(f.strip("-") for f in flags))
+        done = run(installed, cosim_cli + ["run", "belt-sigmoid", *flags, "--stop-time", "0.05", "--out", str(out)],
+                   cwd=work, timeout=300)
+        assert done.returncode == 0, f"{flags}: {done.stderr[-3000:]}"
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["status"] == "ok" and all(str(ROOT) not in r["path"]
+                                                 for r in metrics["provenance"]["fmus"].values())
+        results[flags[-1]] = (out / "result.csv").read_bytes()
+    assert results["--sample-clock"] == results["2"] and results["2"].count(b"\n") == 502
